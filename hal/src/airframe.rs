@@ -1,0 +1,324 @@
+//! The airframe, defined once: motor order, coaxial pairs, spin directions, arm geometry and
+//! coefficients. The simulator and the allocator both read this, so they cannot drift apart.
+//!
+//! Frame: earth and body frames are **z up** (x forward, y left), as in the paper (eq. 1).
+//! Conversions to MAVLink's NED/FRD happen at the MAVLink edge only.
+
+use serde::{Deserialize, Serialize};
+
+/// Number of motors of a coaxial octorotor.
+pub const MOTORS: usize = 8;
+
+/// Rotation of a propeller seen from above.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Spin {
+    /// Counter-clockwise seen from above (positive about +z): the reaction torque on the body
+    /// is negative about z.
+    Ccw,
+    /// Clockwise seen from above: positive reaction torque about z.
+    Cw,
+}
+
+impl Spin {
+    /// Sign of the reaction (drag) torque this motor puts on the body about +z.
+    pub fn yaw_sign(self) -> f64 {
+        match self {
+            Spin::Ccw => -1.0,
+            Spin::Cw => 1.0,
+        }
+    }
+}
+
+/// Level of a motor in its coaxial pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Level {
+    Top,
+    Bottom,
+}
+
+/// One motor's place on the frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotorGeometry {
+    /// Direction of the arm from the centre, degrees, counter-clockwise from body +x (forward).
+    pub arm_angle_deg: f64,
+    pub level: Level,
+    pub spin: Spin,
+}
+
+/// Physical description of the vehicle. Field names of the paper's Table 5 follow
+/// `reference/paper-setup.toml`; the fields the paper does not give carry documented defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Airframe {
+    /// Take-off mass, kg. Table 5: 1.6.
+    pub mass_kg: f64,
+    /// Gravity, m/s^2. Standard value 9.81.
+    pub gravity_m_s2: f64,
+    /// Arm length d, centre to motor axis, m. Table 5: 0.23.
+    pub arm_length_m: f64,
+    /// Principal inertia [Ixx, Iyy, Izz], kg m^2. Table 5: [0.042, 0.042, 0.075].
+    pub inertia_kg_m2: [f64; 3],
+    /// Thrust coefficient Kf, N s^2/rad^2 (F = Kf w^2). Table 5: 3e-5.
+    pub thrust_coeff: f64,
+    /// Drag-torque coefficient Kt, N m s^2/rad^2 (tau = Kt w^2). Table 5: 7e-7.
+    pub drag_coeff: f64,
+    /// Largest thrust of one motor, N. Table 5: 5.
+    pub max_motor_force_n: f64,
+    /// Largest roll/pitch torque the controller may ask for, N m. Table 5: 2.
+    pub max_roll_pitch_torque_nm: f64,
+    /// Largest yaw torque the controller may ask for, N m. Table 5: 0.08.
+    pub max_yaw_torque_nm: f64,
+    /// Coaxial efficiency alpha of a pair with both motors running (eq. 5). Not given by the
+    /// paper; 0.85 is the middle of the 0.8-0.9 range reported for coaxial rotors of this size
+    /// (the lower rotor works in the upper rotor's wake).
+    pub coaxial_efficiency: f64,
+    /// Propeller shape factor S (eq. 5). Not given; 1.0 (no correction).
+    pub shape_factor: f64,
+    /// First-order time constant of a motor's speed response, s. Not given; 0.03 s is typical of
+    /// 10-inch propellers on 900 kV-class outrunners driven by a standard ESC.
+    pub motor_time_constant_s: f64,
+    /// Motor torque constant, N m/A (= 60 / (2 pi kV)); 0.0104 for a 920 kV motor.
+    pub motor_torque_constant_nm_per_a: f64,
+    /// No-load current of one motor, A (a typical 920 kV datasheet value).
+    pub motor_no_load_current_a: f64,
+    /// Lowest commanded speed of a running motor (idle), rad/s.
+    pub motor_idle_speed_rad_s: f64,
+    /// The eight motors in the paper's order (1..8): pairs (1,2) (3,4) (5,6) (7,8),
+    /// odd = bottom, even = top.
+    pub motors: [MotorGeometry; MOTORS],
+}
+
+impl Default for Airframe {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// Errors of an airframe description.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AirframeError {
+    #[error("airframe.{field}: {reason}")]
+    Invalid { field: String, reason: String },
+}
+
+fn invalid(field: impl Into<String>, reason: impl Into<String>) -> AirframeError {
+    AirframeError::Invalid {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+impl Airframe {
+    /// The paper's octorotor (Table 5, sign pattern of eq. 3).
+    pub fn paper() -> Self {
+        use Level::{Bottom, Top};
+        use Spin::{Ccw, Cw};
+        let m = |arm_angle_deg, level, spin| MotorGeometry {
+            arm_angle_deg,
+            level,
+            spin,
+        };
+        Airframe {
+            mass_kg: 1.6,
+            gravity_m_s2: 9.81,
+            arm_length_m: 0.23,
+            inertia_kg_m2: [4.2e-2, 4.2e-2, 7.5e-2],
+            thrust_coeff: 3e-5,
+            drag_coeff: 7e-7,
+            max_motor_force_n: 5.0,
+            max_roll_pitch_torque_nm: 2.0,
+            max_yaw_torque_nm: 0.08,
+            coaxial_efficiency: 0.85,
+            shape_factor: 1.0,
+            motor_time_constant_s: 0.03,
+            motor_torque_constant_nm_per_a: 0.0104,
+            motor_no_load_current_a: 0.5,
+            motor_idle_speed_rad_s: 0.0,
+            // Arms at 45 degrees (X frame): pair (1,2) front-right, (3,4) rear-right,
+            // (5,6) rear-left, (7,8) front-left; spins give eq. (3)'s yaw row.
+            motors: [
+                m(-45.0, Bottom, Ccw),
+                m(-45.0, Top, Cw),
+                m(-135.0, Bottom, Cw),
+                m(-135.0, Top, Ccw),
+                m(135.0, Bottom, Ccw),
+                m(135.0, Top, Cw),
+                m(45.0, Bottom, Cw),
+                m(45.0, Top, Ccw),
+            ],
+        }
+    }
+
+    /// Checks every field, naming the first bad one.
+    pub fn validate(&self) -> Result<(), AirframeError> {
+        let positive = [
+            ("mass_kg", self.mass_kg),
+            ("gravity_m_s2", self.gravity_m_s2),
+            ("arm_length_m", self.arm_length_m),
+            ("thrust_coeff", self.thrust_coeff),
+            ("drag_coeff", self.drag_coeff),
+            ("max_motor_force_n", self.max_motor_force_n),
+            ("max_roll_pitch_torque_nm", self.max_roll_pitch_torque_nm),
+            ("max_yaw_torque_nm", self.max_yaw_torque_nm),
+            ("coaxial_efficiency", self.coaxial_efficiency),
+            ("shape_factor", self.shape_factor),
+            ("motor_time_constant_s", self.motor_time_constant_s),
+            (
+                "motor_torque_constant_nm_per_a",
+                self.motor_torque_constant_nm_per_a,
+            ),
+        ];
+        for (name, v) in positive {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(invalid(name, format!("must be a finite number > 0, got {v}")));
+            }
+        }
+        for (i, v) in self.inertia_kg_m2.iter().enumerate() {
+            if !v.is_finite() || *v <= 0.0 {
+                return Err(invalid(
+                    format!("inertia_kg_m2[{i}]"),
+                    format!("must be a finite number > 0, got {v}"),
+                ));
+            }
+        }
+        if self.coaxial_efficiency > 1.0 {
+            return Err(invalid("coaxial_efficiency", "must be at most 1"));
+        }
+        for (name, v) in [
+            ("motor_no_load_current_a", self.motor_no_load_current_a),
+            ("motor_idle_speed_rad_s", self.motor_idle_speed_rad_s),
+        ] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(invalid(name, format!("must be a finite number >= 0, got {v}")));
+            }
+        }
+        if self.motor_idle_speed_rad_s >= self.max_motor_speed_rad_s() {
+            return Err(invalid(
+                "motor_idle_speed_rad_s",
+                "must be below the speed of max_motor_force_n",
+            ));
+        }
+        for (i, m) in self.motors.iter().enumerate() {
+            if !m.arm_angle_deg.is_finite() {
+                return Err(invalid(
+                    format!("motors[{i}].arm_angle_deg"),
+                    "must be finite",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Parses a TOML `[airframe]` table (missing fields keep the paper's values).
+    pub fn from_toml_str(text: &str) -> Result<Self, AirframeError> {
+        let a: Airframe =
+            toml::from_str(text).map_err(|e| invalid("<file>", e.message().to_string()))?;
+        a.validate()?;
+        Ok(a)
+    }
+
+    /// Position of motor `i` (0-based) in the body frame, m: [x forward, y left].
+    pub fn motor_position(&self, i: usize) -> [f64; 2] {
+        let a = self.motors[i].arm_angle_deg.to_radians();
+        [self.arm_length_m * a.cos(), self.arm_length_m * a.sin()]
+    }
+
+    /// Sign pattern of eq. (3): the sign of motor `i`'s contribution to roll, pitch and yaw.
+    pub fn sign_pattern(&self, i: usize) -> [f64; 3] {
+        let [x, y] = self.motor_position(i);
+        // Roll torque about +x is y F; pitch torque about +y is -x F (z-up frame).
+        [
+            sign_or_zero(y),
+            sign_or_zero(-x),
+            self.motors[i].spin.yaw_sign(),
+        ]
+    }
+
+    /// Index (0-based) of the other motor of motor `i`'s coaxial pair.
+    pub fn pair_of(&self, i: usize) -> usize {
+        i ^ 1
+    }
+
+    /// Largest rotor speed, rad/s, from `max_motor_force_n = Kf w_max^2`.
+    pub fn max_motor_speed_rad_s(&self) -> f64 {
+        (self.max_motor_force_n / self.thrust_coeff).sqrt()
+    }
+
+    /// Weight of the vehicle, N.
+    pub fn weight_n(&self) -> f64 {
+        self.mass_kg * self.gravity_m_s2
+    }
+
+    /// Steady current drawn by a motor turning at `speed` with effectiveness `l`: the motor
+    /// torque balances the propeller's drag torque `l Kt w^2`.
+    pub fn motor_current_a(&self, speed_rad_s: f64, effectiveness: f64) -> f64 {
+        let w = speed_rad_s.max(0.0);
+        if w == 0.0 {
+            return 0.0;
+        }
+        effectiveness
+            * (self.motor_no_load_current_a
+                + self.drag_coeff * w * w / self.motor_torque_constant_nm_per_a)
+    }
+}
+
+fn sign_or_zero(v: f64) -> f64 {
+    if v.abs() < 1e-12 {
+        0.0
+    } else {
+        v.signum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_airframe_is_valid() {
+        Airframe::paper().validate().unwrap();
+    }
+
+    #[test]
+    fn odd_motors_are_bottom_and_even_top() {
+        let a = Airframe::paper();
+        for (i, m) in a.motors.iter().enumerate() {
+            let expected = if i % 2 == 0 { Level::Bottom } else { Level::Top };
+            assert_eq!(m.level, expected, "motor {}", i + 1);
+        }
+    }
+
+    #[test]
+    fn coaxial_pairs_share_an_arm_and_spin_opposite() {
+        let a = Airframe::paper();
+        for i in 0..MOTORS {
+            let j = a.pair_of(i);
+            assert_eq!(a.motors[i].arm_angle_deg, a.motors[j].arm_angle_deg);
+            assert_ne!(a.motors[i].spin, a.motors[j].spin);
+        }
+    }
+
+    #[test]
+    fn unknown_field_is_named() {
+        let err = Airframe::from_toml_str("mass_kgg = 2.0").unwrap_err();
+        assert!(err.to_string().contains("mass_kgg"), "{err}");
+    }
+
+    #[test]
+    fn negative_mass_is_refused_with_its_name() {
+        let err = Airframe::from_toml_str("mass_kg = -1.0").unwrap_err();
+        assert!(err.to_string().contains("mass_kg"), "{err}");
+    }
+
+    #[test]
+    fn hover_current_is_plausible_for_this_size() {
+        let a = Airframe::paper();
+        let f = a.weight_n() / (8.0 * a.coaxial_efficiency);
+        let w = (f / a.thrust_coeff).sqrt();
+        let i = a.motor_current_a(w, 1.0);
+        assert!((3.0..10.0).contains(&i), "hover current {i} A");
+    }
+}

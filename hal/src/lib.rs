@@ -1,0 +1,21 @@
+//! Hardware abstraction of octoftc: the device traits the control loop talks to, the samples
+//! they carry, and the airframe description shared by the simulator and the controller.
+//!
+//! # Layout
+//! - [`airframe`]: motor order, coaxial pairs, geometry and coefficients, defined once.
+//! - [`error`]: the one error vocabulary of every device ([`ErrorKind`]).
+//! - [`devices`]: one small trait per device kind: [`MotorOutputs`], [`EscTelemetry`], [`Imu`],
+//!   [`PositionSource`]. Every method is fallible. No MAVLink types here.
+//!
+//! Frames: earth and body frames are z up (x forward, y left), as in the paper.
+
+pub mod airframe;
+pub mod devices;
+pub mod error;
+
+pub use airframe::{Airframe, AirframeError, Level, MotorGeometry, Spin, MOTORS};
+pub use devices::{
+    EscSample, EscTelemetry, Imu, ImuSample, MotorCommand, MotorOutputs, PositionSample,
+    PositionSource,
+};
+pub use error::{Error, ErrorKind, ErrorType};
