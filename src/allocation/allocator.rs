@@ -1,0 +1,328 @@
+//! The allocator every strategy shares: weighted pseudo-inverse, the paper's anti-saturation
+//! reweighting (eq. 53), then motor limits enforced by redistribution, with the part of the
+//! demand that could not be allocated reported.
+
+use super::effectiveness::{effectiveness_matrix, Matrix4x8, Matrix8x4, Vector4, Vector8};
+use super::pinv::weighted_pinv;
+use octoftc_hal::{Airframe, MOTORS};
+
+/// Effectiveness below which a motor is treated as dead (its column is dropped).
+pub const DEAD_EFFECTIVENESS: f64 = 0.05;
+
+/// Parameters of eq. (53): a motor asked for more than `eta2 F_max` gets its cost weight
+/// multiplied by `xi^2`, `xi = (1 + eta1) F / (eta2 F_max)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AntiSaturation {
+    pub eta1: f64,
+    pub eta2: f64,
+    /// Reweighting passes before the limits are enforced.
+    pub iterations: usize,
+}
+
+impl Default for AntiSaturation {
+    fn default() -> Self {
+        Self {
+            eta1: 0.2,
+            eta2: 0.8,
+            iterations: 3,
+        }
+    }
+}
+
+/// Outcome of one allocation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Allocation {
+    /// Commanded force of each motor, N (what the motor would give at full effectiveness).
+    pub forces: Vector8,
+    /// The virtual input these forces give on the believed effectiveness.
+    pub achieved: Vector4,
+    /// `demand - achieved`: what could not be allocated within the motor limits.
+    pub unallocated: Vector4,
+    /// Some motor sits at a limit.
+    pub saturated: bool,
+}
+
+/// Weighted pseudo-inverse allocator with anti-saturation and motor limits.
+#[derive(Debug, Clone)]
+pub struct Allocator {
+    b: Matrix4x8,
+    f_max: f64,
+    f_min: f64,
+    alpha: f64,
+    anti: AntiSaturation,
+}
+
+impl Allocator {
+    pub fn new(airframe: &Airframe, anti: AntiSaturation) -> Self {
+        let idle_force = airframe.thrust_coeff * airframe.motor_idle_speed_rad_s.powi(2);
+        Self {
+            b: effectiveness_matrix(airframe),
+            f_max: airframe.max_motor_force_n,
+            f_min: idle_force,
+            alpha: airframe.coaxial_efficiency,
+            anti,
+        }
+    }
+
+    pub fn b(&self) -> &Matrix4x8 {
+        &self.b
+    }
+
+    pub fn max_force(&self) -> f64 {
+        self.f_max
+    }
+
+    /// `B L` for effectiveness `l`: dead motors' columns zeroed, and the partner of a dead
+    /// motor freed of the coaxial loss (a lone rotor works in clean air: alpha -> 1, eq. 5).
+    pub fn effective_b(&self, effectiveness: &Vector8) -> Matrix4x8 {
+        let dead = |i: usize| effectiveness[i] < DEAD_EFFECTIVENESS;
+        let mut b = self.b;
+        for i in 0..MOTORS {
+            let l = if dead(i) { 0.0 } else { effectiveness[i] };
+            b.column_mut(i).scale_mut(l);
+            if !dead(i) && dead(i ^ 1) {
+                // Interference changes thrust (and so roll and pitch), not the drag torque.
+                for row in 0..3 {
+                    b[(row, i)] /= self.alpha;
+                }
+            }
+        }
+        b
+    }
+
+    /// Inverse cost weights from effectiveness: the paper's weight `1/l_i` (so `W^-1 = l_i`),
+    /// 0 for a dead motor.
+    pub fn weights_from_effectiveness(effectiveness: &Vector8) -> Vector8 {
+        effectiveness.map(|l| if l < DEAD_EFFECTIVENESS { 0.0 } else { l.min(1.0) })
+    }
+
+    /// Plain weighted pseudo-inverse of `B L` (the offline matrices of multiplexing use this).
+    pub fn pinv(&self, effectiveness: &Vector8, w_inv: &Vector8) -> Option<Matrix8x4> {
+        weighted_pinv(&self.effective_b(effectiveness), w_inv)
+    }
+
+    /// Allocates `demand` on motors of effectiveness `effectiveness` with inverse cost weights
+    /// `w_inv`. `fast` is an already computed pseudo-inverse for these weights: when its
+    /// answer is within `eta2 F_max` and the limits, it is used as is.
+    pub fn allocate(
+        &self,
+        demand: &Vector4,
+        effectiveness: &Vector8,
+        w_inv: &Vector8,
+        fast: Option<&Matrix8x4>,
+    ) -> Allocation {
+        let b = self.effective_b(effectiveness);
+        let mut w_inv = *w_inv;
+        for i in 0..MOTORS {
+            if effectiveness[i] < DEAD_EFFECTIVENESS {
+                w_inv[i] = 0.0;
+            }
+        }
+        let first = match fast {
+            Some(p) => Some(p * demand),
+            None => weighted_pinv(&b, &w_inv).map(|p| p * demand),
+        };
+        let Some(mut forces) = first else {
+            return self.finish(&b, demand, Vector8::zeros());
+        };
+        let limit = self.anti.eta2 * self.f_max;
+        if forces.iter().all(|f| *f <= limit && *f >= self.f_min) {
+            return self.finish(&b, demand, forces);
+        }
+        // Eq. (53): raise the cost of motors near their limit, W_hat = Xi W Xi.
+        for _ in 0..self.anti.iterations {
+            let mut changed = false;
+            for i in 0..MOTORS {
+                if w_inv[i] > 0.0 && forces[i] > limit {
+                    let xi = (1.0 + self.anti.eta1) * forces[i] / limit;
+                    w_inv[i] /= xi * xi;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+            match weighted_pinv(&b, &w_inv) {
+                Some(p) => forces = p * demand,
+                None => break,
+            }
+        }
+        forces = self.redistribute(&b, demand, &w_inv, forces);
+        let out = self.finish(&b, demand, forces);
+        if out.unallocated.norm() > 1e-9 * (1.0 + demand.norm()) && demand[3] != 0.0 {
+            // Yaw is given up first (as PX4 does): retry without yaw demand and keep whichever
+            // serves thrust, roll and pitch better.
+            let mut no_yaw = *demand;
+            no_yaw[3] = 0.0;
+            let f2 = weighted_pinv(&b, &w_inv)
+                .map(|p| p * no_yaw)
+                .map(|f| self.redistribute(&b, &no_yaw, &w_inv, f));
+            if let Some(f2) = f2 {
+                let alt = self.finish(&b, demand, f2);
+                let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
+                if err(&alt) + 1e-12 < err(&out) {
+                    return alt;
+                }
+            }
+        }
+        out
+    }
+
+    /// Redistributed pseudo-inverse: motors beyond a limit are fixed at it and the rest of the
+    /// demand is spread over the others, until none is beyond a limit.
+    fn redistribute(&self, b: &Matrix4x8, demand: &Vector4, w_inv: &Vector8, mut forces: Vector8) -> Vector8 {
+        let mut free = *w_inv;
+        let mut fixed = Vector8::zeros();
+        for _ in 0..MOTORS {
+            let mut violated = false;
+            for i in 0..MOTORS {
+                if free[i] == 0.0 {
+                    continue;
+                }
+                if forces[i] > self.f_max {
+                    fixed[i] = self.f_max;
+                    free[i] = 0.0;
+                    violated = true;
+                } else if forces[i] < self.f_min {
+                    fixed[i] = self.f_min;
+                    free[i] = 0.0;
+                    violated = true;
+                }
+            }
+            if !violated {
+                break;
+            }
+            let rest = demand - b * fixed;
+            match weighted_pinv(b, &free) {
+                Some(p) => {
+                    let f = p * rest;
+                    for i in 0..MOTORS {
+                        forces[i] = if free[i] > 0.0 { f[i] } else { fixed[i] };
+                    }
+                }
+                None => {
+                    // Too few free motors to serve all four axes: best effort on what is fixed.
+                    for i in 0..MOTORS {
+                        forces[i] = if free[i] > 0.0 { forces[i] } else { fixed[i] };
+                    }
+                    break;
+                }
+            }
+        }
+        forces
+    }
+
+    fn finish(&self, b: &Matrix4x8, demand: &Vector4, forces: Vector8) -> Allocation {
+        let mut saturated = false;
+        let mut out = Vector8::zeros();
+        for i in 0..MOTORS {
+            let alive = b.column(i).iter().any(|v| *v != 0.0);
+            let f = if forces[i].is_finite() { forces[i] } else { 0.0 };
+            let lo = if alive { self.f_min } else { 0.0 };
+            if alive && (f >= self.f_max - 1e-9 || f <= lo) {
+                saturated = true;
+            }
+            out[i] = f.clamp(lo, self.f_max);
+        }
+        let achieved = b * out;
+        Allocation {
+            forces: out,
+            achieved,
+            unallocated: demand - achieved,
+            saturated,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::allocation::effectiveness::speed_for_force;
+
+    fn paper() -> (Airframe, Allocator) {
+        let a = Airframe::paper();
+        let al = Allocator::new(&a, AntiSaturation::default());
+        (a, al)
+    }
+
+    #[test]
+    fn identity_weights_reproduce_the_closed_form_of_eq_54() {
+        let (a, al) = paper();
+        let v = Vector4::new(16.0, 0.3, -0.2, 0.02);
+        let ones = Vector8::repeat(1.0);
+        let p = al.pinv(&ones, &ones).unwrap();
+        let f = p * v;
+        let aks = a.coaxial_efficiency * a.thrust_coeff * a.shape_factor;
+        let arm = aks * a.arm_length_m * std::f64::consts::FRAC_1_SQRT_2;
+        for i in 0..MOTORS {
+            let [sr, sp, sy] = a.sign_pattern(i);
+            let w2 = (v[0] / aks + sr * v[1] / arm + sp * v[2] / arm + sy * v[3] / a.drag_coeff) / 8.0;
+            let ours = speed_for_force(&a, f[i]).powi(2);
+            assert!((ours - w2).abs() < 1e-6 * w2, "motor {}: {ours} vs {w2}", i + 1);
+        }
+    }
+
+    #[test]
+    fn hover_allocation_balances_within_limits() {
+        let (a, al) = paper();
+        let v = Vector4::new(a.weight_n(), 0.0, 0.0, 0.0);
+        let ones = Vector8::repeat(1.0);
+        let out = al.allocate(&v, &ones, &ones, None);
+        assert!(out.unallocated.norm() < 1e-9);
+        assert!(!out.saturated);
+        let per_motor = a.weight_n() / (8.0 * a.coaxial_efficiency);
+        assert!(out.forces.iter().all(|f| (f - per_motor).abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_dead_motor_gets_nothing_and_the_others_keep_hover() {
+        let (a, al) = paper();
+        let mut eff = Vector8::repeat(1.0);
+        eff[5] = 0.0;
+        let v = Vector4::new(a.weight_n(), 0.0, 0.0, 0.0);
+        let out = al.allocate(&v, &eff, &Allocator::weights_from_effectiveness(&eff), None);
+        assert_eq!(out.forces[5], 0.0);
+        assert!(out.unallocated.norm() < 1e-9, "{:?}", out.unallocated);
+    }
+
+    #[test]
+    fn after_three_top_failures_anti_saturation_lowers_the_peak_motor() {
+        // NOTES.md: after failures 6, 2, 4 the plain pseudo-inverse loads one motor to ~98 % of
+        // F_max at hover (4.91 N at alpha = 1; 4.79 N here, with alpha = 0.85 and lone rotors
+        // at alpha = 1), while the best bounded allocation needs 4.11 N. Eq. (53) must pull the
+        // peak down from the plain answer, toward that optimum, and still give hover exactly.
+        let (a, al) = paper();
+        let mut eff = Vector8::repeat(1.0);
+        for m in [6, 2, 4] {
+            eff[m - 1] = 0.0;
+        }
+        let w = Allocator::weights_from_effectiveness(&eff);
+        let v = Vector4::new(a.weight_n(), 0.0, 0.0, 0.0);
+        let plain = al.pinv(&eff, &w).unwrap() * v;
+        assert!(plain.max() > 0.95 * a.max_motor_force_n, "plain pinv {}", plain.max());
+        let out = al.allocate(&v, &eff, &w, None);
+        assert!(out.forces.max() < plain.max() - 0.2, "{} vs {}", out.forces.max(), plain.max());
+        assert!(out.forces.max() >= 4.11 - 1e-6);
+        assert!(out.unallocated.norm() < 1e-6, "{:?}", out.unallocated);
+    }
+
+    #[test]
+    fn an_impossible_demand_is_reported_as_unallocated() {
+        let (a, al) = paper();
+        let ones = Vector8::repeat(1.0);
+        let v = Vector4::new(10.0 * a.weight_n(), 0.0, 0.0, 0.0);
+        let out = al.allocate(&v, &ones, &ones, None);
+        assert!(out.saturated);
+        assert!(out.unallocated[0] > 0.0);
+        assert!(out.forces.iter().all(|f| *f <= a.max_motor_force_n));
+    }
+
+    #[test]
+    fn negative_forces_are_never_commanded() {
+        let (_, al) = paper();
+        let ones = Vector8::repeat(1.0);
+        let v = Vector4::new(2.0, 1.5, 0.0, 0.0);
+        let out = al.allocate(&v, &ones, &ones, None);
+        assert!(out.forces.iter().all(|f| *f >= 0.0), "{:?}", out.forces);
+    }
+}

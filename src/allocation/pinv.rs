@@ -1,0 +1,43 @@
+//! Weighted pseudo-inverse (eq. 14-15 in the consistent reading of NOTES.md):
+//! minimising `F^T W F` subject to `B F = v` gives `F = W^-1 B^T (B W^-1 B^T)^-1 v`.
+//! A **larger cost weight means the motor is used less**; a motor with `W^-1 = 0` is not used.
+
+use super::effectiveness::{Matrix4x8, Matrix8x4, Vector8};
+use nalgebra::Matrix4;
+
+/// Weighted pseudo-inverse of `b` with inverse cost weights `w_inv` (0 drops a column).
+/// `None` when the used columns do not span the four axes.
+pub fn weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4> {
+    let mut m = Matrix4::zeros();
+    for i in 0..b.ncols() {
+        if w_inv[i] == 0.0 {
+            continue;
+        }
+        let c = b.column(i);
+        m += c * c.transpose() * w_inv[i];
+    }
+    let m_inv = invert_spd(&m)?;
+    let mut p = Matrix8x4::zeros();
+    for i in 0..b.ncols() {
+        if w_inv[i] != 0.0 {
+            let row = (m_inv * b.column(i)).transpose() * w_inv[i];
+            p.set_row(i, &row);
+        }
+    }
+    Some(p)
+}
+
+/// Inverse of a symmetric positive-definite 4x4 matrix, `None` when it is (nearly) singular.
+pub fn invert_spd(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
+    let scale = m.diagonal().max();
+    if !(scale > 0.0) || !scale.is_finite() {
+        return None;
+    }
+    let chol = m.cholesky()?;
+    let l = chol.l();
+    let min_pivot = (0..4).map(|i| l[(i, i)] * l[(i, i)]).fold(f64::INFINITY, f64::min);
+    if min_pivot < 1e-12 * scale {
+        return None;
+    }
+    Some(chol.inverse())
+}
