@@ -7,3 +7,5 @@
 //! - [`allocation`]: effectiveness matrix, weighted pseudo-inverse, anti-saturation, limits,
 //!   feasibility (pure).
 pub mod allocation; pub mod control;
+pub mod fdi;
+pub mod ftc;

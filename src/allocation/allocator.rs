@@ -3,7 +3,7 @@
 //! demand that could not be allocated reported.
 
 use super::effectiveness::{effectiveness_matrix, Matrix4x8, Matrix8x4, Vector4, Vector8};
-use super::pinv::weighted_pinv;
+use super::pinv::damped_weighted_pinv as weighted_pinv;
 use octoftc_hal::{Airframe, MOTORS};
 
 /// Effectiveness below which a motor is treated as dead (its column is dropped).
@@ -96,7 +96,8 @@ impl Allocator {
         effectiveness.map(|l| if l < DEAD_EFFECTIVENESS { 0.0 } else { l.min(1.0) })
     }
 
-    /// Plain weighted pseudo-inverse of `B L` (the offline matrices of multiplexing use this).
+    /// Weighted pseudo-inverse of `B L` (the offline matrices of multiplexing use this); damped
+    /// where the remaining motors do not span the four axes.
     pub fn pinv(&self, effectiveness: &Vector8, w_inv: &Vector8) -> Option<Matrix8x4> {
         weighted_pinv(&self.effective_b(effectiveness), w_inv)
     }

@@ -27,6 +27,34 @@ pub fn weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4> {
     Some(p)
 }
 
+/// Damped weighted pseudo-inverse `W^-1 B^T (B W^-1 B^T + delta I)^-1`, for a set of columns
+/// that no longer spans the four axes: it serves the reachable part of a demand (least squares)
+/// instead of failing. `None` only when no column is left.
+pub fn damped_weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4> {
+    if let Some(p) = weighted_pinv(b, w_inv) {
+        return Some(p);
+    }
+    let mut m = Matrix4::zeros();
+    for i in 0..b.ncols() {
+        if w_inv[i] != 0.0 {
+            let c = b.column(i);
+            m += c * c.transpose() * w_inv[i];
+        }
+    }
+    let scale = m.diagonal().max();
+    if !(scale > 0.0) || !scale.is_finite() {
+        return None;
+    }
+    let m_inv = (m + Matrix4::identity() * (1e-9 * scale)).try_inverse()?;
+    let mut p = Matrix8x4::zeros();
+    for i in 0..b.ncols() {
+        if w_inv[i] != 0.0 {
+            p.set_row(i, &((m_inv * b.column(i)).transpose() * w_inv[i]));
+        }
+    }
+    Some(p)
+}
+
 /// Inverse of a symmetric positive-definite 4x4 matrix, `None` when it is (nearly) singular.
 pub fn invert_spd(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
     let scale = m.diagonal().max();

@@ -4,19 +4,8 @@
 //! acceleration, which small-angle inversion with the current heading turns into attitude.
 
 use super::surface::{sat, IntegralSurface, SmcGains};
-use mission_ref::Reference3;
-
-mod mission_ref {
-    /// Desired position, velocity and acceleration in the earth frame (z up).
-    #[derive(Debug, Clone, Copy, PartialEq, Default)]
-    pub struct Reference3 {
-        pub position: [f64; 3],
-        pub velocity: [f64; 3],
-        pub acceleration: [f64; 3],
-    }
-}
-
-pub use mission_ref::Reference3 as PositionReference;
+pub use octoftc_mission::Reference as PositionReference;
+use PositionReference as Reference3;
 
 /// Roll and pitch references from the position loop, rad.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

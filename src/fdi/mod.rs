@@ -1,0 +1,499 @@
+//! Fault detection and isolation from motor currents (Section 7.2). Model-based: each motor's
+//! measured current is compared with the current its **command** should draw, through a model
+//! of the motor lag and of the current sensor, never with the motor's own earlier current (a
+//! legitimate throttle cut would then look like a failure).
+//!
+//! - A complete failure: measured below `(1 - drop ratio)` of expected for the confirmation
+//!   time, and the rotor's speed telemetry agrees it is not turning as commanded (else it is a
+//!   current-sensor fault, reported but not acted on).
+//! - A partial fault: the measured/expected ratio is the effectiveness `l_i` (a damaged
+//!   propeller scales thrust, drag torque and current alike), low-passed; below the partial
+//!   threshold for its confirmation time it is declared with that estimate.
+//! - `paper` mode replays the paper's simulated FDI: the decision exactly `detection_delay_s`
+//!   after each scheduled injection.
+//!
+//! Pure: measurements in, health out; no clocks.
+
+use octoftc_hal::{Airframe, EscSample, MotorCommand, MOTORS};
+use serde::{Deserialize, Serialize};
+
+/// FDI parameters (`[fdi]` of the configuration; the first three keys are the paper's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FdiConfig {
+    /// A drop of measured current below `(1 - ratio)` of expected means a complete failure.
+    /// Paper: 0.8 (an 80 % drop).
+    pub current_drop_ratio: f64,
+    /// Paper mode: decision delay after the injection, s. Paper: 0.5.
+    pub detection_delay_s: f64,
+    /// Time the paper's measured current took to reach zero after a stop, s (Fig. 3): 1.0.
+    /// Informative; the sensor model below is what the detector uses.
+    pub current_settle_s: f64,
+    /// How long the drop must last before a complete failure is declared, s. 0.04 s: the
+    /// current sensor's lag (0.31 s) already puts the 80 % crossing at 0.5 s after a stop,
+    /// so the decision lands at about the paper's 0.5 s; 0.04 s is ten samples of margin
+    /// against a noise spike.
+    pub confirmation_time_s: f64,
+    /// Time constant of the measured current's response, s: the model of the current sensor
+    /// (0.31 s reproduces Fig. 3: down 80 % at 0.5 s, ~4 % at 1 s).
+    pub current_sensor_time_constant_s: f64,
+    /// Below this expected current a motor is not judged (idle, or commanded off), A.
+    pub min_expected_current_a: f64,
+    /// Estimated effectiveness below which a partial fault is declared.
+    pub partial_threshold: f64,
+    /// How long the estimate must stay below the partial threshold, s.
+    pub partial_confirmation_s: f64,
+    /// Time constant of the effectiveness estimate's low-pass, s.
+    pub estimate_time_constant_s: f64,
+    /// A rotor turning above this fraction of its modelled speed is running: a vanished
+    /// current is then a current-sensor fault, not a motor failure.
+    pub running_speed_ratio: f64,
+}
+
+impl Default for FdiConfig {
+    fn default() -> Self {
+        Self {
+            current_drop_ratio: 0.8,
+            detection_delay_s: 0.5,
+            current_settle_s: 1.0,
+            confirmation_time_s: 0.04,
+            current_sensor_time_constant_s: 0.311,
+            min_expected_current_a: 1.0,
+            partial_threshold: 0.85,
+            partial_confirmation_s: 1.0,
+            estimate_time_constant_s: 0.5,
+            running_speed_ratio: 0.5,
+        }
+    }
+}
+
+impl FdiConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        let checks: [(&str, f64, f64, f64); 10] = [
+            ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
+            ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
+            ("current_settle_s", self.current_settle_s, 0.0, 60.0),
+            ("confirmation_time_s", self.confirmation_time_s, 0.0, 60.0),
+            ("current_sensor_time_constant_s", self.current_sensor_time_constant_s, 1e-4, 60.0),
+            ("min_expected_current_a", self.min_expected_current_a, 0.0, 1000.0),
+            ("partial_threshold", self.partial_threshold, 0.0, 1.0),
+            ("partial_confirmation_s", self.partial_confirmation_s, 0.0, 60.0),
+            ("estimate_time_constant_s", self.estimate_time_constant_s, 1e-4, 60.0),
+            ("running_speed_ratio", self.running_speed_ratio, 0.0, 1.0),
+        ];
+        for (name, v, lo, hi) in checks {
+            if !v.is_finite() || v < lo || v > hi {
+                return Err(format!("fdi.{name}: must be a number in [{lo}, {hi}], got {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Which detector runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FdiMode {
+    /// Model-based detection from motor currents.
+    Current,
+    /// The paper's simulated FDI: a fixed delay after each known injection.
+    Paper,
+}
+
+impl std::str::FromStr for FdiMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "current" => Ok(Self::Current),
+            "paper" => Ok(Self::Paper),
+            _ => Err(format!("unknown FDI mode '{s}' (expected current or paper)")),
+        }
+    }
+}
+
+/// Kind of a decision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectionKind {
+    /// The motor gives nothing.
+    Failed,
+    /// The motor gives part of its thrust.
+    Partial,
+    /// The motor's current sensor reads nothing while the rotor turns: the motor is kept.
+    CurrentSensorFault,
+}
+
+/// One FDI decision.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Detection {
+    /// Motor number, 1..=8.
+    pub motor: usize,
+    pub time_s: f64,
+    pub kind: DetectionKind,
+    /// Effectiveness declared with the decision (0 for a failure).
+    pub effectiveness: f64,
+}
+
+/// What the FDI currently believes of each motor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FdiStatus {
+    /// Declared effectiveness (1 healthy, 0 failed): what the strategies act on.
+    pub effectiveness: [f64; MOTORS],
+    /// Declared complete failures.
+    pub failed: [bool; MOTORS],
+    /// Running estimate of each motor's effectiveness (measured/expected current).
+    pub estimate: [f64; MOTORS],
+    /// Incremented on every decision, so consumers can tell a change cheaply.
+    pub revision: u32,
+}
+
+impl Default for FdiStatus {
+    fn default() -> Self {
+        Self {
+            effectiveness: [1.0; MOTORS],
+            failed: [false; MOTORS],
+            estimate: [1.0; MOTORS],
+            revision: 0,
+        }
+    }
+}
+
+impl FdiStatus {
+    pub fn failed_count(&self) -> usize {
+        self.failed.iter().filter(|f| **f).count()
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct MotorModel {
+    speed: f64,
+    expected_current: f64,
+    low_for: f64,
+    partial_for: f64,
+    sensor_fault: bool,
+}
+
+/// Model-based current FDI.
+#[derive(Debug, Clone)]
+pub struct CurrentFdi {
+    config: FdiConfig,
+    airframe: Airframe,
+    motors: [MotorModel; MOTORS],
+    status: FdiStatus,
+    detections: Vec<Detection>,
+}
+
+impl CurrentFdi {
+    pub fn new(airframe: &Airframe, config: FdiConfig) -> Self {
+        Self {
+            config,
+            airframe: airframe.clone(),
+            motors: [MotorModel::default(); MOTORS],
+            status: FdiStatus::default(),
+            detections: Vec::new(),
+        }
+    }
+
+    /// One step of `dt` seconds: `command` is what was sent over the last step, `esc` the
+    /// latest telemetry. Returns the decisions taken in this step.
+    pub fn update(&mut self, t: f64, dt: f64, command: &MotorCommand, esc: &[EscSample; MOTORS]) -> Vec<Detection> {
+        let mut out = Vec::new();
+        let cfg = &self.config;
+        let a_motor = (dt / self.airframe.motor_time_constant_s).min(1.0);
+        let a_sensor = (dt / cfg.current_sensor_time_constant_s).min(1.0);
+        let a_est = (dt / cfg.estimate_time_constant_s).min(1.0);
+        let w_max = self.airframe.max_motor_speed_rad_s();
+        for i in 0..MOTORS {
+            let m = &mut self.motors[i];
+            let cmd = command.speed_rad_s[i];
+            let cmd = if cmd.is_finite() { cmd.clamp(0.0, w_max) } else { 0.0 };
+            m.speed += (cmd - m.speed) * a_motor;
+            let model_current = self.airframe.motor_current_a(m.speed, 1.0);
+            m.expected_current += (model_current - m.expected_current) * a_sensor;
+            if self.status.failed[i] {
+                continue;
+            }
+            let measured = esc[i].current_a;
+            if !measured.is_finite() || m.expected_current < cfg.min_expected_current_a {
+                m.low_for = 0.0;
+                continue;
+            }
+            let ratio = measured / m.expected_current;
+            let est = &mut self.status.estimate[i];
+            *est += (ratio.clamp(0.0, 1.5) - *est) * a_est;
+            if ratio < 1.0 - cfg.current_drop_ratio {
+                m.low_for += dt;
+            } else {
+                m.low_for = 0.0;
+            }
+            if m.low_for >= cfg.confirmation_time_s && m.low_for > 0.0 {
+                let speed = esc[i].speed_rad_s;
+                let turning = speed.is_finite() && speed > cfg.running_speed_ratio * m.speed;
+                if turning {
+                    if !m.sensor_fault {
+                        m.sensor_fault = true;
+                        out.push(Detection {
+                            motor: i + 1,
+                            time_s: t,
+                            kind: DetectionKind::CurrentSensorFault,
+                            effectiveness: self.status.effectiveness[i],
+                        });
+                    }
+                } else {
+                    self.status.failed[i] = true;
+                    self.status.effectiveness[i] = 0.0;
+                    self.status.estimate[i] = 0.0;
+                    out.push(Detection {
+                        motor: i + 1,
+                        time_s: t,
+                        kind: DetectionKind::Failed,
+                        effectiveness: 0.0,
+                    });
+                }
+                continue;
+            }
+            if m.sensor_fault {
+                continue;
+            }
+            if *est < cfg.partial_threshold {
+                m.partial_for += dt;
+                if m.partial_for >= cfg.partial_confirmation_s {
+                    let declared = (*est).clamp(0.0, 1.0);
+                    let was_healthy = self.status.effectiveness[i] >= 1.0;
+                    // Report a new partial fault, or a change of more than 0.05 of one.
+                    if was_healthy || (self.status.effectiveness[i] - declared).abs() > 0.05 {
+                        self.status.effectiveness[i] = declared;
+                        out.push(Detection {
+                            motor: i + 1,
+                            time_s: t,
+                            kind: DetectionKind::Partial,
+                            effectiveness: declared,
+                        });
+                    }
+                }
+            } else {
+                m.partial_for = 0.0;
+            }
+        }
+        if !out.is_empty() {
+            self.status.revision += out.len() as u32;
+            self.detections.extend_from_slice(&out);
+        }
+        out
+    }
+
+    pub fn status(&self) -> &FdiStatus {
+        &self.status
+    }
+
+    pub fn detections(&self) -> &[Detection] {
+        &self.detections
+    }
+}
+
+/// A fault the paper-mode FDI is told about in advance (the paper's simulated detection).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScheduledFault {
+    /// Motor number, 1..=8.
+    pub motor: usize,
+    pub injected_at_s: f64,
+    /// Effectiveness after the fault (0 = complete failure).
+    pub effectiveness: f64,
+}
+
+/// The paper's simulated FDI: each scheduled fault is declared exactly `delay` after injection.
+#[derive(Debug, Clone)]
+pub struct PaperFdi {
+    schedule: Vec<ScheduledFault>,
+    delay: f64,
+    done: Vec<bool>,
+    status: FdiStatus,
+    detections: Vec<Detection>,
+}
+
+impl PaperFdi {
+    pub fn new(schedule: Vec<ScheduledFault>, delay_s: f64) -> Self {
+        let n = schedule.len();
+        Self {
+            schedule,
+            delay: delay_s,
+            done: vec![false; n],
+            status: FdiStatus::default(),
+            detections: Vec::new(),
+        }
+    }
+
+    pub fn update(&mut self, t: f64) -> Vec<Detection> {
+        let mut out = Vec::new();
+        for (k, f) in self.schedule.iter().enumerate() {
+            // A tiny tolerance keeps the decision on the step nearest the exact instant.
+            if self.done[k] || t + 1e-9 < f.injected_at_s + self.delay || !(1..=MOTORS).contains(&f.motor) {
+                continue;
+            }
+            self.done[k] = true;
+            let i = f.motor - 1;
+            let l = f.effectiveness.clamp(0.0, 1.0);
+            self.status.effectiveness[i] = l;
+            self.status.estimate[i] = l;
+            let kind = if l <= 0.0 {
+                self.status.failed[i] = true;
+                DetectionKind::Failed
+            } else {
+                DetectionKind::Partial
+            };
+            out.push(Detection {
+                motor: f.motor,
+                time_s: t,
+                kind,
+                effectiveness: l,
+            });
+        }
+        if !out.is_empty() {
+            self.status.revision += out.len() as u32;
+            self.detections.extend_from_slice(&out);
+        }
+        out
+    }
+
+    pub fn status(&self) -> &FdiStatus {
+        &self.status
+    }
+
+    pub fn detections(&self) -> &[Detection] {
+        &self.detections
+    }
+}
+
+/// Either detector, behind one `update`.
+#[derive(Debug, Clone)]
+pub enum Fdi {
+    Current(CurrentFdi),
+    Paper(PaperFdi),
+}
+
+impl Fdi {
+    pub fn update(&mut self, t: f64, dt: f64, command: &MotorCommand, esc: &[EscSample; MOTORS]) -> Vec<Detection> {
+        match self {
+            Fdi::Current(f) => f.update(t, dt, command, esc),
+            Fdi::Paper(f) => f.update(t),
+        }
+    }
+
+    pub fn status(&self) -> &FdiStatus {
+        match self {
+            Fdi::Current(f) => f.status(),
+            Fdi::Paper(f) => f.status(),
+        }
+    }
+
+    pub fn detections(&self) -> &[Detection] {
+        match self {
+            Fdi::Current(f) => f.detections(),
+            Fdi::Paper(f) => f.detections(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 0.004;
+
+    /// Drives the detector with a constant command and a current that follows the sensor
+    /// model from `effectiveness(t)`; returns the decisions.
+    fn run(effectiveness: impl Fn(f64) -> f64, speed_ratio: impl Fn(f64) -> f64, seconds: f64) -> (CurrentFdi, Vec<Detection>) {
+        let a = Airframe::paper();
+        let mut fdi = CurrentFdi::new(&a, FdiConfig::default());
+        let w = 280.0;
+        let cmd = MotorCommand { speed_rad_s: [w; MOTORS] };
+        let tau = FdiConfig::default().current_sensor_time_constant_s;
+        let mut measured = [0.0; MOTORS];
+        let mut all = Vec::new();
+        let steps = (seconds / DT) as usize;
+        for k in 0..steps {
+            let t = k as f64 * DT;
+            let mut esc = [EscSample::default(); MOTORS];
+            for i in 0..MOTORS {
+                let l = if i == 5 { effectiveness(t) } else { 1.0 };
+                let truth = if l > 0.0 { a.motor_current_a(w, l) } else { 0.0 };
+                measured[i] += (truth - measured[i]) * DT / tau;
+                let sr = if i == 5 { speed_ratio(t) } else { 1.0 };
+                esc[i] = EscSample { current_a: measured[i], speed_rad_s: w * sr };
+            }
+            all.extend(fdi.update(t, DT, &cmd, &esc));
+        }
+        (fdi, all)
+    }
+
+    #[test]
+    fn a_stopped_motor_is_declared_failed_about_half_a_second_later() {
+        let (fdi, d) = run(|t| if t < 5.0 { 1.0 } else { 0.0 }, |t| if t < 5.0 { 1.0 } else { 0.0 }, 8.0);
+        assert_eq!(d.len(), 1, "{d:?}");
+        assert_eq!((d[0].motor, d[0].kind), (6, DetectionKind::Failed));
+        let latency = d[0].time_s - 5.0;
+        assert!((0.45..0.6).contains(&latency), "latency {latency}");
+        assert!(fdi.status().failed[5] && fdi.status().effectiveness[5] == 0.0);
+    }
+
+    #[test]
+    fn a_throttle_cut_is_not_a_failure() {
+        // The command drops to zero: expected current falls with it, nothing is declared.
+        let a = Airframe::paper();
+        let mut fdi = CurrentFdi::new(&a, FdiConfig::default());
+        let tau = FdiConfig::default().current_sensor_time_constant_s;
+        let mut measured = 0.0;
+        let mut speed: f64 = 0.0;
+        for k in 0..3000 {
+            let t = k as f64 * DT;
+            let w = if t < 4.0 { 300.0 } else if t < 6.0 { 0.0 } else { 250.0 };
+            speed += (w - speed) * DT / a.motor_time_constant_s;
+            measured += (a.motor_current_a(speed, 1.0) - measured) * DT / tau;
+            let esc = [EscSample { current_a: measured, speed_rad_s: speed }; MOTORS];
+            let d = fdi.update(t, DT, &MotorCommand { speed_rad_s: [w; MOTORS] }, &esc);
+            assert!(d.is_empty(), "{d:?} at {t}");
+        }
+    }
+
+    #[test]
+    fn a_half_lost_propeller_is_estimated_within_a_tenth() {
+        let (fdi, d) = run(|t| if t < 3.0 { 1.0 } else { 0.5 }, |_| 1.0, 8.0);
+        assert!(d.iter().all(|d| d.kind == DetectionKind::Partial && d.motor == 6), "{d:?}");
+        assert!(!d.is_empty());
+        assert!((fdi.status().effectiveness[5] - 0.5).abs() < 0.1, "{:?}", fdi.status());
+        assert!(!fdi.status().failed[5]);
+    }
+
+    #[test]
+    fn a_dead_current_sensor_on_a_turning_rotor_is_not_a_motor_failure() {
+        let (fdi, d) = run(|t| if t < 3.0 { 1.0 } else { 0.0 }, |_| 1.0, 6.0);
+        assert_eq!(d.len(), 1, "{d:?}");
+        assert_eq!(d[0].kind, DetectionKind::CurrentSensorFault);
+        assert!(!fdi.status().failed[5]);
+        assert_eq!(fdi.status().effectiveness[5], 1.0);
+    }
+
+    #[test]
+    fn paper_mode_decides_exactly_the_delay_after_injection() {
+        let mut fdi = PaperFdi::new(
+            vec![ScheduledFault { motor: 6, injected_at_s: 18.28, effectiveness: 0.0 }],
+            0.5,
+        );
+        let mut at = None;
+        for k in 0..10_000 {
+            let t = k as f64 * DT;
+            if !fdi.update(t).is_empty() {
+                at = Some(t);
+                break;
+            }
+        }
+        let at = at.unwrap();
+        assert!(at >= 18.78 - 1e-9 && at < 18.78 + DT, "{at}");
+    }
+
+    #[test]
+    fn nan_parameter_is_refused_with_its_name() {
+        let c = FdiConfig { confirmation_time_s: f64::NAN, ..Default::default() };
+        assert!(c.validate().unwrap_err().contains("fdi.confirmation_time_s"));
+    }
+}

@@ -1,0 +1,196 @@
+//! Health of the vehicle as the FTC sees it, and the policy that turns it into a decision.
+//! The detector (FDI) says which motors are lost; this says what the remaining motors can still
+//! do: whether hover is possible within the motor limits at all (the paper's "no solution"
+//! sets), the margin left at hover, and the remaining authority on each axis.
+
+use crate::allocation::feasibility::{max_along, min_max_force, rank};
+use crate::allocation::{Allocator, Vector4, Vector8, DEAD_EFFECTIVENESS};
+use octoftc_hal::{Airframe, MOTORS};
+use serde::Serialize;
+
+/// What the remaining motors can do.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HealthStatus {
+    /// Motors considered failed (1..=8 are indices 0..=7).
+    pub failed: [bool; MOTORS],
+    /// Effectiveness the strategy works with.
+    pub effectiveness: [f64; MOTORS],
+    /// Motors still running.
+    pub healthy_motors: usize,
+    /// Hover is possible within the motor limits (else: the paper's "no solution").
+    pub hover_feasible: bool,
+    /// Independent axes left (4: roll, pitch, yaw and thrust each controllable on its own).
+    pub rank: usize,
+    /// Hover feasible with all four axes independent.
+    pub controllable: bool,
+    /// Least largest motor force that still hovers, N (None: impossible at any force).
+    pub hover_peak_force_n: Option<f64>,
+    /// `F_max / hover_peak_force`: above 1, that much headroom is left at hover.
+    pub hover_margin: f64,
+    /// Remaining authority at hover, as a fraction of the healthy frame's: extra thrust, roll,
+    /// pitch, yaw torque (the weaker direction of each). 0 where hover itself is impossible.
+    pub authority: [f64; 4],
+}
+
+/// What to do about the health (a pure policy, apart from the detector).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HealthDecision {
+    /// Enough margin: continue the mission.
+    Continue,
+    /// Hover holds but with little margin, or two axes are tied together: land now.
+    Land,
+    /// Hover is impossible within limits: no control law can hold this set.
+    Uncontrollable,
+}
+
+/// Thresholds of the policy.
+pub const LAND_BELOW_HOVER_MARGIN: f64 = 1.1;
+pub const LAND_BELOW_AUTHORITY: f64 = 0.05;
+
+impl HealthStatus {
+    pub fn decision(&self) -> HealthDecision {
+        if !self.hover_feasible {
+            HealthDecision::Uncontrollable
+        } else if self.rank < 4
+            || self.hover_margin < LAND_BELOW_HOVER_MARGIN
+            || self.authority.iter().any(|a| *a < LAND_BELOW_AUTHORITY)
+        {
+            HealthDecision::Land
+        } else {
+            HealthDecision::Continue
+        }
+    }
+
+    /// The smallest remaining authority over the four axes, 0..1.
+    pub fn min_authority(&self) -> f64 {
+        self.authority.iter().copied().fold(1.0, f64::min)
+    }
+}
+
+/// Computes [`HealthStatus`] for an effectiveness vector (exact LPs; call on FDI decisions,
+/// not per step).
+#[derive(Debug, Clone)]
+pub struct HealthAssessor {
+    allocator: Allocator,
+    weight: f64,
+    f_max: f64,
+    nominal: [f64; 4],
+}
+
+impl HealthAssessor {
+    pub fn new(airframe: &Airframe, allocator: Allocator) -> Self {
+        let mut s = Self {
+            allocator,
+            weight: airframe.weight_n(),
+            f_max: airframe.max_motor_force_n,
+            nominal: [1.0; 4],
+        };
+        s.nominal = s.raw_authority(&Vector8::repeat(1.0));
+        s
+    }
+
+    fn raw_authority(&self, eff: &Vector8) -> [f64; 4] {
+        let b = self.allocator.effective_b(eff);
+        let hover = Vector4::new(self.weight, 0.0, 0.0, 0.0);
+        let mut out = [0.0; 4];
+        for (axis, o) in out.iter_mut().enumerate() {
+            let mut dir = Vector4::zeros();
+            dir[axis] = 1.0;
+            let up = max_along(&b, &hover, &dir, self.f_max).unwrap_or(0.0).max(0.0);
+            *o = if axis == 0 {
+                up
+            } else {
+                let down = max_along(&b, &hover, &(-dir), self.f_max).unwrap_or(0.0).max(0.0);
+                up.min(down)
+            };
+        }
+        out
+    }
+
+    pub fn assess(&self, effectiveness: &Vector8) -> HealthStatus {
+        let b = self.allocator.effective_b(effectiveness);
+        let hover = Vector4::new(self.weight, 0.0, 0.0, 0.0);
+        let peak = min_max_force(&b, &hover);
+        let hover_feasible = peak.is_some_and(|p| p <= self.f_max * (1.0 + 1e-9));
+        let rank = rank(&b);
+        let raw = if hover_feasible {
+            self.raw_authority(effectiveness)
+        } else {
+            [0.0; 4]
+        };
+        let failed: [bool; MOTORS] = std::array::from_fn(|i| effectiveness[i] < DEAD_EFFECTIVENESS);
+        HealthStatus {
+            failed,
+            effectiveness: std::array::from_fn(|i| effectiveness[i]),
+            healthy_motors: failed.iter().filter(|f| !**f).count(),
+            hover_feasible,
+            rank,
+            controllable: hover_feasible && rank == 4,
+            hover_peak_force_n: peak,
+            hover_margin: peak.map_or(0.0, |p| if p > 0.0 { self.f_max / p } else { f64::INFINITY }),
+            authority: std::array::from_fn(|i| {
+                if self.nominal[i] > 0.0 {
+                    (raw[i] / self.nominal[i]).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn assessor() -> HealthAssessor {
+        let a = Airframe::paper();
+        HealthAssessor::new(&a, Allocator::new(&a, Default::default()))
+    }
+
+    fn without(failed: &[usize]) -> Vector8 {
+        let mut e = Vector8::repeat(1.0);
+        for m in failed {
+            e[m - 1] = 0.0;
+        }
+        e
+    }
+
+    #[test]
+    fn healthy_frame_has_full_authority_and_continues() {
+        let h = assessor().assess(&Vector8::repeat(1.0));
+        assert!(h.controllable);
+        assert!(h.authority.iter().all(|a| (a - 1.0).abs() < 1e-9), "{:?}", h.authority);
+        assert_eq!(h.decision(), HealthDecision::Continue);
+    }
+
+    #[test]
+    fn each_top_failure_takes_authority_away() {
+        let a = assessor();
+        let seq = [6, 2, 4, 8];
+        for n in 1..=4 {
+            let h = a.assess(&without(&seq[..n]));
+            assert!(h.controllable, "{n} failures");
+            assert_eq!(h.healthy_motors, 8 - n);
+            assert!(h.min_authority() < 0.9 && h.min_authority() > 0.0, "{n}: {:?}", h.authority);
+            assert!(h.hover_margin > 1.0);
+        }
+    }
+
+    #[test]
+    fn a_set_that_ties_two_axes_together_says_land() {
+        let h = assessor().assess(&without(&[2, 4, 5, 7]));
+        assert!(h.hover_feasible && h.rank == 3 && !h.controllable);
+        assert_eq!(h.decision(), HealthDecision::Land);
+    }
+
+    #[test]
+    fn a_no_solution_set_is_reported_uncontrollable_not_flown_silently() {
+        // Motors 1, 2, 3: the paper marks it "no solution" (Table 3).
+        let h = assessor().assess(&without(&[1, 2, 3]));
+        assert!(!h.controllable && !h.hover_feasible);
+        assert_eq!(h.decision(), HealthDecision::Uncontrollable);
+        assert_eq!(h.authority, [0.0; 4]);
+    }
+}

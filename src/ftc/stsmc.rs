@@ -1,0 +1,176 @@
+//! STSMC, the paper's self-tuning sliding-mode control (Section 6.1, eq. 43-44).
+//!
+//! On each FDI decision the switching gains become `K_i^f = K_i + g_i sum_j (1 - l_j)
+//! Delta u^max_ij` over the faulty motors j, with eq. (44)'s
+//! `Delta u^max_j = [F_max alpha S, F_max alpha S d sqrt2/2 (twice), tau_max_j]`.
+//! The paper adds the force to the gain directly; its own Lyapunov proof (eq. 46-51) needs the
+//! `g_i`-scaled sum, which is also the dimensionally consistent one, so that is built here
+//! (NOTES.md). The allocator is reweighted from the FDI (`W^-1 = l_i`, dead columns dropped).
+//!
+//! With `boundary_scaling` (default), the boundary layer grows with the gain,
+//! `eps_i^f = eps K_i^f / K_i`: the larger gain then raises the corrective authority outside
+//! the layer without raising the loop gain `K/eps` inside it, which the motors' 30 ms lag could
+//! not follow (a roll gain of 5 + 4 x 16.5 over eps = 0.15 is a 470 1/s loop).
+
+use super::health::{HealthAssessor, HealthStatus};
+use super::{limit_demand, FtcStep, FtcStrategy, StrategyKind};
+use crate::allocation::{Allocator, AntiSaturation, Vector8};
+use crate::control::{CoreOutput, SmcGains};
+use crate::fdi::FdiStatus;
+use octoftc_hal::{Airframe, MOTORS};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StsmcConfig {
+    /// Grow the boundary layer with the gain (see the module doc).
+    pub boundary_scaling: bool,
+}
+
+impl Default for StsmcConfig {
+    fn default() -> Self {
+        Self { boundary_scaling: true }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Stsmc {
+    airframe: Airframe,
+    base: [SmcGains; 4],
+    /// `g_i Delta u^max_i` of one completely lost motor, per axis.
+    delta: [f64; 4],
+    config: StsmcConfig,
+    allocator: Allocator,
+    assessor: HealthAssessor,
+    health: HealthStatus,
+    revision: Option<u32>,
+    effectiveness: Vector8,
+    w_inv: Vector8,
+    k_sw: [f64; 4],
+    eps: [f64; 4],
+}
+
+impl Stsmc {
+    pub fn new(airframe: &Airframe, gains: &[SmcGains; 4], anti: AntiSaturation, config: StsmcConfig) -> Self {
+        let allocator = Allocator::new(airframe, anti);
+        let assessor = HealthAssessor::new(airframe, allocator.clone());
+        let health = assessor.assess(&Vector8::repeat(1.0));
+        let a = airframe;
+        let f = a.max_motor_force_n * a.coaxial_efficiency * a.shape_factor;
+        let arm = a.arm_length_m * std::f64::consts::FRAC_1_SQRT_2;
+        let tau_max = a.drag_coeff / a.thrust_coeff * a.max_motor_force_n;
+        let [ixx, iyy, izz] = a.inertia_kg_m2;
+        // g_i at level attitude: 1/m, 1/Ixx, 1/Iyy, 1/Izz.
+        let delta = [f / a.mass_kg, f * arm / ixx, f * arm / iyy, tau_max / izz];
+        let mut s = Self {
+            airframe: a.clone(),
+            base: *gains,
+            delta,
+            config,
+            allocator,
+            assessor,
+            health,
+            revision: None,
+            effectiveness: Vector8::repeat(1.0),
+            w_inv: Vector8::repeat(1.0),
+            k_sw: gains.map(|g| g.switching),
+            eps: gains.map(|g| g.epsilon),
+        };
+        s.retune(&FdiStatus::default());
+        s
+    }
+
+    /// Current switching gains `K_i^f`.
+    pub fn switching_gains(&self) -> [f64; 4] {
+        self.k_sw
+    }
+
+    fn retune(&mut self, fdi: &FdiStatus) {
+        self.effectiveness = Vector8::from_fn(|i, _| fdi.effectiveness[i]);
+        self.w_inv = Allocator::weights_from_effectiveness(&self.effectiveness);
+        let loss: f64 = (0..MOTORS).map(|i| 1.0 - fdi.effectiveness[i].clamp(0.0, 1.0)).sum();
+        for i in 0..4 {
+            let k0 = self.base[i].switching;
+            self.k_sw[i] = k0 + self.delta[i] * loss;
+            self.eps[i] = if self.config.boundary_scaling && k0 > 0.0 {
+                self.base[i].epsilon * self.k_sw[i] / k0
+            } else {
+                self.base[i].epsilon
+            };
+        }
+        self.health = self.assessor.assess(&self.effectiveness);
+        self.revision = Some(fdi.revision);
+    }
+}
+
+impl FtcStrategy for Stsmc {
+    fn kind(&self) -> StrategyKind {
+        StrategyKind::Stsmc
+    }
+
+    fn step(&mut self, core: &CoreOutput, fdi: &FdiStatus, _dt: f64) -> FtcStep {
+        if self.revision != Some(fdi.revision) {
+            self.retune(fdi);
+        }
+        let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
+        let demand = limit_demand(&self.airframe, u);
+        let allocation = self.allocator.allocate(&demand, &self.effectiveness, &self.w_inv, None);
+        FtcStep { demand, allocation }
+    }
+
+    fn health(&self) -> Option<&HealthStatus> {
+        Some(&self.health)
+    }
+
+    fn reset(&mut self) {
+        self.retune(&FdiStatus::default());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_gains() -> [SmcGains; 4] {
+        let l = [3.0, 5.0, 5.0, 4.0];
+        let k = [3.0, 4.0, 4.0, 5.0];
+        let kk = [6.0, 5.0, 5.0, 6.0];
+        std::array::from_fn(|i| SmcGains { lambda: l[i], k: k[i], switching: kk[i], epsilon: 0.15 })
+    }
+
+    #[test]
+    fn gains_grow_by_g_scaled_eq_44_per_lost_motor() {
+        let a = Airframe::paper();
+        let mut s = Stsmc::new(&a, &paper_gains(), Default::default(), Default::default());
+        assert_eq!(s.switching_gains(), [6.0, 5.0, 5.0, 6.0]);
+        let mut fdi = FdiStatus::default();
+        fdi.effectiveness[5] = 0.0;
+        fdi.failed[5] = true;
+        fdi.revision = 1;
+        s.retune(&fdi);
+        let k = s.switching_gains();
+        // z: g_1 F_max alpha S = 5 * 0.85 / 1.6
+        assert!((k[0] - (6.0 + 5.0 * 0.85 / 1.6)).abs() < 1e-12, "{k:?}");
+        let roll = 5.0 * 0.85 * 0.23 * std::f64::consts::FRAC_1_SQRT_2 / 0.042;
+        assert!((k[1] - (5.0 + roll)).abs() < 1e-12);
+        assert!(s.health().unwrap().failed[5]);
+    }
+
+    #[test]
+    fn a_detected_failure_takes_the_motor_out_of_the_allocation() {
+        let a = Airframe::paper();
+        let mut s = Stsmc::new(&a, &paper_gains(), Default::default(), Default::default());
+        let mut fdi = FdiStatus::default();
+        fdi.effectiveness[1] = 0.0;
+        fdi.failed[1] = true;
+        fdi.revision = 1;
+        let core = CoreOutput {
+            nu: [a.gravity_m_s2, 0.0, 0.0, 0.0],
+            g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
+            ..Default::default()
+        };
+        let out = s.step(&core, &fdi, 0.004);
+        assert_eq!(out.allocation.forces[1], 0.0);
+        assert!((out.allocation.achieved[0] - a.weight_n()).abs() < 1e-9);
+    }
+}
