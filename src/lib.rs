@@ -9,3 +9,4 @@
 pub mod allocation; pub mod control;
 pub mod fdi;
 pub mod ftc;
+pub mod config; pub mod flight;

@@ -80,6 +80,11 @@ pub struct Airframe {
     /// First-order time constant of a motor's speed response, s. Not given; 0.03 s is typical of
     /// 10-inch propellers on 900 kV-class outrunners driven by a standard ESC.
     pub motor_time_constant_s: f64,
+    /// Rotor inertia (propeller and motor bell) about its axis, kg m^2. Sets how fast an
+    /// unpowered rotor spins down under its own drag torque (`I w' = -Kt w^2`). Not given;
+    /// Kf = 3e-5 N s^2 is a 12-inch propeller (C_T ~ 0.11): ~20 g, `m D^2 / 12` = 1.55e-4,
+    /// plus ~2.5e-5 for the bell of its motor.
+    pub rotor_inertia_kg_m2: f64,
     /// Motor torque constant, N m/A (= 60 / (2 pi kV)); 0.0104 for a 920 kV motor.
     pub motor_torque_constant_nm_per_a: f64,
     /// No-load current of one motor, A (a typical 920 kV datasheet value).
@@ -134,6 +139,7 @@ impl Airframe {
             coaxial_efficiency: 0.85,
             shape_factor: 1.0,
             motor_time_constant_s: 0.03,
+            rotor_inertia_kg_m2: 1.8e-4,
             motor_torque_constant_nm_per_a: 0.0104,
             motor_no_load_current_a: 0.5,
             motor_idle_speed_rad_s: 0.0,
@@ -166,6 +172,7 @@ impl Airframe {
             ("coaxial_efficiency", self.coaxial_efficiency),
             ("shape_factor", self.shape_factor),
             ("motor_time_constant_s", self.motor_time_constant_s),
+            ("rotor_inertia_kg_m2", self.rotor_inertia_kg_m2),
             (
                 "motor_torque_constant_nm_per_a",
                 self.motor_torque_constant_nm_per_a,

@@ -70,25 +70,31 @@ impl Scenario {
 
     /// The square's corners A, B, C, D (earth frame, m).
     pub fn square_corners() -> [[f64; 3]; 4] {
-        let (s, z) = (SQUARE_SIDE_M, SCENARIO_ALTITUDE_M);
+        Self::corners_for(SCENARIO_ALTITUDE_M, SQUARE_SIDE_M)
+    }
+
+    fn corners_for(z: f64, s: f64) -> [[f64; 3]; 4] {
         [[0.0, 0.0, z], [s, 0.0, z], [s, s, z], [0.0, s, z]]
     }
 
     /// The scenario's items (see the module documentation).
     pub fn items(&self) -> Vec<MissionItem> {
+        self.items_for(SCENARIO_ALTITUDE_M, SQUARE_SIDE_M)
+    }
+
+    /// The scenario's items at another altitude and square side (m); the timeline is kept.
+    pub fn items_for(&self, altitude_m: f64, side_m: f64) -> Vec<MissionItem> {
         let corner = |position_m, hold_s| MissionItem::Waypoint {
             position_m,
             hold_s,
             acceptance_radius_m: CORNER_ACCEPTANCE_M,
         };
-        let [a, b, c, d] = Self::square_corners();
+        let [a, b, c, d] = Self::corners_for(altitude_m, side_m);
         let mut items = vec![
             MissionItem::HoldUntil {
                 time_s: TAKEOFF_TIME_S,
             },
-            MissionItem::Takeoff {
-                altitude_m: SCENARIO_ALTITUDE_M,
-            },
+            MissionItem::Takeoff { altitude_m },
             corner(a, 0.0),
         ];
         if *self == Scenario::Square {

@@ -151,20 +151,24 @@ impl Allocator {
         forces = self.redistribute(&b, demand, &w_inv, forces);
         let out = self.finish(&b, demand, forces);
         if out.unallocated.norm() > 1e-9 * (1.0 + demand.norm()) && demand[3] != 0.0 {
-            // Yaw is given up first (as PX4 does): retry without yaw demand and keep whichever
-            // serves thrust, roll and pitch better.
-            let mut no_yaw = *demand;
-            no_yaw[3] = 0.0;
-            let f2 = weighted_pinv(&b, &w_inv)
-                .map(|p| p * no_yaw)
-                .map(|f| self.redistribute(&b, &no_yaw, &w_inv, f));
-            if let Some(f2) = f2 {
-                let alt = self.finish(&b, demand, f2);
-                let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
-                if err(&alt) + 1e-12 < err(&out) {
-                    return alt;
+            // Yaw is given up first (as PX4 does): keep the largest share of the yaw demand
+            // that still leaves thrust, roll and pitch served (or serves them best).
+            let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
+            let mut best = out;
+            for scale in [0.5, 0.25, 0.0] {
+                let mut reduced = *demand;
+                reduced[3] *= scale;
+                let Some(p) = weighted_pinv(&b, &w_inv) else { break };
+                let f = self.redistribute(&b, &reduced, &w_inv, p * reduced);
+                let alt = self.finish(&b, demand, f);
+                if err(&alt) + 1e-12 < err(&best) {
+                    best = alt;
+                }
+                if err(&best) < 1e-9 * (1.0 + demand.norm()) {
+                    break;
                 }
             }
+            return best;
         }
         out
     }

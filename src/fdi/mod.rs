@@ -45,8 +45,9 @@ pub struct FdiConfig {
     pub partial_confirmation_s: f64,
     /// Time constant of the effectiveness estimate's low-pass, s.
     pub estimate_time_constant_s: f64,
-    /// A rotor turning above this fraction of its modelled speed is running: a vanished
-    /// current is then a current-sensor fault, not a motor failure.
+    /// A rotor turning at this fraction of its commanded (modelled) speed or more is running as
+    /// commanded: a vanished current is then a current-sensor fault, not a motor failure. An
+    /// unpowered rotor freewheels down, so half a second after a failure it is well below.
     pub running_speed_ratio: f64,
 }
 
@@ -62,7 +63,7 @@ impl Default for FdiConfig {
             partial_threshold: 0.85,
             partial_confirmation_s: 1.0,
             estimate_time_constant_s: 0.5,
-            running_speed_ratio: 0.5,
+            running_speed_ratio: 0.9,
         }
     }
 }
@@ -228,7 +229,11 @@ impl CurrentFdi {
             }
             if m.low_for >= cfg.confirmation_time_s && m.low_for > 0.0 {
                 let speed = esc[i].speed_rad_s;
-                let turning = speed.is_finite() && speed > cfg.running_speed_ratio * m.speed;
+                // Turning as commanded: within the ratio of the modelled speed, from below and above
+                // (a freewheeling rotor decays; after a command cut it is above the model).
+                let turning = speed.is_finite()
+                    && speed >= cfg.running_speed_ratio * m.speed
+                    && speed * cfg.running_speed_ratio <= m.speed;
                 if turning {
                     if !m.sensor_fault {
                         m.sensor_fault = true;

@@ -9,6 +9,9 @@
 //! `[min, max] x nominal`. The altitude `Y_1` estimates `m` and is divided by
 //! `cos(phi)cos(theta)` as `1/g_1` is.
 //!
+//! The demand limits (Table 5) scale with `Y_i / Y_nominal`: they bound what the motors
+//! produce, and the adapted demand is inflated by exactly the lost effectiveness.
+//!
 //! Allocation: the paper feeds `B_hat = Y T` to the weighted pseudo-inverse. Scaling row i of B
 //! by a factor scales row i of the virtual input the pseudo-inverse maps, so `B_hat^+ u` with
 //! `u_i = Y_i (...)` cancels the adaptation exactly and would leave the motors as if nothing
@@ -16,7 +19,7 @@
 //! believed healthy, as a passive scheme must), with the shared anti-saturation.
 
 use super::health::HealthStatus;
-use super::{limit_demand, FtcStep, FtcStrategy, StrategyKind};
+use super::{limit_demand_scaled, FtcStep, FtcStrategy, StrategyKind};
 use crate::allocation::{Allocator, AntiSaturation, Vector8};
 use crate::control::{sat, CoreOutput, SmcGains};
 use crate::fdi::FdiStatus;
@@ -36,9 +39,9 @@ pub struct AdaptiveConfig {
 impl Default for AdaptiveConfig {
     fn default() -> Self {
         Self {
-            gamma: [0.5, 0.5, 0.5, 0.5],
+            gamma: [1.0, 1.0, 1.0, 1.0],
             min_ratio: 0.5,
-            max_ratio: 3.0,
+            max_ratio: 4.0,
         }
     }
 }
@@ -97,7 +100,9 @@ impl FtcStrategy for Adaptive {
                     .clamp(self.config.min_ratio * self.nominal[i], self.config.max_ratio * self.nominal[i]);
             }
         }
-        let demand = limit_demand(&self.airframe, u);
+        // The demand is inflated by Y to make up for lost effectiveness: what Table 5 limits is
+        // the torque the motors give, so the limit grows with the estimate too.
+        let demand = limit_demand_scaled(&self.airframe, u, self.estimate_ratios());
         let allocation = self.allocator.allocate(&demand, &self.ones, &self.ones, None);
         FtcStep { demand, allocation }
     }
@@ -162,6 +167,6 @@ mod tests {
         for _ in 0..100_000 {
             ad.step(&core, &FdiStatus::default(), 0.004);
         }
-        assert!((ad.estimate_ratios()[0] - 3.0).abs() < 1e-12);
+        assert!((ad.estimate_ratios()[0] - AdaptiveConfig::default().max_ratio).abs() < 1e-12);
     }
 }

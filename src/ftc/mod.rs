@@ -100,11 +100,18 @@ pub struct FtcConfig {
 /// Clamps a virtual demand to what the airframe may be asked (Table 5 torque limits; thrust
 /// between 0 and all motors at their limit).
 pub fn limit_demand(airframe: &Airframe, u: [f64; 4]) -> Vector4 {
-    let t_max = 8.0 * airframe.max_motor_force_n * airframe.coaxial_efficiency * airframe.shape_factor;
+    limit_demand_scaled(airframe, u, [1.0; 4])
+}
+
+/// As [`limit_demand`], with each axis' limit multiplied by `scale` (a strategy whose demand is
+/// inflated to make up for lost effectiveness limits what the motors produce, not the demand).
+pub fn limit_demand_scaled(airframe: &Airframe, u: [f64; 4], scale: [f64; 4]) -> Vector4 {
+    let t_max = 8.0 * airframe.max_motor_force_n * airframe.coaxial_efficiency * airframe.shape_factor * scale[0];
     let rp = airframe.max_roll_pitch_torque_nm;
-    let y = airframe.max_yaw_torque_nm;
+    let (r, p) = (rp * scale[1], rp * scale[2]);
+    let y = airframe.max_yaw_torque_nm * scale[3];
     let f = |v: f64, lo: f64, hi: f64| if v.is_finite() { v.clamp(lo, hi) } else { 0.0 };
-    Vector4::new(f(u[0], 0.0, t_max), f(u[1], -rp, rp), f(u[2], -rp, rp), f(u[3], -y, y))
+    Vector4::new(f(u[0], 0.0, t_max), f(u[1], -r, r), f(u[2], -p, p), f(u[3], -y, y))
 }
 
 /// Builds a strategy by kind.

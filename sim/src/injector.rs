@@ -1,0 +1,309 @@
+//! Failure injection: scheduled and immediate faults of motors and sensors.
+//!
+//! The injector only schedules, validates and records; the [`crate::Simulator`] applies each
+//! fault at the start of the first physics step whose time is at or after the fault's time
+//! (an immediate fault: at the start of the next step, at the current time). What was applied,
+//! and when, is kept in [`FailureInjector::applied`].
+
+use octoftc_hal::MOTORS;
+use serde::{Deserialize, Serialize};
+
+/// One fault. Motors are numbered 1..=8 as in the paper.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
+pub enum Fault {
+    /// Loss of effectiveness of a motor: 0 = dead (ignores commands, spins down, draws no
+    /// current), 0 < l < 1 = partial (thrust, drag torque and current scaled by l; the speed
+    /// still follows the command), 1 = healthy.
+    Motor { motor: usize, effectiveness: f64 },
+    /// The motor's drive stops (the paper's failure injection: a stop command to its ESC). The
+    /// propeller is intact: it freewheels down under its own drag (`I w' = -Kt w^2`), giving
+    /// thrust and drag torque while it turns, and the motor draws no current.
+    MotorStop { motor: usize },
+    /// Motor back to full health (driven, effectiveness 1).
+    MotorRestore { motor: usize },
+    /// No motion-capture fix for this long, s; reads hold the last fix (with its old time stamp).
+    PositionDropout { duration_s: f64 },
+    /// Constant offset added to every later motion-capture position, m, earth frame. Replaces
+    /// an earlier offset; [0, 0, 0] clears it.
+    PositionBias { offset_m: [f64; 3] },
+    /// Constant bias added to every later gyro reading, rad/s, body frame. Replaces an earlier
+    /// bias; [0, 0, 0] clears it. The AHRS attitude output is not affected.
+    GyroBias { bias_rad_s: [f64; 3] },
+    /// The IMU repeats its last values for this long, s (time stamps keep advancing).
+    ImuStuck { duration_s: f64 },
+    /// The current sensor of a motor reads 0 A from now on (the motor itself is unaffected).
+    CurrentSensorZero { motor: usize },
+    /// The current sensor of a motor works again.
+    CurrentSensorRestore { motor: usize },
+}
+
+/// A fault at a time, s, on the simulator clock.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FailureEvent {
+    pub time_s: f64,
+    pub fault: Fault,
+}
+
+/// A fault or event that cannot be applied.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum FaultError {
+    #[error("motor {motor} does not exist (motors are numbered 1..={MOTORS})")]
+    NoSuchMotor { motor: usize },
+    #[error("effectiveness must be in [0, 1], got {value}")]
+    Effectiveness { value: f64 },
+    #[error("duration_s must be a finite number >= 0, got {value}")]
+    Duration { value: f64 },
+    #[error("{what} must be finite")]
+    NotFinite { what: &'static str },
+    #[error("time_s must be a finite number >= 0, got {value}")]
+    Time { value: f64 },
+}
+
+fn check_motor(motor: usize) -> Result<(), FaultError> {
+    if (1..=MOTORS).contains(&motor) {
+        Ok(())
+    } else {
+        Err(FaultError::NoSuchMotor { motor })
+    }
+}
+
+fn check_duration(value: f64) -> Result<(), FaultError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(FaultError::Duration { value })
+    }
+}
+
+impl Fault {
+    /// Checks the fault's fields.
+    pub fn validate(&self) -> Result<(), FaultError> {
+        match *self {
+            Fault::Motor {
+                motor,
+                effectiveness,
+            } => {
+                check_motor(motor)?;
+                if !(0.0..=1.0).contains(&effectiveness) {
+                    return Err(FaultError::Effectiveness {
+                        value: effectiveness,
+                    });
+                }
+                Ok(())
+            }
+            Fault::MotorRestore { motor } | Fault::MotorStop { motor }
+            | Fault::CurrentSensorZero { motor }
+            | Fault::CurrentSensorRestore { motor } => check_motor(motor),
+            Fault::PositionDropout { duration_s } | Fault::ImuStuck { duration_s } => {
+                check_duration(duration_s)
+            }
+            Fault::PositionBias { offset_m } => {
+                if offset_m.iter().all(|v| v.is_finite()) {
+                    Ok(())
+                } else {
+                    Err(FaultError::NotFinite { what: "offset_m" })
+                }
+            }
+            Fault::GyroBias { bias_rad_s } => {
+                if bias_rad_s.iter().all(|v| v.is_finite()) {
+                    Ok(())
+                } else {
+                    Err(FaultError::NotFinite { what: "bias_rad_s" })
+                }
+            }
+        }
+    }
+}
+
+impl FailureEvent {
+    /// Checks the time and the fault.
+    pub fn validate(&self) -> Result<(), FaultError> {
+        if !(self.time_s.is_finite() && self.time_s >= 0.0) {
+            return Err(FaultError::Time { value: self.time_s });
+        }
+        self.fault.validate()
+    }
+}
+
+/// Scheduled and immediate faults, and the record of what was applied.
+#[derive(Debug, Clone, Default)]
+pub struct FailureInjector {
+    /// Scheduled events, sorted by time (stable: equal times keep insertion order);
+    /// `scheduled[next..]` are still pending.
+    scheduled: Vec<FailureEvent>,
+    next: usize,
+    /// Faults to apply at the start of the next step.
+    immediate: Vec<Fault>,
+    applied: Vec<FailureEvent>,
+}
+
+impl FailureInjector {
+    /// An injector with nothing scheduled.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Schedules one event. An event whose time has already passed is applied at the next step.
+    pub fn schedule(&mut self, event: FailureEvent) -> Result<(), FaultError> {
+        event.validate()?;
+        // Insert after every pending event with time <= event.time_s (stable order).
+        let pending = &self.scheduled[self.next..];
+        let at = self.next + pending.partition_point(|e| e.time_s <= event.time_s);
+        self.scheduled.insert(at, event);
+        Ok(())
+    }
+
+    /// Schedules several events; on the first invalid one nothing is scheduled.
+    pub fn schedule_all(
+        &mut self,
+        events: impl IntoIterator<Item = FailureEvent>,
+    ) -> Result<(), FaultError> {
+        let events: Vec<FailureEvent> = events.into_iter().collect();
+        for e in &events {
+            e.validate()?;
+        }
+        for e in events {
+            self.schedule(e)?;
+        }
+        Ok(())
+    }
+
+    /// Queues a fault for the start of the next physics step (applied at the current time).
+    /// [`crate::Simulator::inject_now`] applies one at once instead.
+    pub fn inject(&mut self, fault: Fault) -> Result<(), FaultError> {
+        fault.validate()?;
+        self.immediate.push(fault);
+        Ok(())
+    }
+
+    /// Events not applied yet, by time (immediate faults not included).
+    pub fn pending(&self) -> &[FailureEvent] {
+        &self.scheduled[self.next..]
+    }
+
+    /// Whether anything is waiting (scheduled or immediate).
+    pub fn has_pending(&self) -> bool {
+        self.next < self.scheduled.len() || !self.immediate.is_empty()
+    }
+
+    /// Everything applied so far, in order, each with the simulator time it took effect.
+    pub fn applied(&self) -> &[FailureEvent] {
+        &self.applied
+    }
+
+    /// Takes the next fault due at `time_s` (immediate faults first), or `None`.
+    pub(crate) fn pop_due(&mut self, time_s: f64) -> Option<Fault> {
+        if !self.immediate.is_empty() {
+            return Some(self.immediate.remove(0));
+        }
+        match self.scheduled.get(self.next) {
+            Some(e) if e.time_s <= time_s => {
+                self.next += 1;
+                Some(e.fault)
+            }
+            _ => None,
+        }
+    }
+
+    /// Whether a fault is due at `time_s` (cheap check done every step).
+    pub(crate) fn any_due(&self, time_s: f64) -> bool {
+        !self.immediate.is_empty()
+            || self
+                .scheduled
+                .get(self.next)
+                .is_some_and(|e| e.time_s <= time_s)
+    }
+
+    pub(crate) fn record(&mut self, time_s: f64, fault: Fault) {
+        self.applied.push(FailureEvent { time_s, fault });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ev(time_s: f64, motor: usize) -> FailureEvent {
+        FailureEvent {
+            time_s,
+            fault: Fault::Motor {
+                motor,
+                effectiveness: 0.0,
+            },
+        }
+    }
+
+    #[test]
+    fn invalid_faults_are_refused_with_a_typed_error() {
+        let mut inj = FailureInjector::new();
+        assert_eq!(
+            inj.inject(Fault::Motor {
+                motor: 0,
+                effectiveness: 0.0
+            }),
+            Err(FaultError::NoSuchMotor { motor: 0 })
+        );
+        assert_eq!(
+            inj.inject(Fault::MotorRestore { motor: 9 }),
+            Err(FaultError::NoSuchMotor { motor: 9 })
+        );
+        assert!(matches!(
+            inj.inject(Fault::Motor {
+                motor: 3,
+                effectiveness: 1.5
+            }),
+            Err(FaultError::Effectiveness { .. })
+        ));
+        assert!(matches!(
+            inj.inject(Fault::Motor {
+                motor: 3,
+                effectiveness: f64::NAN
+            }),
+            Err(FaultError::Effectiveness { .. })
+        ));
+        assert!(matches!(
+            inj.inject(Fault::PositionDropout { duration_s: -1.0 }),
+            Err(FaultError::Duration { .. })
+        ));
+        assert!(matches!(
+            inj.inject(Fault::ImuStuck {
+                duration_s: f64::INFINITY
+            }),
+            Err(FaultError::Duration { .. })
+        ));
+        assert!(matches!(
+            inj.inject(Fault::GyroBias {
+                bias_rad_s: [0.0, f64::NAN, 0.0]
+            }),
+            Err(FaultError::NotFinite { .. })
+        ));
+        assert!(matches!(
+            inj.schedule(ev(f64::NAN, 1)),
+            Err(FaultError::Time { .. })
+        ));
+        assert!(matches!(
+            inj.schedule_all([ev(1.0, 1), ev(2.0, 12)]),
+            Err(FaultError::NoSuchMotor { motor: 12 })
+        ));
+        assert!(!inj.has_pending(), "nothing invalid may be queued");
+    }
+
+    #[test]
+    fn scheduled_events_come_out_in_time_order_and_stable() {
+        let mut inj = FailureInjector::new();
+        inj.schedule_all([ev(3.0, 3), ev(1.0, 1), ev(3.0, 4), ev(2.0, 2)])
+            .unwrap();
+        let order: Vec<f64> = inj.pending().iter().map(|e| e.time_s).collect();
+        assert_eq!(order, [1.0, 2.0, 3.0, 3.0]);
+        assert_eq!(inj.pop_due(0.5), None);
+        assert!(inj.pop_due(1.0).is_some());
+        assert_eq!(inj.pop_due(1.5), None);
+        let mut motors = vec![];
+        while let Some(Fault::Motor { motor, .. }) = inj.pop_due(10.0) {
+            motors.push(motor);
+        }
+        assert_eq!(motors, [2, 3, 4]);
+    }
+}

@@ -1,0 +1,325 @@
+//! Sensor models: motion capture, IMU (AHRS) and ESC telemetry.
+//!
+//! Each sensor samples the truth at its own rate, on physics steps, adds white noise from its own
+//! random stream, and keeps its samples in a small fixed ring buffer: a read at time t returns the
+//! newest sample taken at or before t - latency. Noise is drawn at sampling time, one draw per
+//! sample slot whatever the sensor's fault state, so reading a sensor (often, rarely, or never)
+//! changes nothing, and a fault does not shift the noise of later samples.
+
+use nalgebra::Vector3;
+use octoftc_hal::{EscSample, ImuSample, PositionSample, MOTORS};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::config::{EscConfig, ImuConfig, MocapConfig};
+use crate::simulator::TruthState;
+
+/// Random stream numbers: each consumer of randomness has its own stream of the seed's key.
+pub(crate) const STREAM_MOCAP: u64 = 0;
+pub(crate) const STREAM_IMU: u64 = 1;
+pub(crate) const STREAM_ESC: u64 = 2;
+pub(crate) const STREAM_WIND: u64 = 3;
+
+/// The random generator of consumer `stream` for `seed`.
+pub(crate) fn stream_rng(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(stream);
+    rng
+}
+
+fn normal(rng: &mut ChaCha8Rng, std: f64) -> f64 {
+    if std > 0.0 {
+        std * rng.sample::<f64, _>(StandardNormal)
+    } else {
+        0.0
+    }
+}
+
+/// Wraps an angle to (-pi, pi].
+pub(crate) fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let mut w = a % TAU;
+    if w > PI {
+        w -= TAU;
+    } else if w <= -PI {
+        w += TAU;
+    }
+    w
+}
+
+/// Decides on which physics steps a sensor of `rate_hz` samples: step n takes sample k when
+/// `n / physics_rate >= k / rate` (integer step counts, so no drift).
+#[derive(Debug, Clone)]
+struct SampleClock {
+    rate_hz: f64,
+    physics_rate_hz: f64,
+    next: u64,
+}
+
+impl SampleClock {
+    fn new(rate_hz: f64, physics_rate_hz: f64) -> Self {
+        SampleClock {
+            rate_hz,
+            physics_rate_hz,
+            next: 0,
+        }
+    }
+
+    fn due(&mut self, step: u64) -> bool {
+        let lhs = step as f64 * self.rate_hz;
+        let rhs = self.next as f64 * self.physics_rate_hz;
+        if lhs >= rhs - 1e-9 * rhs.max(1.0) {
+            self.next += 1;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// Fixed-capacity ring of (step taken, sample), newest last, with the sensor's latency.
+#[derive(Debug, Clone)]
+struct Delayed<T: Copy> {
+    buf: Vec<(u64, T)>,
+    head: usize,
+    len: usize,
+    /// Latency in physics steps, less a small tolerance.
+    latency_steps: f64,
+}
+
+impl<T: Copy + Default> Delayed<T> {
+    fn new(latency_s: f64, rate_hz: f64, physics_rate_hz: f64) -> Self {
+        // Samples younger than the latency, plus the one to return, plus slack for jitter.
+        let cap = (latency_s * rate_hz).ceil() as usize + 3;
+        Delayed {
+            buf: vec![(0, T::default()); cap],
+            head: 0,
+            len: 0,
+            latency_steps: latency_s * physics_rate_hz - 1e-6,
+        }
+    }
+
+    fn push(&mut self, step: u64, v: T) {
+        let cap = self.buf.len();
+        let at = (self.head + self.len) % cap;
+        self.buf[at] = (step, v);
+        if self.len < cap {
+            self.len += 1;
+        } else {
+            self.head = (self.head + 1) % cap;
+        }
+    }
+
+    /// Newest sample at least the latency old at `now_step`.
+    fn newest(&self, now_step: u64) -> Option<T> {
+        let cap = self.buf.len();
+        (0..self.len).rev().find_map(|k| {
+            let (s, v) = self.buf[(self.head + k) % cap];
+            ((now_step - s) as f64 >= self.latency_steps).then_some(v)
+        })
+    }
+}
+
+/// Motion capture: position and heading, earth frame.
+#[derive(Debug, Clone)]
+pub(crate) struct Mocap {
+    clock: SampleClock,
+    buf: Delayed<PositionSample>,
+    rng: ChaCha8Rng,
+    position_std: f64,
+    yaw_std: f64,
+    pub(crate) bias: Vector3<f64>,
+    /// No new fix is taken before this time, s.
+    pub(crate) dropout_until_s: f64,
+}
+
+impl Mocap {
+    pub(crate) fn new(c: &MocapConfig, physics_rate_hz: f64, rng: ChaCha8Rng) -> Self {
+        Mocap {
+            clock: SampleClock::new(c.rate_hz, physics_rate_hz),
+            buf: Delayed::new(c.latency_s, c.rate_hz, physics_rate_hz),
+            rng,
+            position_std: c.position_noise_std_m,
+            yaw_std: c.yaw_noise_std_deg.to_radians(),
+            bias: Vector3::zeros(),
+            dropout_until_s: f64::NEG_INFINITY,
+        }
+    }
+
+    pub(crate) fn sample(&mut self, step: u64, time_s: f64, truth: &TruthState) {
+        if !self.clock.due(step) {
+            return;
+        }
+        let mut p = [0.0; 3];
+        for (k, pk) in p.iter_mut().enumerate() {
+            *pk = truth.position_m[k] + self.bias[k] + normal(&mut self.rng, self.position_std);
+        }
+        let yaw = wrap_pi(truth.attitude_rad[2] + normal(&mut self.rng, self.yaw_std));
+        if time_s < self.dropout_until_s {
+            return;
+        }
+        self.buf.push(
+            step,
+            PositionSample {
+                time_s,
+                position_m: p,
+                yaw_rad: yaw,
+            },
+        );
+    }
+
+    pub(crate) fn read(&self, now_step: u64) -> Option<PositionSample> {
+        self.buf.newest(now_step)
+    }
+}
+
+/// AHRS: body rates and attitude.
+#[derive(Debug, Clone)]
+pub(crate) struct ImuSensor {
+    clock: SampleClock,
+    buf: Delayed<ImuSample>,
+    rng: ChaCha8Rng,
+    gyro_std: f64,
+    attitude_std: f64,
+    pub(crate) gyro_bias: Vector3<f64>,
+    /// Values are frozen before this time, s.
+    pub(crate) stuck_until_s: f64,
+    last: Option<ImuSample>,
+}
+
+impl ImuSensor {
+    pub(crate) fn new(c: &ImuConfig, physics_rate_hz: f64, rng: ChaCha8Rng) -> Self {
+        ImuSensor {
+            clock: SampleClock::new(c.rate_hz, physics_rate_hz),
+            buf: Delayed::new(c.latency_s, c.rate_hz, physics_rate_hz),
+            rng,
+            gyro_std: c.gyro_noise_std_rad_s,
+            attitude_std: c.attitude_noise_std_deg.to_radians(),
+            gyro_bias: Vector3::zeros(),
+            stuck_until_s: f64::NEG_INFINITY,
+            last: None,
+        }
+    }
+
+    pub(crate) fn sample(&mut self, step: u64, time_s: f64, truth: &TruthState) {
+        if !self.clock.due(step) {
+            return;
+        }
+        let mut s = ImuSample {
+            time_s,
+            ..ImuSample::default()
+        };
+        for k in 0..3 {
+            s.gyro_rad_s[k] = truth.body_rates_rad_s[k]
+                + self.gyro_bias[k]
+                + normal(&mut self.rng, self.gyro_std);
+        }
+        for k in 0..3 {
+            s.attitude_rad[k] = truth.attitude_rad[k] + normal(&mut self.rng, self.attitude_std);
+        }
+        s.attitude_rad[2] = wrap_pi(s.attitude_rad[2]);
+        if time_s < self.stuck_until_s {
+            if let Some(last) = self.last {
+                s = ImuSample { time_s, ..last };
+            }
+        }
+        self.last = Some(s);
+        self.buf.push(step, s);
+    }
+
+    pub(crate) fn read(&self, now_step: u64) -> Option<ImuSample> {
+        self.buf.newest(now_step)
+    }
+}
+
+/// Per-motor current sensors (first-order response) and speed telemetry.
+#[derive(Debug, Clone)]
+pub(crate) struct EscSensor {
+    clock: SampleClock,
+    buf: Delayed<[EscSample; MOTORS]>,
+    rng: ChaCha8Rng,
+    current_std: f64,
+    speed_std: f64,
+    /// 1 - exp(-dt / tau): exact discretisation of the sensor's first-order response.
+    gain: f64,
+    /// Noise-free output of each current sensor's response, A.
+    pub(crate) filtered_a: [f64; MOTORS],
+    /// Current sensors that read 0.
+    pub(crate) zeroed: [bool; MOTORS],
+}
+
+impl EscSensor {
+    pub(crate) fn new(c: &EscConfig, physics_rate_hz: f64, rng: ChaCha8Rng) -> Self {
+        EscSensor {
+            clock: SampleClock::new(c.rate_hz, physics_rate_hz),
+            buf: Delayed::new(c.latency_s, c.rate_hz, physics_rate_hz),
+            rng,
+            current_std: c.current_noise_std_a,
+            speed_std: c.speed_noise_std_rad_s,
+            gain: 1.0 - (-1.0 / (physics_rate_hz * c.current_time_constant_s)).exp(),
+            filtered_a: [0.0; MOTORS],
+            zeroed: [false; MOTORS],
+        }
+    }
+
+    /// Advances the current sensors' response by one physics step towards the true currents.
+    pub(crate) fn filter(&mut self, true_current_a: &[f64; MOTORS]) {
+        for (m, i) in self.filtered_a.iter_mut().zip(true_current_a) {
+            *m += self.gain * (i - *m);
+        }
+    }
+
+    pub(crate) fn sample(&mut self, step: u64, truth: &TruthState) {
+        if !self.clock.due(step) {
+            return;
+        }
+        let mut s = [EscSample::default(); MOTORS];
+        for (i, si) in s.iter_mut().enumerate() {
+            let current = self.filtered_a[i] + normal(&mut self.rng, self.current_std);
+            let speed = truth.motor_speed_rad_s[i] + normal(&mut self.rng, self.speed_std);
+            si.current_a = if self.zeroed[i] { 0.0 } else { current };
+            si.speed_rad_s = speed.max(0.0);
+        }
+        self.buf.push(step, s);
+    }
+
+    pub(crate) fn read(&self, now_step: u64) -> Option<[EscSample; MOTORS]> {
+        self.buf.newest(now_step)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sample_clock_hits_every_tenth_step_at_100_hz_of_1000() {
+        let mut c = SampleClock::new(100.0, 1000.0);
+        let steps: Vec<u64> = (0..50).filter(|&n| c.due(n)).collect();
+        assert_eq!(steps, [0, 10, 20, 30, 40]);
+        let mut c = SampleClock::new(300.0, 1000.0);
+        let n = (0..10_000).filter(|&n| c.due(n)).count();
+        assert_eq!(n, 3000);
+    }
+
+    #[test]
+    fn delayed_returns_the_newest_sample_old_enough() {
+        let mut d: Delayed<u64> = Delayed::new(0.010, 100.0, 1000.0);
+        for step in (0..100).step_by(10) {
+            d.push(step, step);
+        }
+        assert_eq!(d.newest(95), Some(80));
+        assert_eq!(d.newest(100), Some(90));
+        let e: Delayed<u64> = Delayed::new(0.010, 100.0, 1000.0);
+        assert_eq!(e.newest(5), None);
+    }
+
+    #[test]
+    fn wrap_pi_stays_in_range() {
+        use std::f64::consts::PI;
+        assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(-0.5) + 0.5).abs() < 1e-15);
+        assert!((wrap_pi(2.0 * PI + 0.1) - 0.1).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,458 @@
+//! The simulator: rigid body, motors, wind, ground, sensors and failure injection, stepped at
+//! the physics rate, behind the hal device traits.
+
+use nalgebra::Vector3;
+use octoftc_hal::{
+    Airframe, ErrorKind, ErrorType, EscSample, EscTelemetry, Imu, ImuSample, MotorCommand,
+    MotorOutputs, PositionSample, PositionSource, MOTORS,
+};
+
+use crate::config::{SimConfig, SimConfigError};
+use crate::injector::{FailureInjector, Fault, FaultError};
+use crate::motors::{MotorBank, RotorModel};
+use crate::rigid_body::{MassProperties, RigidBody, Stage, Wrench};
+use crate::sensors::{
+    stream_rng, EscSensor, ImuSensor, Mocap, STREAM_ESC, STREAM_IMU, STREAM_MOCAP, STREAM_WIND,
+};
+use crate::wind::WindModel;
+
+/// What really happens, for logging and scoring (a controller must use the sensors instead).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TruthState {
+    /// Simulator time, s.
+    pub time_s: f64,
+    /// Position [x, y, z], m, earth frame, z up.
+    pub position_m: [f64; 3],
+    /// Velocity, m/s, earth frame.
+    pub velocity_m_s: [f64; 3],
+    /// Attitude [roll phi, pitch theta, yaw psi], rad, ZYX Euler angles.
+    pub attitude_rad: [f64; 3],
+    /// Body rates [p, q, r], rad/s.
+    pub body_rates_rad_s: [f64; 3],
+    /// Rotor speeds, rad/s (index 0 = motor 1).
+    pub motor_speed_rad_s: [f64; MOTORS],
+    /// True motor currents, A (`Airframe::motor_current_a`).
+    pub motor_current_a: [f64; MOTORS],
+    /// Effectiveness of each motor: 1 healthy, 0 dead.
+    pub effectiveness: [f64; MOTORS],
+    /// Wind velocity at the vehicle, m/s, earth frame.
+    pub wind_m_s: [f64; 3],
+    /// Whether the vehicle rests on the ground.
+    pub on_ground: bool,
+}
+
+/// Error of the simulated devices.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// A motor command is NaN, infinite or negative; the whole command was refused and the
+    /// previous one stays in force.
+    #[error(
+        "motor {motor}: command {value} rad/s is not a finite number >= 0 (previous command kept)"
+    )]
+    InvalidCommand { motor: usize, value: f64 },
+    /// No sample of this sensor is old enough to have arrived yet (start-up, within latency).
+    #[error("{sensor}: no sample has arrived yet")]
+    NoSample { sensor: &'static str },
+}
+
+impl octoftc_hal::Error for SimError {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            SimError::InvalidCommand { .. } => ErrorKind::InvalidValue,
+            SimError::NoSample { .. } => ErrorKind::Timeout,
+        }
+    }
+}
+
+/// The simulated octorotor. See the crate documentation for the stepping contract.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    airframe: Airframe,
+    config: SimConfig,
+    rotor: RotorModel,
+    mass: MassProperties,
+    motors: MotorBank,
+    body: RigidBody,
+    command: MotorCommand,
+    wind: WindModel,
+    mocap: Mocap,
+    imu: ImuSensor,
+    esc: EscSensor,
+    injector: FailureInjector,
+    truth: TruthState,
+    step: u64,
+    dt: f64,
+    on_ground: bool,
+    crashed: bool,
+    max_impact_m_s: f64,
+    cos_crash_tilt: f64,
+}
+
+impl Simulator {
+    /// A vehicle resting on the ground at the origin, level, heading 0, motors stopped.
+    /// `seed` seeds every random stream (sensor noise, gusts).
+    pub fn new(airframe: Airframe, config: SimConfig, seed: u64) -> Result<Self, SimConfigError> {
+        airframe.validate()?;
+        config.validate()?;
+        let dt = config.dt_s();
+        let p = config.physics_rate_hz;
+        let mut sim = Simulator {
+            rotor: RotorModel::new(&airframe),
+            mass: MassProperties {
+                mass_kg: airframe.mass_kg,
+                inertia: Vector3::from(airframe.inertia_kg_m2),
+            },
+            motors: MotorBank::new(&airframe, dt),
+            body: RigidBody::default(),
+            command: MotorCommand::default(),
+            wind: WindModel::new(&config.aero, dt, stream_rng(seed, STREAM_WIND)),
+            mocap: Mocap::new(&config.mocap, p, stream_rng(seed, STREAM_MOCAP)),
+            imu: ImuSensor::new(&config.imu, p, stream_rng(seed, STREAM_IMU)),
+            esc: EscSensor::new(&config.esc, p, stream_rng(seed, STREAM_ESC)),
+            injector: FailureInjector::new(),
+            truth: TruthState::default(),
+            step: 0,
+            dt,
+            on_ground: true,
+            crashed: false,
+            max_impact_m_s: 0.0,
+            cos_crash_tilt: config.ground.crash_tilt_deg.to_radians().cos(),
+            airframe,
+            config,
+        };
+        sim.refresh_truth();
+        sim.esc.filtered_a = sim.truth.motor_current_a;
+        sim.sample_sensors();
+        Ok(sim)
+    }
+
+    /// A vehicle hovering level at `position_m` (earth frame, heading 0): every motor at the
+    /// hover speed ([`Simulator::hover_speed_rad_s`]), commanded to stay there, current sensors
+    /// settled on the hover current. At z <= 0 it rests on the ground instead.
+    pub fn new_hovering(
+        airframe: Airframe,
+        config: SimConfig,
+        seed: u64,
+        position_m: [f64; 3],
+    ) -> Result<Self, SimConfigError> {
+        if let Some(k) = position_m.iter().position(|v| !v.is_finite()) {
+            return Err(SimConfigError::Invalid {
+                field: format!("position_m[{k}]"),
+                reason: "must be finite".into(),
+            });
+        }
+        let mut sim = Simulator::new(airframe, config, seed)?;
+        let w = sim.hover_speed_rad_s().min(sim.motors.max_speed());
+        sim.motors.speed = [w; MOTORS];
+        sim.command.speed_rad_s = [w; MOTORS];
+        sim.body.position = Vector3::from(position_m);
+        if position_m[2] < 0.0 {
+            sim.body.position.z = 0.0;
+        }
+        sim.on_ground = sim.body.position.z <= 0.0;
+        sim.refresh_truth();
+        sim.esc.filtered_a = sim.truth.motor_current_a;
+        // Replace the start-up samples taken by `new` with ones of the hovering state.
+        sim.mocap = Mocap::new(
+            &sim.config.mocap,
+            sim.config.physics_rate_hz,
+            stream_rng(seed, STREAM_MOCAP),
+        );
+        sim.imu = ImuSensor::new(
+            &sim.config.imu,
+            sim.config.physics_rate_hz,
+            stream_rng(seed, STREAM_IMU),
+        );
+        let filtered = sim.esc.filtered_a;
+        sim.esc = EscSensor::new(
+            &sim.config.esc,
+            sim.config.physics_rate_hz,
+            stream_rng(seed, STREAM_ESC),
+        );
+        sim.esc.filtered_a = filtered;
+        sim.sample_sensors();
+        Ok(sim)
+    }
+
+    /// Rotor speed at which eight equal healthy motors carry the weight:
+    /// `8 alpha S Kf w^2 = m g`, rad/s.
+    pub fn hover_speed_rad_s(&self) -> f64 {
+        self.rotor.hover_speed_rad_s(self.airframe.weight_n())
+    }
+
+    /// Simulator time, s: the step counter times the physics period.
+    pub fn time_s(&self) -> f64 {
+        self.step as f64 / self.config.physics_rate_hz
+    }
+
+    /// Number of physics steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// Physics period, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt
+    }
+
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// The true state after the last step.
+    pub fn truth(&self) -> &TruthState {
+        &self.truth
+    }
+
+    /// The rigid body itself (quaternion attitude).
+    pub fn rigid_body(&self) -> &RigidBody {
+        &self.body
+    }
+
+    /// The command in force.
+    pub fn command(&self) -> &MotorCommand {
+        &self.command
+    }
+
+    pub fn injector(&self) -> &FailureInjector {
+        &self.injector
+    }
+
+    /// Schedule faults or queue immediate ones (applied at the start of the next step).
+    pub fn injector_mut(&mut self) -> &mut FailureInjector {
+        &mut self.injector
+    }
+
+    /// Applies a fault now, at the current time (recorded in the injector's `applied`); the
+    /// truth reflects it at once.
+    pub fn inject_now(&mut self, fault: Fault) -> Result<(), FaultError> {
+        fault.validate()?;
+        let t = self.time_s();
+        self.apply_fault(t, fault);
+        self.refresh_truth();
+        Ok(())
+    }
+
+    /// Sets the motor speed command, rad/s, held until the next command. Values above the
+    /// largest speed are clamped by the motors; a NaN, infinite or negative value refuses the
+    /// whole command and keeps the previous one.
+    pub fn set_command(&mut self, command: &MotorCommand) -> Result<(), SimError> {
+        if let Some((i, &v)) = command
+            .speed_rad_s
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+        {
+            return Err(SimError::InvalidCommand {
+                motor: i + 1,
+                value: v,
+            });
+        }
+        self.command = *command;
+        Ok(())
+    }
+
+    /// Whether the vehicle has crashed: touched down faster than
+    /// `sim.ground.crash_impact_speed_m_s` after having been airborne, or tilted beyond
+    /// `sim.ground.crash_tilt_deg`. Latched.
+    pub fn crashed(&self) -> bool {
+        self.crashed
+    }
+
+    /// Largest vertical speed at touchdown so far, m/s (0 if it never touched down).
+    pub fn max_impact_speed_m_s(&self) -> f64 {
+        self.max_impact_m_s
+    }
+
+    /// Whether the vehicle rests on the ground.
+    pub fn on_ground(&self) -> bool {
+        self.on_ground
+    }
+
+    /// Advances whole physics steps until `time_s() >= t_s` (a target within a millionth of a
+    /// step of a step boundary counts as reached). Does nothing if `t_s` is not later.
+    pub fn step_to(&mut self, t_s: f64) {
+        let tol = 1e-6 * self.dt;
+        while self.time_s() < t_s - tol {
+            self.step();
+        }
+    }
+
+    /// Advances one physics step.
+    pub fn step(&mut self) {
+        let t = self.time_s();
+        if self.injector.any_due(t) {
+            while let Some(f) = self.injector.pop_due(t) {
+                self.apply_fault(t, f);
+            }
+        }
+
+        let stages = self.motors.stage_speeds(&self.command.speed_rad_s);
+        let l = self.motors.effectiveness;
+        let wind = self.wind.velocity();
+        let gravity = Vector3::new(0.0, 0.0, -self.airframe.weight_n());
+        let c_drag = self.config.aero.drag_coeff_n_s_m;
+        // The rotors depend on the speeds only, which are known at the three stage times.
+        let r_start = self.rotor.wrench(&stages.start, &l);
+        let r_mid = self.rotor.wrench(&stages.mid, &l);
+        let r_end = self.rotor.wrench(&stages.end, &l);
+        let wrench = |stage: Stage, b: &RigidBody| {
+            let r = match stage {
+                Stage::Start => &r_start,
+                Stage::Mid => &r_mid,
+                Stage::End => &r_end,
+            };
+            let thrust = b.attitude * Vector3::new(0.0, 0.0, r.thrust_n);
+            Wrench {
+                force_earth: thrust + gravity - (b.velocity - wind) * c_drag,
+                torque_body: r.torque_nm,
+            }
+        };
+
+        if self.on_ground && wrench(Stage::Start, &self.body).force_earth.z > 0.0 {
+            self.on_ground = false;
+        }
+        if !self.on_ground {
+            self.body.rk4_step(self.dt, &self.mass, wrench);
+            if self.body.position.z < 0.0 {
+                self.touch_down();
+            }
+        }
+
+        self.motors.speed = stages.end;
+        self.wind.advance();
+        self.step += 1;
+        self.refresh_truth();
+        self.esc.filter(&self.truth.motor_current_a);
+        if self.body.cos_tilt() < self.cos_crash_tilt {
+            self.crashed = true;
+        }
+        self.sample_sensors();
+    }
+
+    /// Ground contact after a step that went below z = 0: the ground stops the vehicle
+    /// (no sinking, no bounce) and holds it (no sliding, no rotation).
+    fn touch_down(&mut self) {
+        let impact = (-self.body.velocity.z).max(0.0);
+        self.max_impact_m_s = self.max_impact_m_s.max(impact);
+        if impact > self.config.ground.crash_impact_speed_m_s {
+            self.crashed = true;
+        }
+        self.body.position.z = 0.0;
+        self.body.velocity = Vector3::zeros();
+        self.body.rates = Vector3::zeros();
+        self.on_ground = true;
+    }
+
+    fn apply_fault(&mut self, t: f64, fault: Fault) {
+        match fault {
+            Fault::Motor {
+                motor,
+                effectiveness,
+            } => self.motors.effectiveness[motor - 1] = effectiveness,
+            Fault::MotorStop { motor } => self.motors.driven[motor - 1] = false,
+            Fault::MotorRestore { motor } => {
+                self.motors.effectiveness[motor - 1] = 1.0;
+                self.motors.driven[motor - 1] = true;
+            }
+            Fault::PositionDropout { duration_s } => {
+                self.mocap.dropout_until_s = self.mocap.dropout_until_s.max(t + duration_s);
+            }
+            Fault::PositionBias { offset_m } => self.mocap.bias = Vector3::from(offset_m),
+            Fault::GyroBias { bias_rad_s } => self.imu.gyro_bias = Vector3::from(bias_rad_s),
+            Fault::ImuStuck { duration_s } => {
+                self.imu.stuck_until_s = self.imu.stuck_until_s.max(t + duration_s);
+            }
+            Fault::CurrentSensorZero { motor } => self.esc.zeroed[motor - 1] = true,
+            Fault::CurrentSensorRestore { motor } => self.esc.zeroed[motor - 1] = false,
+        }
+        self.injector.record(t, fault);
+    }
+
+    fn refresh_truth(&mut self) {
+        let b = &self.body;
+        let mut current = [0.0; MOTORS];
+        for (i, c) in current.iter_mut().enumerate() {
+            *c = if self.motors.driven[i] {
+                self.airframe
+                    .motor_current_a(self.motors.speed[i], self.motors.effectiveness[i])
+            } else {
+                0.0
+            };
+        }
+        self.truth = TruthState {
+            time_s: self.time_s(),
+            position_m: b.position.into(),
+            velocity_m_s: b.velocity.into(),
+            attitude_rad: b.euler(),
+            body_rates_rad_s: b.rates.into(),
+            motor_speed_rad_s: self.motors.speed,
+            motor_current_a: current,
+            effectiveness: std::array::from_fn(|i| {
+                if self.motors.driven[i] {
+                    self.motors.effectiveness[i]
+                } else {
+                    0.0
+                }
+            }),
+            wind_m_s: self.wind.velocity().into(),
+            on_ground: self.on_ground,
+        };
+    }
+
+    fn sample_sensors(&mut self) {
+        let t = self.time_s();
+        self.mocap.sample(self.step, t, &self.truth);
+        self.imu.sample(self.step, t, &self.truth);
+        self.esc.sample(self.step, &self.truth);
+    }
+
+    /// Newest motion-capture fix that has arrived (`None` before the first).
+    pub fn position_sample(&self) -> Option<PositionSample> {
+        self.mocap.read(self.step)
+    }
+
+    /// Newest IMU sample that has arrived (`None` within the latency after start).
+    pub fn imu_sample(&self) -> Option<ImuSample> {
+        self.imu.read(self.step)
+    }
+
+    /// Newest ESC telemetry that has arrived.
+    pub fn esc_sample(&self) -> Option<[EscSample; MOTORS]> {
+        self.esc.read(self.step)
+    }
+}
+
+impl ErrorType for Simulator {
+    type Error = SimError;
+}
+
+impl MotorOutputs for Simulator {
+    fn set_speeds(&mut self, command: &MotorCommand) -> Result<(), SimError> {
+        self.set_command(command)
+    }
+}
+
+impl EscTelemetry for Simulator {
+    fn read_esc(&mut self) -> Result<[EscSample; MOTORS], SimError> {
+        self.esc_sample()
+            .ok_or(SimError::NoSample { sensor: "esc" })
+    }
+}
+
+impl Imu for Simulator {
+    fn read_imu(&mut self) -> Result<ImuSample, SimError> {
+        self.imu_sample()
+            .ok_or(SimError::NoSample { sensor: "imu" })
+    }
+}
+
+impl PositionSource for Simulator {
+    fn read_position(&mut self) -> Result<Option<PositionSample>, SimError> {
+        Ok(self.position_sample())
+    }
+}

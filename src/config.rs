@@ -1,0 +1,358 @@
+//! The stack's configuration: one TOML file whose tables are those of the paper's
+//! `reference/paper-setup.toml` (so that file loads as is) plus the choices the paper leaves
+//! open. Every table and field is optional; what is missing keeps the paper's value or our
+//! documented default. Unknown fields and bad values are refused with the field's name.
+
+use crate::allocation::AntiSaturation;
+use crate::control::estimator::EstimatorNoise;
+use crate::control::SmcGains;
+use crate::fdi::FdiConfig;
+use crate::ftc::{AdaptiveConfig, FtcConfig, MultiplexingConfig, StsmcConfig};
+use octoftc_hal::Airframe;
+use octoftc_mission::TrajectoryLimits;
+use octoftc_sim::SimConfig;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The paper's figures, shipped with the project.
+pub const PAPER_SETUP_TOML: &str = include_str!("../reference/paper-setup.toml");
+
+/// Sliding-mode gains of eq. (58); index 0..3 = altitude z, roll, pitch, yaw.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gains {
+    pub lambda: [f64; 4],
+    pub k: [f64; 4],
+    #[serde(rename = "K")]
+    pub switching: [f64; 4],
+    pub epsilon: f64,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self {
+            lambda: [3.0, 5.0, 5.0, 4.0],
+            k: [3.0, 4.0, 4.0, 5.0],
+            switching: [6.0, 5.0, 5.0, 6.0],
+            epsilon: 0.15,
+        }
+    }
+}
+
+impl Gains {
+    pub fn smc(&self) -> [SmcGains; 4] {
+        std::array::from_fn(|i| SmcGains {
+            lambda: self.lambda[i],
+            k: self.k[i],
+            switching: self.switching[i],
+            epsilon: self.epsilon,
+        })
+    }
+}
+
+/// The x/y position loop (not given by the paper): the same integral sliding surface as the
+/// paper's on x and y, giving a desired acceleration. Inside the boundary layer it acts as a
+/// PID with derivative `lambda + K/eps` = 2.2 1/s and proportional `k + K lambda/eps` = 1.8 1/s^2
+/// (a 1.3 rad/s, 0.8-damped loop: well below the attitude loop's bandwidth).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PositionGains {
+    pub lambda: f64,
+    pub k: f64,
+    #[serde(rename = "K")]
+    pub switching: f64,
+    pub epsilon: f64,
+    /// Largest roll/pitch reference, degrees.
+    pub max_tilt_deg: f64,
+}
+
+impl Default for PositionGains {
+    fn default() -> Self {
+        Self {
+            lambda: 1.2,
+            k: 0.6,
+            switching: 0.4,
+            epsilon: 0.4,
+            max_tilt_deg: 20.0,
+        }
+    }
+}
+
+impl PositionGains {
+    pub fn smc(&self) -> SmcGains {
+        SmcGains {
+            lambda: self.lambda,
+            k: self.k,
+            switching: self.switching,
+            epsilon: self.epsilon,
+        }
+    }
+}
+
+/// Control loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// Control loop rate, Hz. 250 Hz: the IMU's 500 Hz halved, and the usual ESC update rate.
+    pub rate_hz: f64,
+    /// Estimator: motion-capture position noise std, m.
+    pub estimator_position_noise_m: f64,
+    /// Estimator: unmodelled acceleration std, m/s^2.
+    pub estimator_accel_noise_m_s2: f64,
+    /// Estimator: acceleration-bias random walk, m/s^3.
+    pub estimator_bias_noise_m_s3: f64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        let n = EstimatorNoise::default();
+        Self {
+            rate_hz: 250.0,
+            estimator_position_noise_m: n.position_m,
+            estimator_accel_noise_m_s2: n.accel_m_s2,
+            estimator_bias_noise_m_s3: n.bias_m_s3,
+        }
+    }
+}
+
+impl ControlConfig {
+    pub fn estimator_noise(&self) -> EstimatorNoise {
+        EstimatorNoise {
+            position_m: self.estimator_position_noise_m,
+            accel_m_s2: self.estimator_accel_noise_m_s2,
+            bias_m_s3: self.estimator_bias_noise_m_s3,
+        }
+    }
+}
+
+/// Anti-saturation of eq. (53).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AllocationConfig {
+    pub eta1: f64,
+    pub eta2: f64,
+    pub iterations: usize,
+}
+
+impl Default for AllocationConfig {
+    fn default() -> Self {
+        let a = AntiSaturation::default();
+        Self {
+            eta1: a.eta1,
+            eta2: a.eta2,
+            iterations: a.iterations,
+        }
+    }
+}
+
+impl AllocationConfig {
+    pub fn anti_saturation(&self) -> AntiSaturation {
+        AntiSaturation {
+            eta1: self.eta1,
+            eta2: self.eta2,
+            iterations: self.iterations,
+        }
+    }
+}
+
+/// The paper's experiment (Section 7.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExperimentConfig {
+    pub failed_motors_in_order: Vec<usize>,
+    pub failure_times_s: Vec<f64>,
+    pub metrics_window_s: [f64; 2],
+    pub trials_per_strategy: usize,
+    pub hover_altitude_m: f64,
+    pub square_side_m: f64,
+}
+
+impl Default for ExperimentConfig {
+    fn default() -> Self {
+        Self {
+            failed_motors_in_order: vec![6, 2, 4, 8],
+            failure_times_s: vec![18.28, 25.8, 32.8, 40.8],
+            metrics_window_s: [17.0, 45.0],
+            trials_per_strategy: 10,
+            hover_altitude_m: 1.0,
+            square_side_m: 2.0,
+        }
+    }
+}
+
+/// Everything the stack is configured with.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub airframe: Airframe,
+    pub gains: Gains,
+    pub position: PositionGains,
+    pub control: ControlConfig,
+    pub allocation: AllocationConfig,
+    pub fdi: FdiConfig,
+    pub stsmc: StsmcConfig,
+    pub multiplexing: MultiplexingConfig,
+    pub adaptive: AdaptiveConfig,
+    pub experiment: ExperimentConfig,
+    pub trajectory: TrajectoryLimits,
+    pub sim: SimConfig,
+}
+
+/// A configuration that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: {message}")]
+    Invalid { path: String, message: String },
+}
+
+fn check(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(format!("{field}: must be a number in [{lo}, {hi}], got {v}"))
+    }
+}
+
+impl Config {
+    /// The paper's setup (`reference/paper-setup.toml`) with our defaults for the rest.
+    pub fn paper() -> Self {
+        // The file ships with the binary and is covered by a test, so this cannot fail.
+        Self::from_toml_str(PAPER_SETUP_TOML, "reference/paper-setup.toml").unwrap_or_default()
+    }
+
+    pub fn from_toml_str(text: &str, path: &str) -> Result<Self, ConfigError> {
+        let c: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_string(),
+            message: e.to_string().trim().replace('\n', " "),
+        })?;
+        c.validate().map_err(|message| ConfigError::Invalid {
+            path: path.to_string(),
+            message,
+        })?;
+        Ok(c)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Checks every value, naming the first bad field as `table.field`.
+    pub fn validate(&self) -> Result<(), String> {
+        self.airframe.validate().map_err(|e| e.to_string())?;
+        let g = &self.gains;
+        for i in 0..4 {
+            check(&format!("gains.lambda[{i}]"), g.lambda[i], 0.0, 1e4)?;
+            check(&format!("gains.k[{i}]"), g.k[i], 0.0, 1e4)?;
+            check(&format!("gains.K[{i}]"), g.switching[i], 0.0, 1e4)?;
+        }
+        check("gains.epsilon", g.epsilon, 1e-6, 1e3)?;
+        let p = &self.position;
+        check("position.lambda", p.lambda, 0.0, 1e3)?;
+        check("position.k", p.k, 0.0, 1e3)?;
+        check("position.K", p.switching, 0.0, 1e3)?;
+        check("position.epsilon", p.epsilon, 1e-6, 1e3)?;
+        check("position.max_tilt_deg", p.max_tilt_deg, 1.0, 60.0)?;
+        let c = &self.control;
+        check("control.rate_hz", c.rate_hz, 10.0, 10_000.0)?;
+        check("control.estimator_position_noise_m", c.estimator_position_noise_m, 1e-6, 10.0)?;
+        check("control.estimator_accel_noise_m_s2", c.estimator_accel_noise_m_s2, 1e-6, 1e3)?;
+        check("control.estimator_bias_noise_m_s3", c.estimator_bias_noise_m_s3, 0.0, 1e3)?;
+        let a = &self.allocation;
+        check("allocation.eta1", a.eta1, 0.0, 10.0)?;
+        check("allocation.eta2", a.eta2, 0.01, 1.0)?;
+        if a.iterations > 20 {
+            return Err(format!("allocation.iterations: must be at most 20, got {}", a.iterations));
+        }
+        self.fdi.validate()?;
+        check("multiplexing.max_gain_scale", self.multiplexing.max_gain_scale, 1.0, 20.0)?;
+        let ad = &self.adaptive;
+        for i in 0..4 {
+            check(&format!("adaptive.gamma[{i}]"), ad.gamma[i], 0.0, 1e3)?;
+        }
+        check("adaptive.min_ratio", ad.min_ratio, 1e-3, 1.0)?;
+        check("adaptive.max_ratio", ad.max_ratio, 1.0, 100.0)?;
+        let e = &self.experiment;
+        if e.failed_motors_in_order.len() != e.failure_times_s.len() {
+            return Err("experiment.failure_times_s: needs one time per motor of experiment.failed_motors_in_order".into());
+        }
+        for (k, m) in e.failed_motors_in_order.iter().enumerate() {
+            if !(1..=8).contains(m) {
+                return Err(format!("experiment.failed_motors_in_order[{k}]: motor {m} is not 1..8"));
+            }
+        }
+        for (k, t) in e.failure_times_s.iter().enumerate() {
+            check(&format!("experiment.failure_times_s[{k}]"), *t, 0.0, 1e6)?;
+        }
+        check("experiment.metrics_window_s[0]", e.metrics_window_s[0], 0.0, 1e6)?;
+        check("experiment.metrics_window_s[1]", e.metrics_window_s[1], e.metrics_window_s[0], 1e6)?;
+        check("experiment.hover_altitude_m", e.hover_altitude_m, 0.2, 100.0)?;
+        check("experiment.square_side_m", e.square_side_m, 0.1, 1000.0)?;
+        if e.trials_per_strategy == 0 {
+            return Err("experiment.trials_per_strategy: must be at least 1".into());
+        }
+        self.trajectory.validate().map_err(|e| e.to_string())?;
+        self.sim.validate().map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
+    pub fn ftc(&self) -> FtcConfig {
+        FtcConfig {
+            stsmc: self.stsmc.clone(),
+            multiplexing: self.multiplexing.clone(),
+            adaptive: self.adaptive.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_papers_setup_file_loads_and_is_the_default() {
+        let c = Config::from_toml_str(PAPER_SETUP_TOML, "paper").unwrap();
+        assert_eq!(c, Config::default());
+        assert_eq!(c.airframe, Airframe::paper());
+    }
+
+    #[test]
+    fn a_misspelt_field_is_named() {
+        let err = Config::from_toml_str("[airframe]\nmas_kg = 2.0\n", "f.toml").unwrap_err();
+        assert!(err.to_string().contains("mas_kg"), "{err}");
+    }
+
+    #[test]
+    fn a_bad_value_names_its_table_and_field() {
+        let err = Config::from_toml_str("[gains]\nepsilon = -1.0\n", "f.toml").unwrap_err();
+        assert!(err.to_string().contains("gains.epsilon"), "{err}");
+        let err = Config::from_toml_str("[airframe]\nmass_kg = 0.0\n", "f.toml").unwrap_err();
+        assert!(err.to_string().contains("airframe.mass_kg"), "{err}");
+        let err = Config::from_toml_str("[fdi]\ncurrent_drop_ratio = 1.5\n", "f.toml").unwrap_err();
+        assert!(err.to_string().contains("fdi.current_drop_ratio"), "{err}");
+    }
+
+    #[test]
+    fn a_wrong_type_is_refused() {
+        let err = Config::from_toml_str("[control]\nrate_hz = \"fast\"\n", "f.toml").unwrap_err();
+        assert!(err.to_string().contains("rate_hz"), "{err}");
+    }
+
+    #[test]
+    fn a_partial_file_keeps_the_other_defaults() {
+        let c = Config::from_toml_str("[airframe]\nmass_kg = 1.8\n", "f.toml").unwrap();
+        assert_eq!(c.airframe.mass_kg, 1.8);
+        assert_eq!(c.airframe.arm_length_m, 0.23);
+        assert_eq!(c.gains, Gains::default());
+    }
+}

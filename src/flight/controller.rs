@@ -1,0 +1,205 @@
+//! The flight controller: one control step from measurements and a reference to motor
+//! commands. Estimator -> position loop -> shared sliding core -> FTC strategy (with its
+//! allocation) -> motor speeds; the FDI watches commands and currents. Pure: the caller owns
+//! the clock and the devices, so the same code runs in lockstep simulation and in real time.
+
+use crate::allocation::{speed_for_force, Allocation, Vector4};
+use crate::config::Config;
+use crate::control::estimator::{euler_rates, thrust_acceleration, PositionEstimator};
+use crate::control::{AxisReference, CoreOutput, PositionLoop, PositionReference, SlidingCore, SubsystemState, TiltReference, AXES};
+use crate::fdi::{CurrentFdi, Detection, Fdi, FdiMode, FdiStatus, PaperFdi, ScheduledFault};
+use crate::ftc::{self, FtcStrategy, HealthStatus, StrategyKind};
+use octoftc_hal::{Airframe, EscSample, ImuSample, MotorCommand, PositionSample, MOTORS};
+
+/// What the controller reads in one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurements {
+    pub imu: ImuSample,
+    /// Latest position fix (None before the first).
+    pub position: Option<PositionSample>,
+    pub esc: [EscSample; MOTORS],
+}
+
+/// What one step produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    pub command: MotorCommand,
+    pub demand: Vector4,
+    pub allocation: Allocation,
+    pub tilt: TiltReference,
+    pub core: CoreOutput,
+    /// FDI decisions taken in this step.
+    pub detections: Vec<Detection>,
+    /// Estimated position and velocity (earth frame, z up).
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+}
+
+/// The control pipeline of one vehicle.
+pub struct FlightController {
+    airframe: Airframe,
+    dt: f64,
+    estimator: PositionEstimator,
+    position_loop: PositionLoop,
+    core: SlidingCore,
+    strategy: Box<dyn FtcStrategy>,
+    fdi: Fdi,
+    last_command: MotorCommand,
+    model_thrust: f64,
+    integrate: [bool; AXES],
+    unallocated_tolerance: [f64; AXES],
+    engaged: bool,
+}
+
+impl FlightController {
+    /// `paper_schedule` feeds the paper-mode FDI (it is told the injections in advance).
+    pub fn new(config: &Config, strategy: StrategyKind, fdi_mode: FdiMode, paper_schedule: Vec<ScheduledFault>) -> Self {
+        let a = &config.airframe;
+        let gains = config.gains.smc();
+        let strategy = ftc::build(strategy, a, &gains, config.allocation.anti_saturation(), &config.ftc());
+        let fdi = match fdi_mode {
+            FdiMode::Current => Fdi::Current(CurrentFdi::new(a, config.fdi.clone())),
+            FdiMode::Paper => Fdi::Paper(PaperFdi::new(paper_schedule, config.fdi.detection_delay_s)),
+        };
+        Self {
+            airframe: a.clone(),
+            dt: 1.0 / config.control.rate_hz,
+            estimator: PositionEstimator::new([0.0; 3], config.control.estimator_noise()),
+            position_loop: PositionLoop::new(
+                config.position.smc(),
+                config.position.max_tilt_deg.to_radians(),
+                a.gravity_m_s2,
+            ),
+            core: SlidingCore::new(a, gains),
+            strategy,
+            fdi,
+            last_command: MotorCommand::default(),
+            model_thrust: 0.0,
+            integrate: [true; AXES],
+            unallocated_tolerance: [
+                0.01 * a.weight_n(),
+                0.01 * a.max_roll_pitch_torque_nm,
+                0.01 * a.max_roll_pitch_torque_nm,
+                0.01 * a.max_yaw_torque_nm,
+            ],
+            engaged: false,
+        }
+    }
+
+    pub fn period_s(&self) -> f64 {
+        self.dt
+    }
+
+    pub fn strategy(&self) -> StrategyKind {
+        self.strategy.kind()
+    }
+
+    pub fn health(&self) -> Option<&HealthStatus> {
+        self.strategy.health()
+    }
+
+    pub fn fdi_status(&self) -> &FdiStatus {
+        self.fdi.status()
+    }
+
+    pub fn detections(&self) -> &[Detection] {
+        self.fdi.detections()
+    }
+
+    pub fn estimate(&self) -> ([f64; 3], [f64; 3]) {
+        (self.estimator.position(), self.estimator.velocity())
+    }
+
+    /// One control step at time `t`. `active` false (on the ground, disarmed) stops the
+    /// motors and keeps the integrators at rest.
+    pub fn step(&mut self, t: f64, m: &Measurements, reference: &PositionReference, yaw_ref: f64, active: bool) -> StepOutput {
+        let a = &self.airframe;
+        let dt = self.dt;
+        // Estimation: propagate with the thrust the motors should be giving, then fuse the fix.
+        let lag = (dt / a.motor_time_constant_s).min(1.0);
+        let att = m.imu.attitude_rad;
+        let accel = if active || self.engaged {
+            thrust_acceleration(att, self.model_thrust, a.mass_kg, a.gravity_m_s2)
+        } else {
+            [0.0; 3]
+        };
+        self.estimator.predict(accel, dt);
+        if let Some(fix) = m.position {
+            self.estimator.correct(fix.position_m, fix.time_s);
+        }
+        let mut detections = self.fdi.update(t, dt, &self.last_command, &m.esc);
+        let pos = self.estimator.position();
+        let vel = self.estimator.velocity();
+
+        if !active {
+            self.engaged = false;
+            self.core.reset();
+            self.position_loop.reset();
+            self.model_thrust = 0.0;
+            self.last_command = MotorCommand::default();
+            let zero = self.strategy_step_idle();
+            return StepOutput {
+                command: self.last_command,
+                demand: Vector4::zeros(),
+                allocation: zero,
+                tilt: TiltReference::default(),
+                core: CoreOutput::default(),
+                detections: std::mem::take(&mut detections),
+                position: pos,
+                velocity: vel,
+            };
+        }
+        self.engaged = true;
+
+        let yaw = att[2];
+        let airborne = pos[2] > 0.05;
+        let tilt = self.position_loop.update(&pos, &vel, reference, yaw, dt, airborne);
+        let state = SubsystemState {
+            z: pos[2],
+            dz: vel[2],
+            angles: att,
+            angle_rates: euler_rates(att, m.imu.gyro_rad_s),
+        };
+        let refs = [
+            AxisReference {
+                x: reference.position[2],
+                dx: reference.velocity[2],
+                ddx: reference.acceleration[2],
+            },
+            AxisReference { x: tilt.roll, ..Default::default() },
+            AxisReference { x: tilt.pitch, ..Default::default() },
+            AxisReference { x: yaw_ref, ..Default::default() },
+        ];
+        let core = self.core.update(&state, &refs, dt, self.integrate);
+        let out = self.strategy.step(&core, self.fdi.status(), dt);
+        let alloc = out.allocation;
+        for i in 0..AXES {
+            self.integrate[i] = alloc.unallocated[i].abs() <= self.unallocated_tolerance[i];
+        }
+        let mut command = MotorCommand::default();
+        for i in 0..MOTORS {
+            command.speed_rad_s[i] = speed_for_force(a, alloc.forces[i]);
+        }
+        self.model_thrust += (alloc.achieved[0] - self.model_thrust) * lag;
+        self.last_command = command;
+        StepOutput {
+            command,
+            demand: out.demand,
+            allocation: alloc,
+            tilt,
+            core,
+            detections,
+            position: pos,
+            velocity: vel,
+        }
+    }
+
+    fn strategy_step_idle(&self) -> Allocation {
+        Allocation {
+            forces: Default::default(),
+            achieved: Vector4::zeros(),
+            unallocated: Vector4::zeros(),
+            saturated: false,
+        }
+    }
+}

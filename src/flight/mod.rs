@@ -1,0 +1,10 @@
+//! Flights: the control pipeline ([`controller`]), lockstep simulated flights ([`simulate`])
+//! and their metrics ([`metrics`]).
+
+pub mod controller;
+pub mod metrics;
+pub mod simulate;
+
+pub use controller::{FlightController, Measurements, StepOutput};
+pub use metrics::{AxisErrors, ErrorWindow};
+pub use simulate::{fly, parse_failures, DetectionReport, FailureSpec, Flight, FlightError, FlightReport, FlightSpec, TraceSample};
