@@ -1,0 +1,32 @@
+//! The subcommands of the `octoftc` binary, one module each.
+
+pub mod simulate;
+
+use octoftc::config::Config;
+use octoftc::fdi::FdiMode;
+use octoftc::ftc::StrategyKind;
+use octoftc_mission::Scenario;
+use std::path::PathBuf;
+
+pub fn parse_scenario(s: &str) -> Result<Scenario, String> {
+    Scenario::from_name(s).map_err(|e| e.to_string())
+}
+
+pub fn parse_strategy(s: &str) -> Result<StrategyKind, String> {
+    s.parse()
+}
+
+pub fn parse_fdi(s: &str) -> Result<FdiMode, String> {
+    s.parse()
+}
+
+/// A usage error: message on stderr, exit code 2 (as clap does for bad arguments).
+pub struct Usage(pub String);
+
+pub fn load_config(path: &Option<PathBuf>) -> Result<Config, Usage> {
+    match path {
+        Some(p) => Config::load(p).map_err(|e| Usage(e.to_string())),
+        None => Ok(Config::paper()),
+    }
+}
+

@@ -1,0 +1,88 @@
+//! `octoftc simulate`: one lockstep simulated flight.
+
+use super::{load_config, parse_fdi, parse_scenario, parse_strategy, Usage};
+use anyhow::Context;
+use octoftc::fdi::FdiMode;
+use octoftc::flight::{fly, parse_failures, FlightReport, FlightSpec};
+use octoftc::ftc::StrategyKind;
+use octoftc_mission::Scenario;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct SimulateArgs {
+    /// hover or square.
+    #[arg(long, default_value = "hover", value_parser = parse_scenario)]
+    scenario: Scenario,
+    /// stsmc, multiplexing or adaptive.
+    #[arg(long, default_value = "stsmc", value_parser = parse_strategy)]
+    strategy: StrategyKind,
+    /// Seed of the sensor noise and disturbances.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// current (model-based detection) or paper (fixed 0.5 s after each injection).
+    #[arg(long, default_value = "current", value_parser = parse_fdi)]
+    fdi: FdiMode,
+    /// paper, none, or MOTOR@TIME[:EFFECTIVENESS],... e.g. "6@18.28,2@25.8" or "3@20:0.5".
+    #[arg(long, default_value = "paper")]
+    failures: String,
+    /// Configuration file (TOML; tables of reference/paper-setup.toml plus ours).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: SimulateArgs) -> Result<Result<(), anyhow::Error>, Usage> {
+    let config = load_config(&args.config)?;
+    let failures = parse_failures(&args.failures, &config).map_err(Usage)?;
+    let spec = FlightSpec {
+        scenario: args.scenario,
+        strategy: args.strategy,
+        seed: args.seed,
+        fdi: args.fdi,
+        failures,
+        trace_every: 0,
+    };
+    Ok((|| {
+        let flight = fly(&config, &spec).context("simulation failed")?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&flight.report)?);
+        } else {
+            print_summary(&flight.report);
+        }
+        Ok(())
+    })())
+}
+
+fn print_summary(r: &FlightReport) {
+    println!(
+        "{} / {} / seed {} / FDI {:?}: {}",
+        r.scenario,
+        r.strategy,
+        r.seed,
+        r.fdi,
+        if r.survived { "survived" } else { "LOST" }
+    );
+    println!(
+        "errors over {:.0}-{:.0} s (m):  RMS ex {:.3} ey {:.3} ez {:.3}   max ex {:.3} ey {:.3} ez {:.3}",
+        r.metrics_window_s[0], r.metrics_window_s[1], r.rms.ex, r.rms.ey, r.rms.ez, r.max.ex, r.max.ey, r.max.ez
+    );
+    println!("lowest altitude after the climb: {:.3} m; saturated steps: {} of {}", r.min_altitude_m, r.saturated_steps, r.control_steps);
+    for d in &r.detections {
+        match (d.injected_at_s, d.latency_s) {
+            (Some(i), Some(l)) => println!(
+                "motor {} {:?} at {:.3} s (injected {:.2} s, latency {:.3} s)",
+                d.motor, d.kind, d.detected_at_s, i, l
+            ),
+            _ => println!("motor {} {:?} at {:.3} s (no injection: false alarm)", d.motor, d.kind, d.detected_at_s),
+        }
+    }
+    if let Some(h) = &r.health {
+        println!(
+            "health: {} motors, hover margin {:.2}, authority thrust {:.2} roll {:.2} pitch {:.2} yaw {:.2} -> {:?}",
+            h.healthy_motors, h.hover_margin, h.authority[0], h.authority[1], h.authority[2], h.authority[3], h.decision()
+        );
+    }
+}
+
