@@ -216,7 +216,9 @@ fn check(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(format!("{field}: must be a number in [{lo}, {hi}], got {v}"))
+        Err(format!(
+            "{field}: must be a number in [{lo}, {hi}], got {v}"
+        ))
     }
 }
 
@@ -265,17 +267,40 @@ impl Config {
         check("position.max_tilt_deg", p.max_tilt_deg, 1.0, 60.0)?;
         let c = &self.control;
         check("control.rate_hz", c.rate_hz, 10.0, 10_000.0)?;
-        check("control.estimator_position_noise_m", c.estimator_position_noise_m, 1e-6, 10.0)?;
-        check("control.estimator_accel_noise_m_s2", c.estimator_accel_noise_m_s2, 1e-6, 1e3)?;
-        check("control.estimator_bias_noise_m_s3", c.estimator_bias_noise_m_s3, 0.0, 1e3)?;
+        check(
+            "control.estimator_position_noise_m",
+            c.estimator_position_noise_m,
+            1e-6,
+            10.0,
+        )?;
+        check(
+            "control.estimator_accel_noise_m_s2",
+            c.estimator_accel_noise_m_s2,
+            1e-6,
+            1e3,
+        )?;
+        check(
+            "control.estimator_bias_noise_m_s3",
+            c.estimator_bias_noise_m_s3,
+            0.0,
+            1e3,
+        )?;
         let a = &self.allocation;
         check("allocation.eta1", a.eta1, 0.0, 10.0)?;
         check("allocation.eta2", a.eta2, 0.01, 1.0)?;
         if a.iterations > 20 {
-            return Err(format!("allocation.iterations: must be at most 20, got {}", a.iterations));
+            return Err(format!(
+                "allocation.iterations: must be at most 20, got {}",
+                a.iterations
+            ));
         }
         self.fdi.validate()?;
-        check("multiplexing.max_gain_scale", self.multiplexing.max_gain_scale, 1.0, 20.0)?;
+        check(
+            "multiplexing.max_gain_scale",
+            self.multiplexing.max_gain_scale,
+            1.0,
+            20.0,
+        )?;
         let ad = &self.adaptive;
         for i in 0..4 {
             check(&format!("adaptive.gamma[{i}]"), ad.gamma[i], 0.0, 1e3)?;
@@ -288,15 +313,32 @@ impl Config {
         }
         for (k, m) in e.failed_motors_in_order.iter().enumerate() {
             if !(1..=8).contains(m) {
-                return Err(format!("experiment.failed_motors_in_order[{k}]: motor {m} is not 1..8"));
+                return Err(format!(
+                    "experiment.failed_motors_in_order[{k}]: motor {m} is not 1..8"
+                ));
             }
         }
         for (k, t) in e.failure_times_s.iter().enumerate() {
             check(&format!("experiment.failure_times_s[{k}]"), *t, 0.0, 1e6)?;
         }
-        check("experiment.metrics_window_s[0]", e.metrics_window_s[0], 0.0, 1e6)?;
-        check("experiment.metrics_window_s[1]", e.metrics_window_s[1], e.metrics_window_s[0], 1e6)?;
-        check("experiment.hover_altitude_m", e.hover_altitude_m, 0.2, 100.0)?;
+        check(
+            "experiment.metrics_window_s[0]",
+            e.metrics_window_s[0],
+            0.0,
+            1e6,
+        )?;
+        check(
+            "experiment.metrics_window_s[1]",
+            e.metrics_window_s[1],
+            e.metrics_window_s[0],
+            1e6,
+        )?;
+        check(
+            "experiment.hover_altitude_m",
+            e.hover_altitude_m,
+            0.2,
+            100.0,
+        )?;
         check("experiment.square_side_m", e.square_side_m, 0.1, 1000.0)?;
         if e.trials_per_strategy == 0 {
             return Err("experiment.trials_per_strategy: must be at least 1".into());

@@ -6,7 +6,13 @@
 //!   estimator (pure).
 //! - [`allocation`]: effectiveness matrix, weighted pseudo-inverse, anti-saturation, limits,
 //!   feasibility (pure).
-pub mod allocation; pub mod control;
+//! - [`fdi`]: current-based fault detection and isolation, and the paper's simulated FDI (pure).
+//! - [`ftc`]: the three strategies behind one trait, health assessment and policy.
+//! - [`flight`]: the control pipeline of one vehicle, lockstep simulated flights, metrics.
+//! - [`config`]: the TOML configuration (the paper's `reference/paper-setup.toml` loads as is).
+pub mod allocation;
+pub mod config;
+pub mod control;
 pub mod fdi;
+pub mod flight;
 pub mod ftc;
-pub mod config; pub mod flight;

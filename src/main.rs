@@ -7,7 +7,11 @@ use cli::Usage;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "octoftc", version, about = "Fault-tolerant flight stack for coaxial octorotors")]
+#[command(
+    name = "octoftc",
+    version,
+    about = "Fault-tolerant flight stack for coaxial octorotors"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

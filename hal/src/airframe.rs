@@ -180,7 +180,10 @@ impl Airframe {
         ];
         for (name, v) in positive {
             if !v.is_finite() || v <= 0.0 {
-                return Err(invalid(name, format!("must be a finite number > 0, got {v}")));
+                return Err(invalid(
+                    name,
+                    format!("must be a finite number > 0, got {v}"),
+                ));
             }
         }
         for (i, v) in self.inertia_kg_m2.iter().enumerate() {
@@ -199,7 +202,10 @@ impl Airframe {
             ("motor_idle_speed_rad_s", self.motor_idle_speed_rad_s),
         ] {
             if !v.is_finite() || v < 0.0 {
-                return Err(invalid(name, format!("must be a finite number >= 0, got {v}")));
+                return Err(invalid(
+                    name,
+                    format!("must be a finite number >= 0, got {v}"),
+                ));
             }
         }
         if self.motor_idle_speed_rad_s >= self.max_motor_speed_rad_s() {
@@ -293,7 +299,11 @@ mod tests {
     fn odd_motors_are_bottom_and_even_top() {
         let a = Airframe::paper();
         for (i, m) in a.motors.iter().enumerate() {
-            let expected = if i % 2 == 0 { Level::Bottom } else { Level::Top };
+            let expected = if i % 2 == 0 {
+                Level::Bottom
+            } else {
+                Level::Top
+            };
             assert_eq!(m.level, expected, "motor {}", i + 1);
         }
     }

@@ -93,7 +93,8 @@ impl Fault {
                 }
                 Ok(())
             }
-            Fault::MotorRestore { motor } | Fault::MotorStop { motor }
+            Fault::MotorRestore { motor }
+            | Fault::MotorStop { motor }
             | Fault::CurrentSensorZero { motor }
             | Fault::CurrentSensorRestore { motor } => check_motor(motor),
             Fault::PositionDropout { duration_s } | Fault::ImuStuck { duration_s } => {

@@ -61,7 +61,10 @@ fn dead_motor_current_follows_fig_3(motor: usize, fault: Fault) {
         assert!(r < 0.06, "motor {motor}: {r} of the hover current at 1 s");
         let w = sim.truth().motor_speed_rad_s[motor - 1];
         let expected = freewheel_speed(sim.hover_speed_rad_s(), 1.0);
-        assert!((w - expected).abs() < 0.01 * expected, "freewheeling {w} vs {expected}");
+        assert!(
+            (w - expected).abs() < 0.01 * expected,
+            "freewheeling {w} vs {expected}"
+        );
         // The other motors still draw their hover current.
         let other = if motor == 1 { 2 } else { 1 };
         assert!((measured_current(&mut sim, other) - before).abs() < 1e-9);

@@ -93,7 +93,13 @@ impl Allocator {
     /// Inverse cost weights from effectiveness: the paper's weight `1/l_i` (so `W^-1 = l_i`),
     /// 0 for a dead motor.
     pub fn weights_from_effectiveness(effectiveness: &Vector8) -> Vector8 {
-        effectiveness.map(|l| if l < DEAD_EFFECTIVENESS { 0.0 } else { l.min(1.0) })
+        effectiveness.map(|l| {
+            if l < DEAD_EFFECTIVENESS {
+                0.0
+            } else {
+                l.min(1.0)
+            }
+        })
     }
 
     /// Weighted pseudo-inverse of `B L` (the offline matrices of multiplexing use this); damped
@@ -130,8 +136,11 @@ impl Allocator {
         if forces.iter().all(|f| *f <= limit && *f >= self.f_min) {
             return self.finish(&b, demand, forces);
         }
+        // With four motors left the allocation is unique: no weighting can move it.
+        let alive = w_inv.iter().filter(|w| **w > 0.0).count();
+        let iterations = if alive > 4 { self.anti.iterations } else { 0 };
         // Eq. (53): raise the cost of motors near their limit, W_hat = Xi W Xi.
-        for _ in 0..self.anti.iterations {
+        for _ in 0..iterations {
             let mut changed = false;
             for i in 0..MOTORS {
                 if w_inv[i] > 0.0 && forces[i] > limit {
@@ -155,16 +164,22 @@ impl Allocator {
             // that still leaves thrust, roll and pitch served (or serves them best).
             let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
             let mut best = out;
-            for scale in [0.5, 0.25, 0.0] {
+            let Some(p) = weighted_pinv(&b, &w_inv) else {
+                return best;
+            };
+            let served = |a: &Allocation| err(a) < 1e-9 * (1.0 + demand.norm());
+            // Without yaw first: if even that cannot serve thrust, roll and pitch, keeping
+            // some yaw cannot either; if it can, try keeping half of the yaw.
+            for scale in [0.0, 0.5] {
                 let mut reduced = *demand;
                 reduced[3] *= scale;
-                let Some(p) = weighted_pinv(&b, &w_inv) else { break };
                 let f = self.redistribute(&b, &reduced, &w_inv, p * reduced);
                 let alt = self.finish(&b, demand, f);
-                if err(&alt) + 1e-12 < err(&best) {
+                let ok = served(&alt);
+                if ok || err(&alt) + 1e-12 < err(&best) {
                     best = alt;
                 }
-                if err(&best) < 1e-9 * (1.0 + demand.norm()) {
+                if !ok {
                     break;
                 }
             }
@@ -175,7 +190,13 @@ impl Allocator {
 
     /// Redistributed pseudo-inverse: motors beyond a limit are fixed at it and the rest of the
     /// demand is spread over the others, until none is beyond a limit.
-    fn redistribute(&self, b: &Matrix4x8, demand: &Vector4, w_inv: &Vector8, mut forces: Vector8) -> Vector8 {
+    fn redistribute(
+        &self,
+        b: &Matrix4x8,
+        demand: &Vector4,
+        w_inv: &Vector8,
+        mut forces: Vector8,
+    ) -> Vector8 {
         let mut free = *w_inv;
         let mut fixed = Vector8::zeros();
         for _ in 0..MOTORS {
@@ -222,7 +243,11 @@ impl Allocator {
         let mut out = Vector8::zeros();
         for i in 0..MOTORS {
             let alive = b.column(i).iter().any(|v| *v != 0.0);
-            let f = if forces[i].is_finite() { forces[i] } else { 0.0 };
+            let f = if forces[i].is_finite() {
+                forces[i]
+            } else {
+                0.0
+            };
             let lo = if alive { self.f_min } else { 0.0 };
             if alive && (f >= self.f_max - 1e-9 || f <= lo) {
                 saturated = true;
@@ -261,9 +286,14 @@ mod tests {
         let arm = aks * a.arm_length_m * std::f64::consts::FRAC_1_SQRT_2;
         for i in 0..MOTORS {
             let [sr, sp, sy] = a.sign_pattern(i);
-            let w2 = (v[0] / aks + sr * v[1] / arm + sp * v[2] / arm + sy * v[3] / a.drag_coeff) / 8.0;
+            let w2 =
+                (v[0] / aks + sr * v[1] / arm + sp * v[2] / arm + sy * v[3] / a.drag_coeff) / 8.0;
             let ours = speed_for_force(&a, f[i]).powi(2);
-            assert!((ours - w2).abs() < 1e-6 * w2, "motor {}: {ours} vs {w2}", i + 1);
+            assert!(
+                (ours - w2).abs() < 1e-6 * w2,
+                "motor {}: {ours} vs {w2}",
+                i + 1
+            );
         }
     }
 
@@ -304,9 +334,18 @@ mod tests {
         let w = Allocator::weights_from_effectiveness(&eff);
         let v = Vector4::new(a.weight_n(), 0.0, 0.0, 0.0);
         let plain = al.pinv(&eff, &w).unwrap() * v;
-        assert!(plain.max() > 0.95 * a.max_motor_force_n, "plain pinv {}", plain.max());
+        assert!(
+            plain.max() > 0.95 * a.max_motor_force_n,
+            "plain pinv {}",
+            plain.max()
+        );
         let out = al.allocate(&v, &eff, &w, None);
-        assert!(out.forces.max() < plain.max() - 0.2, "{} vs {}", out.forces.max(), plain.max());
+        assert!(
+            out.forces.max() < plain.max() - 0.2,
+            "{} vs {}",
+            out.forces.max(),
+            plain.max()
+        );
         assert!(out.forces.max() >= 4.11 - 1e-6);
         assert!(out.unallocated.norm() < 1e-6, "{:?}", out.unallocated);
     }

@@ -52,7 +52,11 @@ fn reduce(b: &Matrix4x8, v: &Vector4, dir: &Vector4) -> Option<Reduced> {
     Some(Reduced {
         a: ur.transpose() * bm,
         rhs,
-        dir: if dir_consistent { dproj } else { DVector::zeros(keep.len()) },
+        dir: if dir_consistent {
+            dproj
+        } else {
+            DVector::zeros(keep.len())
+        },
         alive,
         consistent: consistent && dir_consistent,
     })
@@ -84,7 +88,7 @@ fn for_each_subset(n: usize, k: usize, f: &mut dyn FnMut(&[usize])) {
 fn solve(m: DMatrix<f64>, rhs: &DVector<f64>) -> Option<DVector<f64>> {
     let bound: f64 = m.column_iter().map(|c| c.norm()).product();
     let lu = m.lu();
-    if !(bound > 0.0) || lu.determinant().abs() < 1e-9 * bound {
+    if bound.is_nan() || bound <= 0.0 || lu.determinant().abs() < 1e-9 * bound {
         return None;
     }
     lu.solve(rhs)
@@ -110,8 +114,16 @@ pub fn min_max_force(b: &Matrix4x8, v: &Vector4) -> Option<f64> {
                     at_t += red.a.column(j);
                 }
             }
-            let m = DMatrix::from_fn(r, r, |row, c| if c + 1 < r { red.a[(row, basis[c])] } else { at_t[row] });
-            let Some(x) = solve(m, &red.rhs) else { continue };
+            let m = DMatrix::from_fn(r, r, |row, c| {
+                if c + 1 < r {
+                    red.a[(row, basis[c])]
+                } else {
+                    at_t[row]
+                }
+            });
+            let Some(x) = solve(m, &red.rhs) else {
+                continue;
+            };
             let t = x[r - 1];
             if t >= -TOL
                 && (0..r - 1).all(|k| x[k] >= -TOL * (1.0 + t) && x[k] <= t * (1.0 + TOL) + TOL)
@@ -143,10 +155,16 @@ pub fn max_along(b: &Matrix4x8, base: &Vector4, dir: &Vector4, hi: f64) -> Optio
     let mut best: Option<f64> = None;
     for_each_subset(n, r - 1, &mut |basis| {
         let others: Vec<usize> = (0..n).filter(|i| !basis.contains(i)).collect();
-        let m = DMatrix::from_fn(r, r, |row, c| if c + 1 < r { red.a[(row, basis[c])] } else { -red.dir[row] });
+        let m = DMatrix::from_fn(r, r, |row, c| {
+            if c + 1 < r {
+                red.a[(row, basis[c])]
+            } else {
+                -red.dir[row]
+            }
+        });
         let bound: f64 = m.column_iter().map(|c| c.norm()).product();
         let lu = m.lu();
-        if !(bound > 0.0) || lu.determinant().abs() < 1e-9 * bound {
+        if bound.is_nan() || bound <= 0.0 || lu.determinant().abs() < 1e-9 * bound {
             return;
         }
         for mask in 0u32..(1 << others.len()) {
@@ -188,14 +206,20 @@ mod tests {
     #[test]
     fn least_largest_hover_force_matches_the_notes() {
         let seq = [6, 2, 4, 8];
-        for (alpha, expected) in [(1.0, [1.96, 2.62, 3.92, 3.92, 3.92]), (0.85, [2.31, 2.99, 4.24, 4.11, 3.92])] {
+        for (alpha, expected) in [
+            (1.0, [1.96, 2.62, 3.92, 3.92, 3.92]),
+            (0.85, [2.31, 2.99, 4.24, 4.11, 3.92]),
+        ] {
             let mut a = Airframe::paper();
             a.coaxial_efficiency = alpha;
             for n in 0..=4 {
                 let b = b_without(&a, &seq[..n]);
                 let v = Vector4::new(a.weight_n(), 0.0, 0.0, 0.0);
                 let f = min_max_force(&b, &v).unwrap();
-                assert!((f - expected[n]).abs() < 0.006, "alpha {alpha}, {n} failures: {f}");
+                assert!(
+                    (f - expected[n]).abs() < 0.006,
+                    "alpha {alpha}, {n} failures: {f}"
+                );
             }
         }
     }
@@ -227,7 +251,13 @@ mod tests {
     fn largest_thrust_of_a_healthy_frame_is_eight_motors_at_the_limit() {
         let a = Airframe::paper();
         let b = effectiveness_matrix(&a);
-        let t = max_along(&b, &Vector4::zeros(), &Vector4::new(1.0, 0.0, 0.0, 0.0), 5.0).unwrap();
+        let t = max_along(
+            &b,
+            &Vector4::zeros(),
+            &Vector4::new(1.0, 0.0, 0.0, 0.0),
+            5.0,
+        )
+        .unwrap();
         assert!((t - 8.0 * 5.0 * a.coaxial_efficiency).abs() < 1e-9, "{t}");
     }
 }

@@ -8,32 +8,17 @@ use nalgebra::Matrix4;
 /// Weighted pseudo-inverse of `b` with inverse cost weights `w_inv` (0 drops a column).
 /// `None` when the used columns do not span the four axes.
 pub fn weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4> {
-    let mut m = Matrix4::zeros();
-    for i in 0..b.ncols() {
-        if w_inv[i] == 0.0 {
-            continue;
-        }
-        let c = b.column(i);
-        m += c * c.transpose() * w_inv[i];
-    }
-    let m_inv = invert_spd(&m)?;
-    let mut p = Matrix8x4::zeros();
-    for i in 0..b.ncols() {
-        if w_inv[i] != 0.0 {
-            let row = (m_inv * b.column(i)).transpose() * w_inv[i];
-            p.set_row(i, &row);
-        }
-    }
-    Some(p)
+    pinv_with(b, w_inv, false)
 }
 
 /// Damped weighted pseudo-inverse `W^-1 B^T (B W^-1 B^T + delta I)^-1`, for a set of columns
 /// that no longer spans the four axes: it serves the reachable part of a demand (least squares)
 /// instead of failing. `None` only when no column is left.
 pub fn damped_weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4> {
-    if let Some(p) = weighted_pinv(b, w_inv) {
-        return Some(p);
-    }
+    pinv_with(b, w_inv, true)
+}
+
+fn pinv_with(b: &Matrix4x8, w_inv: &Vector8, damped_fallback: bool) -> Option<Matrix8x4> {
     let mut m = Matrix4::zeros();
     for i in 0..b.ncols() {
         if w_inv[i] != 0.0 {
@@ -41,11 +26,17 @@ pub fn damped_weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4>
             m += c * c.transpose() * w_inv[i];
         }
     }
-    let scale = m.diagonal().max();
-    if !(scale > 0.0) || !scale.is_finite() {
-        return None;
-    }
-    let m_inv = (m + Matrix4::identity() * (1e-9 * scale)).try_inverse()?;
+    let m_inv = match invert_spd(&m) {
+        Some(inv) => inv,
+        None if damped_fallback => {
+            let scale = m.diagonal().max();
+            if !scale.is_finite() || scale <= 0.0 {
+                return None;
+            }
+            (m + Matrix4::identity() * (1e-9 * scale)).try_inverse()?
+        }
+        None => return None,
+    };
     let mut p = Matrix8x4::zeros();
     for i in 0..b.ncols() {
         if w_inv[i] != 0.0 {
@@ -58,14 +49,15 @@ pub fn damped_weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4>
 /// Inverse of a symmetric positive-definite 4x4 matrix, `None` when it is (nearly) singular.
 pub fn invert_spd(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
     let scale = m.diagonal().max();
-    if !(scale > 0.0) || !scale.is_finite() {
+    if !scale.is_finite() || scale <= 0.0 {
         return None;
     }
-    let chol = m.cholesky()?;
-    let l = chol.l();
-    let min_pivot = (0..4).map(|i| l[(i, i)] * l[(i, i)]).fold(f64::INFINITY, f64::min);
-    if min_pivot < 1e-12 * scale {
+    // nalgebra's closed-form 4x4 inverse, refused when the matrix is (nearly) singular: the
+    // Frobenius condition number beyond 1e12 (a full set of motors is about 1e4).
+    let inv = m.try_inverse()?;
+    let cond = m.norm() * inv.norm();
+    if cond.is_nan() || cond >= 1e12 {
         return None;
     }
-    Some(chol.inverse())
+    Some(inv)
 }

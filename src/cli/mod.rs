@@ -29,4 +29,3 @@ pub fn load_config(path: &Option<PathBuf>) -> Result<Config, Usage> {
         None => Ok(Config::paper()),
     }
 }
-

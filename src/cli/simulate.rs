@@ -68,14 +68,20 @@ fn print_summary(r: &FlightReport) {
         "errors over {:.0}-{:.0} s (m):  RMS ex {:.3} ey {:.3} ez {:.3}   max ex {:.3} ey {:.3} ez {:.3}",
         r.metrics_window_s[0], r.metrics_window_s[1], r.rms.ex, r.rms.ey, r.rms.ez, r.max.ex, r.max.ey, r.max.ez
     );
-    println!("lowest altitude after the climb: {:.3} m; saturated steps: {} of {}", r.min_altitude_m, r.saturated_steps, r.control_steps);
+    println!(
+        "lowest altitude after the climb: {:.3} m; saturated steps: {} of {}",
+        r.min_altitude_m, r.saturated_steps, r.control_steps
+    );
     for d in &r.detections {
         match (d.injected_at_s, d.latency_s) {
             (Some(i), Some(l)) => println!(
                 "motor {} {:?} at {:.3} s (injected {:.2} s, latency {:.3} s)",
                 d.motor, d.kind, d.detected_at_s, i, l
             ),
-            _ => println!("motor {} {:?} at {:.3} s (no injection: false alarm)", d.motor, d.kind, d.detected_at_s),
+            _ => println!(
+                "motor {} {:?} at {:.3} s (no injection: false alarm)",
+                d.motor, d.kind, d.detected_at_s
+            ),
         }
     }
     if let Some(h) = &r.health {
@@ -85,4 +91,3 @@ fn print_summary(r: &FlightReport) {
         );
     }
 }
-

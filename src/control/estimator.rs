@@ -90,7 +90,9 @@ impl PositionEstimator {
     /// Fuses a position fix taken at `time_s`; a fix already fused, or a non-finite one, is
     /// ignored. Returns whether the fix was used.
     pub fn correct(&mut self, position: [f64; 3], time_s: f64) -> bool {
-        if self.last_fix_time.is_some_and(|t| time_s <= t) || position.iter().any(|v| !v.is_finite()) {
+        if self.last_fix_time.is_some_and(|t| time_s <= t)
+            || position.iter().any(|v| !v.is_finite())
+        {
             return false;
         }
         self.last_fix_time = Some(time_s);
@@ -157,7 +159,10 @@ mod tests {
             }
         }
         let v = est.velocity();
-        assert!((v[0] - 0.3).abs() < 0.01 && (v[1] + 0.1).abs() < 0.01, "{v:?}");
+        assert!(
+            (v[0] - 0.3).abs() < 0.01 && (v[1] + 0.1).abs() < 0.01,
+            "{v:?}"
+        );
     }
 
     #[test]
@@ -173,7 +178,11 @@ mod tests {
             }
         }
         let t = 1500.0 * dt;
-        assert!((est.velocity()[2] + 0.5 * t).abs() < 0.02, "{:?}", est.velocity());
+        assert!(
+            (est.velocity()[2] + 0.5 * t).abs() < 0.02,
+            "{:?}",
+            est.velocity()
+        );
     }
 
     #[test]

@@ -55,7 +55,10 @@ impl PositionLoop {
             let e = position[i] - reference.position[i];
             let de = velocity[i] - reference.velocity[i];
             let s = self.surfaces[i].update(e, de, dt, integrate).s;
-            *ai = reference.acceleration[i] - g.lambda * de - g.k * e - g.switching * sat(s / g.epsilon);
+            *ai = reference.acceleration[i]
+                - g.lambda * de
+                - g.k * e
+                - g.switching * sat(s / g.epsilon);
         }
         // Limit the horizontal acceleration to what the tilt limit allows, keeping direction.
         let a_max = self.gravity * self.max_tilt_rad.tan();
@@ -125,7 +128,14 @@ mod tests {
             position: [0.0, 1.0, 1.0],
             ..Default::default()
         };
-        let t = l.update(&[0.0; 3], &[0.0; 3], &r, std::f64::consts::FRAC_PI_2, 0.01, true);
+        let t = l.update(
+            &[0.0; 3],
+            &[0.0; 3],
+            &r,
+            std::f64::consts::FRAC_PI_2,
+            0.01,
+            true,
+        );
         assert!(t.pitch > 0.0 && t.roll.abs() < 1e-9, "{t:?}");
     }
 

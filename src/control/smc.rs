@@ -195,7 +195,15 @@ mod tests {
             AxisReference::default(),
             AxisReference::default(),
         ];
-        core.update(&SubsystemState { z: 1.0, ..Default::default() }, &refs, 0.01, [true; 4]);
+        core.update(
+            &SubsystemState {
+                z: 1.0,
+                ..Default::default()
+            },
+            &refs,
+            0.01,
+            [true; 4],
+        );
         let state = SubsystemState {
             z: 0.9,
             angles: [0.1, 0.0, 0.0],
@@ -209,7 +217,10 @@ mod tests {
 
     #[test]
     fn yaw_error_wraps_across_pi() {
-        assert!((wrap_angle(3.0 * std::f64::consts::PI / 2.0) + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!(
+            (wrap_angle(3.0 * std::f64::consts::PI / 2.0) + std::f64::consts::FRAC_PI_2).abs()
+                < 1e-12
+        );
         assert!((wrap_angle(-0.1) + 0.1).abs() < 1e-12);
     }
 }

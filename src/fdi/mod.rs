@@ -29,10 +29,11 @@ pub struct FdiConfig {
     /// Time the paper's measured current took to reach zero after a stop, s (Fig. 3): 1.0.
     /// Informative; the sensor model below is what the detector uses.
     pub current_settle_s: f64,
-    /// How long the drop must last before a complete failure is declared, s. 0.04 s: the
+    /// How long the drop must last before a complete failure is declared, s. 0.02 s: the
     /// current sensor's lag (0.31 s) already puts the 80 % crossing at 0.5 s after a stop,
-    /// so the decision lands at about the paper's 0.5 s; 0.04 s is ten samples of margin
-    /// against a noise spike.
+    /// so the decision lands at about the paper's 0.5 s; 0.02 s (two telemetry samples) keeps
+    /// a single noise sample from deciding, and noise (1 % of the current) is far from an 80 %
+    /// drop anyway.
     pub confirmation_time_s: f64,
     /// Time constant of the measured current's response, s: the model of the current sensor
     /// (0.31 s reproduces Fig. 3: down 80 % at 0.5 s, ~4 % at 1 s).
@@ -57,7 +58,7 @@ impl Default for FdiConfig {
             current_drop_ratio: 0.8,
             detection_delay_s: 0.5,
             current_settle_s: 1.0,
-            confirmation_time_s: 0.04,
+            confirmation_time_s: 0.02,
             current_sensor_time_constant_s: 0.311,
             min_expected_current_a: 1.0,
             partial_threshold: 0.85,
@@ -75,16 +76,38 @@ impl FdiConfig {
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
             ("confirmation_time_s", self.confirmation_time_s, 0.0, 60.0),
-            ("current_sensor_time_constant_s", self.current_sensor_time_constant_s, 1e-4, 60.0),
-            ("min_expected_current_a", self.min_expected_current_a, 0.0, 1000.0),
+            (
+                "current_sensor_time_constant_s",
+                self.current_sensor_time_constant_s,
+                1e-4,
+                60.0,
+            ),
+            (
+                "min_expected_current_a",
+                self.min_expected_current_a,
+                0.0,
+                1000.0,
+            ),
             ("partial_threshold", self.partial_threshold, 0.0, 1.0),
-            ("partial_confirmation_s", self.partial_confirmation_s, 0.0, 60.0),
-            ("estimate_time_constant_s", self.estimate_time_constant_s, 1e-4, 60.0),
+            (
+                "partial_confirmation_s",
+                self.partial_confirmation_s,
+                0.0,
+                60.0,
+            ),
+            (
+                "estimate_time_constant_s",
+                self.estimate_time_constant_s,
+                1e-4,
+                60.0,
+            ),
             ("running_speed_ratio", self.running_speed_ratio, 0.0, 1.0),
         ];
         for (name, v, lo, hi) in checks {
             if !v.is_finite() || v < lo || v > hi {
-                return Err(format!("fdi.{name}: must be a number in [{lo}, {hi}], got {v}"));
+                return Err(format!(
+                    "fdi.{name}: must be a number in [{lo}, {hi}], got {v}"
+                ));
             }
         }
         Ok(())
@@ -107,7 +130,9 @@ impl std::str::FromStr for FdiMode {
         match s {
             "current" => Ok(Self::Current),
             "paper" => Ok(Self::Paper),
-            _ => Err(format!("unknown FDI mode '{s}' (expected current or paper)")),
+            _ => Err(format!(
+                "unknown FDI mode '{s}' (expected current or paper)"
+            )),
         }
     }
 }
@@ -169,6 +194,8 @@ impl FdiStatus {
 struct MotorModel {
     speed: f64,
     expected_current: f64,
+    /// Expected current of the measured rotor speed, through the same sensor model.
+    expected_at_speed: f64,
     low_for: f64,
     partial_for: f64,
     sensor_fault: bool,
@@ -197,7 +224,13 @@ impl CurrentFdi {
 
     /// One step of `dt` seconds: `command` is what was sent over the last step, `esc` the
     /// latest telemetry. Returns the decisions taken in this step.
-    pub fn update(&mut self, t: f64, dt: f64, command: &MotorCommand, esc: &[EscSample; MOTORS]) -> Vec<Detection> {
+    pub fn update(
+        &mut self,
+        t: f64,
+        dt: f64,
+        command: &MotorCommand,
+        esc: &[EscSample; MOTORS],
+    ) -> Vec<Detection> {
         let mut out = Vec::new();
         let cfg = &self.config;
         let a_motor = (dt / self.airframe.motor_time_constant_s).min(1.0);
@@ -207,19 +240,33 @@ impl CurrentFdi {
         for i in 0..MOTORS {
             let m = &mut self.motors[i];
             let cmd = command.speed_rad_s[i];
-            let cmd = if cmd.is_finite() { cmd.clamp(0.0, w_max) } else { 0.0 };
+            let cmd = if cmd.is_finite() {
+                cmd.clamp(0.0, w_max)
+            } else {
+                0.0
+            };
             m.speed += (cmd - m.speed) * a_motor;
             let model_current = self.airframe.motor_current_a(m.speed, 1.0);
             m.expected_current += (model_current - m.expected_current) * a_sensor;
+            let w_meas = esc[i].speed_rad_s;
+            if w_meas.is_finite() {
+                let at_speed = self.airframe.motor_current_a(w_meas.clamp(0.0, w_max), 1.0);
+                m.expected_at_speed += (at_speed - m.expected_at_speed) * a_sensor;
+            }
             if self.status.failed[i] {
                 continue;
             }
             let measured = esc[i].current_a;
-            if !measured.is_finite() || m.expected_current < cfg.min_expected_current_a {
+            // What the command should draw; while a rotor still turns faster than its command
+            // (a stopped motor freewheeling down after the controller cut its command), what
+            // that speed should draw: a failed motor's residual then does not depend on what
+            // the controller asks of it meanwhile.
+            let expected = m.expected_current.max(m.expected_at_speed);
+            if !measured.is_finite() || expected < cfg.min_expected_current_a {
                 m.low_for = 0.0;
                 continue;
             }
-            let ratio = measured / m.expected_current;
+            let ratio = measured / expected;
             let est = &mut self.status.estimate[i];
             *est += (ratio.clamp(0.0, 1.5) - *est) * a_est;
             if ratio < 1.0 - cfg.current_drop_ratio {
@@ -332,7 +379,10 @@ impl PaperFdi {
         let mut out = Vec::new();
         for (k, f) in self.schedule.iter().enumerate() {
             // A tiny tolerance keeps the decision on the step nearest the exact instant.
-            if self.done[k] || t + 1e-9 < f.injected_at_s + self.delay || !(1..=MOTORS).contains(&f.motor) {
+            if self.done[k]
+                || t + 1e-9 < f.injected_at_s + self.delay
+                || !(1..=MOTORS).contains(&f.motor)
+            {
                 continue;
             }
             self.done[k] = true;
@@ -369,15 +419,23 @@ impl PaperFdi {
     }
 }
 
-/// Either detector, behind one `update`.
+/// Either detector, behind one `update`. One per vehicle, built once: the size difference of
+/// the variants does not matter.
 #[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
 pub enum Fdi {
     Current(CurrentFdi),
     Paper(PaperFdi),
 }
 
 impl Fdi {
-    pub fn update(&mut self, t: f64, dt: f64, command: &MotorCommand, esc: &[EscSample; MOTORS]) -> Vec<Detection> {
+    pub fn update(
+        &mut self,
+        t: f64,
+        dt: f64,
+        command: &MotorCommand,
+        esc: &[EscSample; MOTORS],
+    ) -> Vec<Detection> {
         match self {
             Fdi::Current(f) => f.update(t, dt, command, esc),
             Fdi::Paper(f) => f.update(t),
@@ -407,11 +465,17 @@ mod tests {
 
     /// Drives the detector with a constant command and a current that follows the sensor
     /// model from `effectiveness(t)`; returns the decisions.
-    fn run(effectiveness: impl Fn(f64) -> f64, speed_ratio: impl Fn(f64) -> f64, seconds: f64) -> (CurrentFdi, Vec<Detection>) {
+    fn run(
+        effectiveness: impl Fn(f64) -> f64,
+        speed_ratio: impl Fn(f64) -> f64,
+        seconds: f64,
+    ) -> (CurrentFdi, Vec<Detection>) {
         let a = Airframe::paper();
         let mut fdi = CurrentFdi::new(&a, FdiConfig::default());
         let w = 280.0;
-        let cmd = MotorCommand { speed_rad_s: [w; MOTORS] };
+        let cmd = MotorCommand {
+            speed_rad_s: [w; MOTORS],
+        };
         let tau = FdiConfig::default().current_sensor_time_constant_s;
         let mut measured = [0.0; MOTORS];
         let mut all = Vec::new();
@@ -421,10 +485,17 @@ mod tests {
             let mut esc = [EscSample::default(); MOTORS];
             for i in 0..MOTORS {
                 let l = if i == 5 { effectiveness(t) } else { 1.0 };
-                let truth = if l > 0.0 { a.motor_current_a(w, l) } else { 0.0 };
+                let truth = if l > 0.0 {
+                    a.motor_current_a(w, l)
+                } else {
+                    0.0
+                };
                 measured[i] += (truth - measured[i]) * DT / tau;
                 let sr = if i == 5 { speed_ratio(t) } else { 1.0 };
-                esc[i] = EscSample { current_a: measured[i], speed_rad_s: w * sr };
+                esc[i] = EscSample {
+                    current_a: measured[i],
+                    speed_rad_s: w * sr,
+                };
             }
             all.extend(fdi.update(t, DT, &cmd, &esc));
         }
@@ -433,7 +504,11 @@ mod tests {
 
     #[test]
     fn a_stopped_motor_is_declared_failed_about_half_a_second_later() {
-        let (fdi, d) = run(|t| if t < 5.0 { 1.0 } else { 0.0 }, |t| if t < 5.0 { 1.0 } else { 0.0 }, 8.0);
+        let (fdi, d) = run(
+            |t| if t < 5.0 { 1.0 } else { 0.0 },
+            |t| if t < 5.0 { 1.0 } else { 0.0 },
+            8.0,
+        );
         assert_eq!(d.len(), 1, "{d:?}");
         assert_eq!((d[0].motor, d[0].kind), (6, DetectionKind::Failed));
         let latency = d[0].time_s - 5.0;
@@ -451,11 +526,27 @@ mod tests {
         let mut speed: f64 = 0.0;
         for k in 0..3000 {
             let t = k as f64 * DT;
-            let w = if t < 4.0 { 300.0 } else if t < 6.0 { 0.0 } else { 250.0 };
+            let w = if t < 4.0 {
+                300.0
+            } else if t < 6.0 {
+                0.0
+            } else {
+                250.0
+            };
             speed += (w - speed) * DT / a.motor_time_constant_s;
             measured += (a.motor_current_a(speed, 1.0) - measured) * DT / tau;
-            let esc = [EscSample { current_a: measured, speed_rad_s: speed }; MOTORS];
-            let d = fdi.update(t, DT, &MotorCommand { speed_rad_s: [w; MOTORS] }, &esc);
+            let esc = [EscSample {
+                current_a: measured,
+                speed_rad_s: speed,
+            }; MOTORS];
+            let d = fdi.update(
+                t,
+                DT,
+                &MotorCommand {
+                    speed_rad_s: [w; MOTORS],
+                },
+                &esc,
+            );
             assert!(d.is_empty(), "{d:?} at {t}");
         }
     }
@@ -463,9 +554,17 @@ mod tests {
     #[test]
     fn a_half_lost_propeller_is_estimated_within_a_tenth() {
         let (fdi, d) = run(|t| if t < 3.0 { 1.0 } else { 0.5 }, |_| 1.0, 8.0);
-        assert!(d.iter().all(|d| d.kind == DetectionKind::Partial && d.motor == 6), "{d:?}");
+        assert!(
+            d.iter()
+                .all(|d| d.kind == DetectionKind::Partial && d.motor == 6),
+            "{d:?}"
+        );
         assert!(!d.is_empty());
-        assert!((fdi.status().effectiveness[5] - 0.5).abs() < 0.1, "{:?}", fdi.status());
+        assert!(
+            (fdi.status().effectiveness[5] - 0.5).abs() < 0.1,
+            "{:?}",
+            fdi.status()
+        );
         assert!(!fdi.status().failed[5]);
     }
 
@@ -481,7 +580,11 @@ mod tests {
     #[test]
     fn paper_mode_decides_exactly_the_delay_after_injection() {
         let mut fdi = PaperFdi::new(
-            vec![ScheduledFault { motor: 6, injected_at_s: 18.28, effectiveness: 0.0 }],
+            vec![ScheduledFault {
+                motor: 6,
+                injected_at_s: 18.28,
+                effectiveness: 0.0,
+            }],
             0.5,
         );
         let mut at = None;
@@ -493,12 +596,18 @@ mod tests {
             }
         }
         let at = at.unwrap();
-        assert!(at >= 18.78 - 1e-9 && at < 18.78 + DT, "{at}");
+        assert!((18.78 - 1e-9..18.78 + DT).contains(&at), "{at}");
     }
 
     #[test]
     fn nan_parameter_is_refused_with_its_name() {
-        let c = FdiConfig { confirmation_time_s: f64::NAN, ..Default::default() };
-        assert!(c.validate().unwrap_err().contains("fdi.confirmation_time_s"));
+        let c = FdiConfig {
+            confirmation_time_s: f64::NAN,
+            ..Default::default()
+        };
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .contains("fdi.confirmation_time_s"));
     }
 }

@@ -6,7 +6,10 @@
 use crate::allocation::{speed_for_force, Allocation, Vector4};
 use crate::config::Config;
 use crate::control::estimator::{euler_rates, thrust_acceleration, PositionEstimator};
-use crate::control::{AxisReference, CoreOutput, PositionLoop, PositionReference, SlidingCore, SubsystemState, TiltReference, AXES};
+use crate::control::{
+    AxisReference, CoreOutput, PositionLoop, PositionReference, SlidingCore, SubsystemState,
+    TiltReference, AXES,
+};
 use crate::fdi::{CurrentFdi, Detection, Fdi, FdiMode, FdiStatus, PaperFdi, ScheduledFault};
 use crate::ftc::{self, FtcStrategy, HealthStatus, StrategyKind};
 use octoftc_hal::{Airframe, EscSample, ImuSample, MotorCommand, PositionSample, MOTORS};
@@ -53,13 +56,26 @@ pub struct FlightController {
 
 impl FlightController {
     /// `paper_schedule` feeds the paper-mode FDI (it is told the injections in advance).
-    pub fn new(config: &Config, strategy: StrategyKind, fdi_mode: FdiMode, paper_schedule: Vec<ScheduledFault>) -> Self {
+    pub fn new(
+        config: &Config,
+        strategy: StrategyKind,
+        fdi_mode: FdiMode,
+        paper_schedule: Vec<ScheduledFault>,
+    ) -> Self {
         let a = &config.airframe;
         let gains = config.gains.smc();
-        let strategy = ftc::build(strategy, a, &gains, config.allocation.anti_saturation(), &config.ftc());
+        let strategy = ftc::build(
+            strategy,
+            a,
+            &gains,
+            config.allocation.anti_saturation(),
+            &config.ftc(),
+        );
         let fdi = match fdi_mode {
             FdiMode::Current => Fdi::Current(CurrentFdi::new(a, config.fdi.clone())),
-            FdiMode::Paper => Fdi::Paper(PaperFdi::new(paper_schedule, config.fdi.detection_delay_s)),
+            FdiMode::Paper => {
+                Fdi::Paper(PaperFdi::new(paper_schedule, config.fdi.detection_delay_s))
+            }
         };
         Self {
             airframe: a.clone(),
@@ -94,6 +110,12 @@ impl FlightController {
         self.strategy.kind()
     }
 
+    /// Switches the FTC strategy in flight: the estimator, sliding core and FDI keep their
+    /// state; the new strategy reconfigures from the FDI status at its first step.
+    pub fn set_strategy(&mut self, strategy: Box<dyn FtcStrategy>) {
+        self.strategy = strategy;
+    }
+
     pub fn health(&self) -> Option<&HealthStatus> {
         self.strategy.health()
     }
@@ -112,7 +134,14 @@ impl FlightController {
 
     /// One control step at time `t`. `active` false (on the ground, disarmed) stops the
     /// motors and keeps the integrators at rest.
-    pub fn step(&mut self, t: f64, m: &Measurements, reference: &PositionReference, yaw_ref: f64, active: bool) -> StepOutput {
+    pub fn step(
+        &mut self,
+        t: f64,
+        m: &Measurements,
+        reference: &PositionReference,
+        yaw_ref: f64,
+        active: bool,
+    ) -> StepOutput {
         let a = &self.airframe;
         let dt = self.dt;
         // Estimation: propagate with the thrust the motors should be giving, then fuse the fix.
@@ -153,7 +182,9 @@ impl FlightController {
 
         let yaw = att[2];
         let airborne = pos[2] > 0.05;
-        let tilt = self.position_loop.update(&pos, &vel, reference, yaw, dt, airborne);
+        let tilt = self
+            .position_loop
+            .update(&pos, &vel, reference, yaw, dt, airborne);
         let state = SubsystemState {
             z: pos[2],
             dz: vel[2],
@@ -166,9 +197,18 @@ impl FlightController {
                 dx: reference.velocity[2],
                 ddx: reference.acceleration[2],
             },
-            AxisReference { x: tilt.roll, ..Default::default() },
-            AxisReference { x: tilt.pitch, ..Default::default() },
-            AxisReference { x: yaw_ref, ..Default::default() },
+            AxisReference {
+                x: tilt.roll,
+                ..Default::default()
+            },
+            AxisReference {
+                x: tilt.pitch,
+                ..Default::default()
+            },
+            AxisReference {
+                x: yaw_ref,
+                ..Default::default()
+            },
         ];
         let core = self.core.update(&state, &refs, dt, self.integrate);
         let out = self.strategy.step(&core, self.fdi.status(), dt);

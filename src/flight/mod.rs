@@ -7,4 +7,7 @@ pub mod simulate;
 
 pub use controller::{FlightController, Measurements, StepOutput};
 pub use metrics::{AxisErrors, ErrorWindow};
-pub use simulate::{fly, parse_failures, DetectionReport, FailureSpec, Flight, FlightError, FlightReport, FlightSpec, TraceSample};
+pub use simulate::{
+    fly, fly_for, parse_failures, DetectionReport, FailureSpec, Flight, FlightError, FlightReport,
+    FlightSpec, TraceSample,
+};

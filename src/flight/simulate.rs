@@ -31,7 +31,10 @@ impl FailureSpec {
         if self.effectiveness <= 0.0 {
             Fault::MotorStop { motor: self.motor }
         } else {
-            Fault::Motor { motor: self.motor, effectiveness: self.effectiveness }
+            Fault::Motor {
+                motor: self.motor,
+                effectiveness: self.effectiveness,
+            }
         }
     }
 }
@@ -168,8 +171,18 @@ const JUDGE_FROM_S: f64 = 10.0;
 /// A flight that strays this far from its reference after the climb has not survived, m.
 const LOST_AT_ERROR_M: f64 = 1.0;
 
-/// Flies one scenario in lockstep simulation.
+/// Flies one scenario in lockstep simulation, for the scenario's duration.
 pub fn fly(config: &Config, spec: &FlightSpec) -> Result<Flight, FlightError> {
+    fly_for(config, spec, spec.scenario.duration_s())
+}
+
+/// Flies one scenario for `duration_s` seconds (the plan holds its last point after its end).
+pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Flight, FlightError> {
+    if !duration_s.is_finite() || duration_s <= 0.0 || duration_s > 1e5 {
+        return Err(FlightError::Config(format!(
+            "flight duration must be in (0, 1e5] s, got {duration_s}"
+        )));
+    }
     config.validate().map_err(FlightError::Config)?;
     let mut sim = Simulator::new(config.airframe.clone(), config.sim.clone(), spec.seed)
         .map_err(|e| FlightError::Config(e.to_string()))?;
@@ -184,16 +197,21 @@ pub fn fly(config: &Config, spec: &FlightSpec) -> Result<Flight, FlightError> {
     let schedule: Vec<ScheduledFault> = spec
         .failures
         .iter()
-        .map(|f| ScheduledFault { motor: f.motor, injected_at_s: f.time_s, effectiveness: f.effectiveness })
+        .map(|f| ScheduledFault {
+            motor: f.motor,
+            injected_at_s: f.time_s,
+            effectiveness: f.effectiveness,
+        })
         .collect();
     let mut controller = FlightController::new(config, spec.strategy, spec.fdi, schedule);
     let e = &config.experiment;
     let items = spec.scenario.items_for(e.hover_altitude_m, e.square_side_m);
-    let plan = MissionPlan::new(items, config.trajectory).map_err(|e| FlightError::Config(e.to_string()))?;
+    let plan = MissionPlan::new(items, config.trajectory)
+        .map_err(|e| FlightError::Config(e.to_string()))?;
     let mut follower = MissionFollower::new(plan, [0.0; 3]);
 
     let dt = controller.period_s();
-    let steps = (spec.scenario.duration_s() / dt).round() as u64;
+    let steps = (duration_s / dt).round() as u64;
     let [w0, w1] = e.metrics_window_s;
     let mut window = ErrorWindow::new(w0, w1);
     let mut min_alt = f64::INFINITY;
@@ -236,7 +254,12 @@ pub fn fly(config: &Config, spec: &FlightSpec) -> Result<Flight, FlightError> {
         if t >= w0 && t <= w1 {
             let [phi, theta, psi] = truth.attitude_rad;
             max_yaw = max_yaw.max(crate::control::smc::wrap_angle(psi).abs().to_degrees());
-            max_tilt = max_tilt.max((phi.cos() * theta.cos()).clamp(-1.0, 1.0).acos().to_degrees());
+            max_tilt = max_tilt.max(
+                (phi.cos() * theta.cos())
+                    .clamp(-1.0, 1.0)
+                    .acos()
+                    .to_degrees(),
+            );
         }
         if t >= JUDGE_FROM_S {
             min_alt = min_alt.min(truth.position_m[2]);
@@ -268,7 +291,9 @@ pub fn fly(config: &Config, spec: &FlightSpec) -> Result<Flight, FlightError> {
                 .iter()
                 .filter(|f| f.motor == d.motor && f.time_s <= d.time_s)
                 .map(|f| f.time_s)
-                .fold(None, |acc: Option<f64>, t| Some(acc.map_or(t, |a| a.max(t))));
+                .fold(None, |acc: Option<f64>, t| {
+                    Some(acc.map_or(t, |a| a.max(t)))
+                });
             DetectionReport {
                 motor: d.motor,
                 injected_at_s: injected,

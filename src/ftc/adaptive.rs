@@ -58,7 +58,12 @@ pub struct Adaptive {
 }
 
 impl Adaptive {
-    pub fn new(airframe: &Airframe, gains: &[SmcGains; 4], anti: AntiSaturation, config: AdaptiveConfig) -> Self {
+    pub fn new(
+        airframe: &Airframe,
+        gains: &[SmcGains; 4],
+        anti: AntiSaturation,
+        config: AdaptiveConfig,
+    ) -> Self {
         let [ixx, iyy, izz] = airframe.inertia_kg_m2;
         let nominal = [airframe.mass_kg, ixx, iyy, izz];
         Self {
@@ -96,14 +101,18 @@ impl FtcStrategy for Adaptive {
             let s_delta = s - g.epsilon * sat(s / g.epsilon);
             let dy = -self.config.gamma[i] * self.nominal[i] * drive * s_delta;
             if dy.is_finite() {
-                self.y[i] = (self.y[i] + dy * dt)
-                    .clamp(self.config.min_ratio * self.nominal[i], self.config.max_ratio * self.nominal[i]);
+                self.y[i] = (self.y[i] + dy * dt).clamp(
+                    self.config.min_ratio * self.nominal[i],
+                    self.config.max_ratio * self.nominal[i],
+                );
             }
         }
         // The demand is inflated by Y to make up for lost effectiveness: what Table 5 limits is
         // the torque the motors give, so the limit grows with the estimate too.
         let demand = limit_demand_scaled(&self.airframe, u, self.estimate_ratios());
-        let allocation = self.allocator.allocate(&demand, &self.ones, &self.ones, None);
+        let allocation = self
+            .allocator
+            .allocate(&demand, &self.ones, &self.ones, None);
         FtcStep { demand, allocation }
     }
 
@@ -124,14 +133,23 @@ mod tests {
     #[test]
     fn sinking_below_the_surface_raises_the_altitude_estimate() {
         let a = Airframe::paper();
-        let gains = [SmcGains { lambda: 3.0, k: 3.0, switching: 6.0, epsilon: 0.15 }; 4];
+        let gains = [SmcGains {
+            lambda: 3.0,
+            k: 3.0,
+            switching: 6.0,
+            epsilon: 0.15,
+        }; 4];
         let mut ad = Adaptive::new(&a, &gains, Default::default(), Default::default());
         let mut core = CoreOutput {
             nu: [a.gravity_m_s2, 0.0, 0.0, 0.0],
             g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
             ..Default::default()
         };
-        core.surface[0] = SurfaceSample { e: -0.2, de: -0.1, s: -0.5 };
+        core.surface[0] = SurfaceSample {
+            e: -0.2,
+            de: -0.1,
+            s: -0.5,
+        };
         for _ in 0..100 {
             ad.step(&core, &FdiStatus::default(), 0.004);
         }
@@ -141,14 +159,23 @@ mod tests {
     #[test]
     fn inside_the_boundary_layer_nothing_is_learnt() {
         let a = Airframe::paper();
-        let gains = [SmcGains { lambda: 3.0, k: 3.0, switching: 6.0, epsilon: 0.15 }; 4];
+        let gains = [SmcGains {
+            lambda: 3.0,
+            k: 3.0,
+            switching: 6.0,
+            epsilon: 0.15,
+        }; 4];
         let mut ad = Adaptive::new(&a, &gains, Default::default(), Default::default());
         let mut core = CoreOutput {
             nu: [a.gravity_m_s2, 0.3, 0.0, 0.0],
             g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
             ..Default::default()
         };
-        core.surface[1] = SurfaceSample { e: 0.01, de: 0.0, s: 0.1 };
+        core.surface[1] = SurfaceSample {
+            e: 0.01,
+            de: 0.0,
+            s: 0.1,
+        };
         ad.step(&core, &FdiStatus::default(), 0.004);
         assert_eq!(ad.estimate_ratios(), [1.0; 4]);
     }
@@ -156,14 +183,23 @@ mod tests {
     #[test]
     fn estimates_stay_within_the_projection() {
         let a = Airframe::paper();
-        let gains = [SmcGains { lambda: 3.0, k: 3.0, switching: 6.0, epsilon: 0.15 }; 4];
+        let gains = [SmcGains {
+            lambda: 3.0,
+            k: 3.0,
+            switching: 6.0,
+            epsilon: 0.15,
+        }; 4];
         let mut ad = Adaptive::new(&a, &gains, Default::default(), Default::default());
         let mut core = CoreOutput {
             nu: [a.gravity_m_s2, 0.0, 0.0, 0.0],
             g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
             ..Default::default()
         };
-        core.surface[0] = SurfaceSample { e: -5.0, de: -5.0, s: -50.0 };
+        core.surface[0] = SurfaceSample {
+            e: -5.0,
+            de: -5.0,
+            s: -50.0,
+        };
         for _ in 0..100_000 {
             ad.step(&core, &FdiStatus::default(), 0.004);
         }

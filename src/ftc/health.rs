@@ -97,11 +97,15 @@ impl HealthAssessor {
         for (axis, o) in out.iter_mut().enumerate() {
             let mut dir = Vector4::zeros();
             dir[axis] = 1.0;
-            let up = max_along(&b, &hover, &dir, self.f_max).unwrap_or(0.0).max(0.0);
+            let up = max_along(&b, &hover, &dir, self.f_max)
+                .unwrap_or(0.0)
+                .max(0.0);
             *o = if axis == 0 {
                 up
             } else {
-                let down = max_along(&b, &hover, &(-dir), self.f_max).unwrap_or(0.0).max(0.0);
+                let down = max_along(&b, &hover, &(-dir), self.f_max)
+                    .unwrap_or(0.0)
+                    .max(0.0);
                 up.min(down)
             };
         }
@@ -128,7 +132,13 @@ impl HealthAssessor {
             rank,
             controllable: hover_feasible && rank == 4,
             hover_peak_force_n: peak,
-            hover_margin: peak.map_or(0.0, |p| if p > 0.0 { self.f_max / p } else { f64::INFINITY }),
+            hover_margin: peak.map_or(0.0, |p| {
+                if p > 0.0 {
+                    self.f_max / p
+                } else {
+                    f64::INFINITY
+                }
+            }),
             authority: std::array::from_fn(|i| {
                 if self.nominal[i] > 0.0 {
                     (raw[i] / self.nominal[i]).clamp(0.0, 1.0)
@@ -161,7 +171,11 @@ mod tests {
     fn healthy_frame_has_full_authority_and_continues() {
         let h = assessor().assess(&Vector8::repeat(1.0));
         assert!(h.controllable);
-        assert!(h.authority.iter().all(|a| (a - 1.0).abs() < 1e-9), "{:?}", h.authority);
+        assert!(
+            h.authority.iter().all(|a| (a - 1.0).abs() < 1e-9),
+            "{:?}",
+            h.authority
+        );
         assert_eq!(h.decision(), HealthDecision::Continue);
     }
 
@@ -173,7 +187,11 @@ mod tests {
             let h = a.assess(&without(&seq[..n]));
             assert!(h.controllable, "{n} failures");
             assert_eq!(h.healthy_motors, 8 - n);
-            assert!(h.min_authority() < 0.9 && h.min_authority() > 0.0, "{n}: {:?}", h.authority);
+            assert!(
+                h.min_authority() < 0.9 && h.min_authority() > 0.0,
+                "{n}: {:?}",
+                h.authority
+            );
             assert!(h.hover_margin > 1.0);
         }
     }

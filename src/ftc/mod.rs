@@ -64,7 +64,9 @@ impl std::str::FromStr for StrategyKind {
             "stsmc" => Ok(Self::Stsmc),
             "multiplexing" => Ok(Self::Multiplexing),
             "adaptive" | "asmca" => Ok(Self::Adaptive),
-            _ => Err(format!("unknown strategy '{s}' (expected stsmc, multiplexing or adaptive)")),
+            _ => Err(format!(
+                "unknown strategy '{s}' (expected stsmc, multiplexing or adaptive)"
+            )),
         }
     }
 }
@@ -106,19 +108,49 @@ pub fn limit_demand(airframe: &Airframe, u: [f64; 4]) -> Vector4 {
 /// As [`limit_demand`], with each axis' limit multiplied by `scale` (a strategy whose demand is
 /// inflated to make up for lost effectiveness limits what the motors produce, not the demand).
 pub fn limit_demand_scaled(airframe: &Airframe, u: [f64; 4], scale: [f64; 4]) -> Vector4 {
-    let t_max = 8.0 * airframe.max_motor_force_n * airframe.coaxial_efficiency * airframe.shape_factor * scale[0];
+    let t_max = 8.0
+        * airframe.max_motor_force_n
+        * airframe.coaxial_efficiency
+        * airframe.shape_factor
+        * scale[0];
     let rp = airframe.max_roll_pitch_torque_nm;
     let (r, p) = (rp * scale[1], rp * scale[2]);
     let y = airframe.max_yaw_torque_nm * scale[3];
     let f = |v: f64, lo: f64, hi: f64| if v.is_finite() { v.clamp(lo, hi) } else { 0.0 };
-    Vector4::new(f(u[0], 0.0, t_max), f(u[1], -r, r), f(u[2], -p, p), f(u[3], -y, y))
+    Vector4::new(
+        f(u[0], 0.0, t_max),
+        f(u[1], -r, r),
+        f(u[2], -p, p),
+        f(u[3], -y, y),
+    )
 }
 
 /// Builds a strategy by kind.
-pub fn build(kind: StrategyKind, airframe: &Airframe, core_gains: &[crate::control::SmcGains; 4], allocation: crate::allocation::AntiSaturation, config: &FtcConfig) -> Box<dyn FtcStrategy> {
+pub fn build(
+    kind: StrategyKind,
+    airframe: &Airframe,
+    core_gains: &[crate::control::SmcGains; 4],
+    allocation: crate::allocation::AntiSaturation,
+    config: &FtcConfig,
+) -> Box<dyn FtcStrategy> {
     match kind {
-        StrategyKind::Stsmc => Box::new(Stsmc::new(airframe, core_gains, allocation, config.stsmc.clone())),
-        StrategyKind::Multiplexing => Box::new(Multiplexing::new(airframe, core_gains, allocation, config.multiplexing.clone())),
-        StrategyKind::Adaptive => Box::new(Adaptive::new(airframe, core_gains, allocation, config.adaptive.clone())),
+        StrategyKind::Stsmc => Box::new(Stsmc::new(
+            airframe,
+            core_gains,
+            allocation,
+            config.stsmc.clone(),
+        )),
+        StrategyKind::Multiplexing => Box::new(Multiplexing::new(
+            airframe,
+            core_gains,
+            allocation,
+            config.multiplexing.clone(),
+        )),
+        StrategyKind::Adaptive => Box::new(Adaptive::new(
+            airframe,
+            core_gains,
+            allocation,
+            config.adaptive.clone(),
+        )),
     }
 }

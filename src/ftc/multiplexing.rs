@@ -63,7 +63,8 @@ impl MixingLaw {
     /// Hover reallocation factors `c_i = F'_i / F_i` of this law (the form of Tables 2-4).
     pub fn hover_factors(&self, airframe: &Airframe) -> Option<[f64; MOTORS]> {
         let p = self.pinv?;
-        let nominal = airframe.weight_n() / (8.0 * airframe.coaxial_efficiency * airframe.shape_factor);
+        let nominal =
+            airframe.weight_n() / (8.0 * airframe.coaxial_efficiency * airframe.shape_factor);
         let f = p * Vector4::new(airframe.weight_n(), 0.0, 0.0, 0.0);
         Some(std::array::from_fn(|i| f[i] / nominal))
     }
@@ -77,7 +78,10 @@ pub struct MultiplexingTable {
 
 /// Failure mask of a list of motor numbers (1..=8).
 pub fn mask_of(motors: &[usize]) -> u8 {
-    motors.iter().filter(|m| (1..=MOTORS).contains(m)).fold(0, |m, i| m | 1 << (i - 1))
+    motors
+        .iter()
+        .filter(|m| (1..=MOTORS).contains(m))
+        .fold(0, |m, i| m | 1 << (i - 1))
 }
 
 impl MultiplexingTable {
@@ -99,7 +103,8 @@ impl MultiplexingTable {
             }
             let b = allocator.effective_b(&eff);
             let rank = rank(&b);
-            let hover_feasible = peak.is_some_and(|p| p <= airframe.max_motor_force_n * (1.0 + 1e-9));
+            let hover_feasible =
+                peak.is_some_and(|p| p <= airframe.max_motor_force_n * (1.0 + 1e-9));
             let gain_scale = match (peak, nominal_peak) {
                 (Some(p), Some(n)) if n > 0.0 => (p / n).clamp(1.0, max_gain_scale),
                 _ => max_gain_scale,
@@ -149,7 +154,12 @@ pub struct Multiplexing {
 }
 
 impl Multiplexing {
-    pub fn new(airframe: &Airframe, gains: &[SmcGains; 4], anti: AntiSaturation, config: MultiplexingConfig) -> Self {
+    pub fn new(
+        airframe: &Airframe,
+        gains: &[SmcGains; 4],
+        anti: AntiSaturation,
+        config: MultiplexingConfig,
+    ) -> Self {
         let allocator = Allocator::new(airframe, anti);
         let table = MultiplexingTable::build(airframe, &allocator, config.max_gain_scale);
         let assessor = HealthAssessor::new(airframe, allocator.clone());
@@ -190,10 +200,18 @@ impl Multiplexing {
         self.mask = mask;
         self.effectiveness = Vector8::from_fn(|i, _| if mask & (1 << i) != 0 { 0.0 } else { 1.0 });
         self.w_inv = Allocator::weights_from_effectiveness(&self.effectiveness);
-        let scale = self.table.law(mask).map_or(self.config.max_gain_scale, |l| l.gain_scale);
+        let scale = self
+            .table
+            .law(mask)
+            .map_or(self.config.max_gain_scale, |l| l.gain_scale);
         for i in 0..4 {
             self.k_sw[i] = self.base[i].switching * scale;
-            self.eps[i] = self.base[i].epsilon * if self.config.boundary_scaling { scale } else { 1.0 };
+            self.eps[i] = self.base[i].epsilon
+                * if self.config.boundary_scaling {
+                    scale
+                } else {
+                    1.0
+                };
         }
         self.health = self.assessor.assess(&self.effectiveness);
     }
@@ -207,7 +225,10 @@ impl FtcStrategy for Multiplexing {
     fn step(&mut self, core: &CoreOutput, fdi: &FdiStatus, _dt: f64) -> FtcStep {
         if self.revision != Some(fdi.revision) {
             self.revision = Some(fdi.revision);
-            let failed: Vec<usize> = (0..MOTORS).filter(|&i| fdi.failed[i]).map(|i| i + 1).collect();
+            let failed: Vec<usize> = (0..MOTORS)
+                .filter(|&i| fdi.failed[i])
+                .map(|i| i + 1)
+                .collect();
             let mask = mask_of(&failed);
             if mask != self.mask {
                 self.switch_to(mask);
@@ -216,7 +237,9 @@ impl FtcStrategy for Multiplexing {
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
         let fast = self.table.law(self.mask).and_then(|l| l.pinv.as_ref());
-        let allocation = self.allocator.allocate(&demand, &self.effectiveness, &self.w_inv, fast);
+        let allocation = self
+            .allocator
+            .allocate(&demand, &self.effectiveness, &self.w_inv, fast);
         FtcStep { demand, allocation }
     }
 
@@ -289,7 +312,12 @@ mod tests {
             let signs = a.sign_pattern(i);
             assert!(fault[0] < 0.0);
             for axis in 0..3 {
-                assert_eq!(fault[axis + 1].signum(), -signs[axis], "motor {} axis {axis}", i + 1);
+                assert_eq!(
+                    fault[axis + 1].signum(),
+                    -signs[axis],
+                    "motor {} axis {axis}",
+                    i + 1
+                );
             }
         }
     }
@@ -331,7 +359,10 @@ mod tests {
             let ours = law.hover_factors(&a1).unwrap();
             let paper = f.unwrap();
             for i in 0..MOTORS {
-                assert!((ours[i] - paper[i]).abs() < 1e-6, "{key}: {ours:?} vs {paper:?}");
+                assert!(
+                    (ours[i] - paper[i]).abs() < 1e-6,
+                    "{key}: {ours:?} vs {paper:?}"
+                );
             }
             let law = t.law(mask_of(&set)).unwrap();
             assert!(law.hover_feasible, "{key}");
@@ -352,7 +383,12 @@ mod tests {
         let t = MultiplexingTable::build(&a1, &al, 3.0);
         for (key, f) in reference().factors {
             let law = t.law(mask_of(&motors(&key))).unwrap();
-            assert_eq!(law.hover_feasible, f.is_some(), "{key}: peak {:?}", law.hover_peak_force_n);
+            assert_eq!(
+                law.hover_feasible,
+                f.is_some(),
+                "{key}: peak {:?}",
+                law.hover_peak_force_n
+            );
         }
     }
 
@@ -372,7 +408,12 @@ mod tests {
     #[test]
     fn selecting_a_law_follows_the_fdi_failure_set() {
         let a = Airframe::paper();
-        let gains = [SmcGains { lambda: 3.0, k: 3.0, switching: 6.0, epsilon: 0.15 }; 4];
+        let gains = [SmcGains {
+            lambda: 3.0,
+            k: 3.0,
+            switching: 6.0,
+            epsilon: 0.15,
+        }; 4];
         let mut m = Multiplexing::new(&a, &gains, Default::default(), Default::default());
         let mut fdi = FdiStatus::default();
         fdi.failed[5] = true;

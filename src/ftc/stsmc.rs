@@ -29,7 +29,9 @@ pub struct StsmcConfig {
 
 impl Default for StsmcConfig {
     fn default() -> Self {
-        Self { boundary_scaling: true }
+        Self {
+            boundary_scaling: true,
+        }
     }
 }
 
@@ -51,7 +53,12 @@ pub struct Stsmc {
 }
 
 impl Stsmc {
-    pub fn new(airframe: &Airframe, gains: &[SmcGains; 4], anti: AntiSaturation, config: StsmcConfig) -> Self {
+    pub fn new(
+        airframe: &Airframe,
+        gains: &[SmcGains; 4],
+        anti: AntiSaturation,
+        config: StsmcConfig,
+    ) -> Self {
         let allocator = Allocator::new(airframe, anti);
         let assessor = HealthAssessor::new(airframe, allocator.clone());
         let health = assessor.assess(&Vector8::repeat(1.0));
@@ -88,7 +95,9 @@ impl Stsmc {
     fn retune(&mut self, fdi: &FdiStatus) {
         self.effectiveness = Vector8::from_fn(|i, _| fdi.effectiveness[i]);
         self.w_inv = Allocator::weights_from_effectiveness(&self.effectiveness);
-        let loss: f64 = (0..MOTORS).map(|i| 1.0 - fdi.effectiveness[i].clamp(0.0, 1.0)).sum();
+        let loss: f64 = (0..MOTORS)
+            .map(|i| 1.0 - fdi.effectiveness[i].clamp(0.0, 1.0))
+            .sum();
         for i in 0..4 {
             let k0 = self.base[i].switching;
             self.k_sw[i] = k0 + self.delta[i] * loss;
@@ -114,7 +123,9 @@ impl FtcStrategy for Stsmc {
         }
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
-        let allocation = self.allocator.allocate(&demand, &self.effectiveness, &self.w_inv, None);
+        let allocation = self
+            .allocator
+            .allocate(&demand, &self.effectiveness, &self.w_inv, None);
         FtcStep { demand, allocation }
     }
 
@@ -135,7 +146,12 @@ mod tests {
         let l = [3.0, 5.0, 5.0, 4.0];
         let k = [3.0, 4.0, 4.0, 5.0];
         let kk = [6.0, 5.0, 5.0, 6.0];
-        std::array::from_fn(|i| SmcGains { lambda: l[i], k: k[i], switching: kk[i], epsilon: 0.15 })
+        std::array::from_fn(|i| SmcGains {
+            lambda: l[i],
+            k: k[i],
+            switching: kk[i],
+            epsilon: 0.15,
+        })
     }
 
     #[test]

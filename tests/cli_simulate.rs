@@ -1,0 +1,116 @@
+//! The `octoftc simulate` command as a user runs it.
+
+use std::process::Command;
+
+fn octoftc(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_octoftc"))
+        .args(args)
+        .output()
+        .expect("run octoftc")
+}
+
+#[test]
+fn simulate_json_reports_the_documented_fields() {
+    let out = octoftc(&[
+        "simulate",
+        "--scenario",
+        "square",
+        "--strategy",
+        "multiplexing",
+        "--seed",
+        "3",
+        "--fdi",
+        "paper",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["strategy"], "multiplexing");
+    assert_eq!(v["scenario"], "square");
+    assert_eq!(v["seed"], 3);
+    assert_eq!(v["survived"], true);
+    for axis in ["ex", "ey", "ez"] {
+        assert!(v["rms"][axis].as_f64().unwrap() >= 0.0);
+        assert!(v["max"][axis].as_f64().unwrap() >= v["rms"][axis].as_f64().unwrap());
+    }
+    assert!(v["min_altitude_m"].as_f64().unwrap() > 0.5);
+    assert!(v["saturated_steps"].as_u64().is_some());
+    let d = v["detections"].as_array().unwrap();
+    assert_eq!(d.len(), 4);
+    for (det, (m, t)) in d.iter().zip([(6, 18.28), (2, 25.8), (4, 32.8), (8, 40.8)]) {
+        assert_eq!(det["motor"], m);
+        assert_eq!(det["injected_at_s"].as_f64().unwrap(), t);
+        let at = det["detected_at_s"].as_f64().unwrap();
+        assert!(
+            (at - t - 0.5).abs() < 0.005,
+            "paper FDI decides 0.5 s later: {at}"
+        );
+    }
+}
+
+#[test]
+fn simulate_prints_a_short_summary_without_json() {
+    let out = octoftc(&["simulate", "--failures", "6@18.28"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("survived") && text.contains("motor 6"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_bad_config_file_exits_2_naming_the_field() {
+    let dir = std::env::temp_dir().join(format!("octoftc-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, "[gains]\nepsilon = nan\n").unwrap();
+    let out = octoftc(&["simulate", "--config", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("gains.epsilon"));
+    std::fs::write(&path, "[airframe]\nmass = 2\n").unwrap();
+    let out = octoftc(&["simulate", "--config", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("mass"));
+    let out = octoftc(&[
+        "simulate",
+        "--config",
+        dir.join("missing.toml").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.toml"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_arguments_exit_2_with_a_clear_message() {
+    for (args, needle) in [
+        (&["simulate", "--strategy", "pid"][..], "pid"),
+        (&["simulate", "--scenario", "circle"][..], "circle"),
+        (&["simulate", "--fdi", "oracle"][..], "oracle"),
+        (&["simulate", "--failures", "9@10"][..], "9@10"),
+    ] {
+        let out = octoftc(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(needle),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
+
+#[test]
+fn the_papers_setup_file_is_a_valid_config() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/reference/paper-setup.toml");
+    let out = octoftc(&["simulate", "--config", path, "--failures", "none", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

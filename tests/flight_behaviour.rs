@@ -1,0 +1,195 @@
+//! Behaviour of the flight core in single flights: what a user of the stack would check.
+
+use octoftc::config::Config;
+use octoftc::fdi::{DetectionKind, FdiMode};
+use octoftc::flight::{fly, parse_failures, FlightSpec};
+use octoftc::ftc::{HealthDecision, StrategyKind};
+use octoftc_mission::Scenario;
+
+fn flight(
+    strategy: StrategyKind,
+    scenario: Scenario,
+    fdi: FdiMode,
+    failures: &str,
+    seed: u64,
+) -> FlightSpec {
+    FlightSpec {
+        scenario,
+        strategy,
+        seed,
+        fdi,
+        failures: parse_failures(failures, &Config::paper()).unwrap(),
+        trace_every: 25,
+    }
+}
+
+#[test]
+fn a_single_top_motor_loss_in_hover_keeps_altitude_within_5_cm() {
+    for s in StrategyKind::ALL {
+        let f = fly(
+            &Config::paper(),
+            &flight(s, Scenario::Hover, FdiMode::Current, "6@20", 3),
+        )
+        .unwrap();
+        assert!(f.report.survived, "{s}");
+        assert!(f.report.max.ez < 0.05, "{s}: max |ez| {}", f.report.max.ez);
+        assert!(
+            f.report.min_altitude_m > 0.95,
+            "{s}: {}",
+            f.report.min_altitude_m
+        );
+    }
+}
+
+#[test]
+fn a_half_lost_propeller_is_estimated_within_a_tenth_and_flown() {
+    let f = fly(
+        &Config::paper(),
+        &flight(
+            StrategyKind::Stsmc,
+            Scenario::Hover,
+            FdiMode::Current,
+            "3@20:0.5",
+            4,
+        ),
+    )
+    .unwrap();
+    assert!(f.report.survived);
+    let last = f
+        .report
+        .detections
+        .iter()
+        .rev()
+        .find(|d| d.motor == 3)
+        .expect("motor 3 partial fault detected");
+    assert_eq!(last.kind, DetectionKind::Partial);
+    assert!(
+        (last.effectiveness - 0.5).abs() < 0.1,
+        "estimated {}",
+        last.effectiveness
+    );
+    assert!(
+        f.report.detections.iter().all(|d| d.motor == 3),
+        "{:?}",
+        f.report.detections
+    );
+    let h = f.report.health.unwrap();
+    assert!((h.effectiveness[2] - 0.5).abs() < 0.1 && !h.failed[2]);
+}
+
+#[test]
+fn losing_three_motors_of_one_side_is_reported_uncontrollable_not_flown_silently() {
+    // Motors 1, 2, 3: the paper's Table 3 marks this set "no solution".
+    for s in [StrategyKind::Stsmc, StrategyKind::Multiplexing] {
+        let f = fly(
+            &Config::paper(),
+            &flight(s, Scenario::Hover, FdiMode::Paper, "1@20,2@21,3@22", 1),
+        )
+        .unwrap();
+        let h = f.report.health.expect("health status");
+        assert!(!h.hover_feasible && !h.controllable, "{s}: {h:?}");
+        assert_eq!(
+            f.report.health_decision,
+            Some(HealthDecision::Uncontrollable),
+            "{s}"
+        );
+        assert_eq!(h.authority, [0.0; 4]);
+    }
+}
+
+#[test]
+fn health_tracks_the_remaining_authority_through_the_papers_failures() {
+    let f = fly(
+        &Config::paper(),
+        &flight(
+            StrategyKind::Stsmc,
+            Scenario::Hover,
+            FdiMode::Paper,
+            "paper",
+            1,
+        ),
+    )
+    .unwrap();
+    let h = f.report.health.unwrap();
+    assert_eq!(h.healthy_motors, 4);
+    assert_eq!(
+        h.failed,
+        [false, true, false, true, false, true, false, true]
+    );
+    assert!(h.controllable && h.rank == 4);
+    assert!(
+        h.min_authority() > 0.0 && h.min_authority() < 0.6,
+        "{:?}",
+        h.authority
+    );
+}
+
+#[test]
+fn the_adaptive_strategy_reports_no_health_status() {
+    let f = fly(
+        &Config::paper(),
+        &flight(
+            StrategyKind::Adaptive,
+            Scenario::Hover,
+            FdiMode::Current,
+            "none",
+            1,
+        ),
+    )
+    .unwrap();
+    assert!(f.report.health.is_none());
+}
+
+#[test]
+fn the_same_seed_gives_the_same_flight_bit_for_bit() {
+    let sp = flight(
+        StrategyKind::Multiplexing,
+        Scenario::Square,
+        FdiMode::Current,
+        "paper",
+        7,
+    );
+    let a = fly(&Config::paper(), &sp).unwrap();
+    let b = fly(&Config::paper(), &sp).unwrap();
+    assert_eq!(
+        serde_json::to_string(&a.report).unwrap(),
+        serde_json::to_string(&b.report).unwrap()
+    );
+    assert_eq!(a.trace, b.trace);
+    let mut other = sp.clone();
+    other.seed = 8;
+    let c = fly(&Config::paper(), &other).unwrap();
+    assert_ne!(a.trace, c.trace, "another seed gives other noise");
+}
+
+#[test]
+fn the_square_is_flown_corner_to_corner() {
+    let f = fly(
+        &Config::paper(),
+        &flight(
+            StrategyKind::Stsmc,
+            Scenario::Square,
+            FdiMode::Current,
+            "none",
+            2,
+        ),
+    )
+    .unwrap();
+    let corners = [[2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
+    for c in corners {
+        let near = f
+            .trace
+            .iter()
+            .any(|s| (s.position[0] - c[0]).hypot(s.position[1] - c[1]) < 0.05);
+        assert!(near, "corner {c:?} never reached");
+    }
+}
+
+#[test]
+fn a_bad_failure_list_is_refused_with_the_item() {
+    let c = Config::paper();
+    for bad in ["9@10", "6@-1", "6@x", "6@10:1.5", "six"] {
+        let e = parse_failures(bad, &c).unwrap_err();
+        assert!(e.contains(bad), "{bad}: {e}");
+    }
+}
