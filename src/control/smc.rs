@@ -215,6 +215,59 @@ mod tests {
         assert!(u[ROLL] < 0.0);
     }
 
+    /// Reaching condition of eq. (30): for the roll subsystem `phi'' = f + u / Ixx` under a
+    /// constant disturbance smaller than the switching gain, `V = s^2 / 2` decreases at every
+    /// step while `s` is outside the boundary layer, and `s` then stays inside it.
+    #[test]
+    fn the_sliding_variable_reaches_the_boundary_layer_and_stays() {
+        let a = Airframe::paper();
+        let mut core = SlidingCore::new(&a, paper_gains());
+        let refs = [
+            AxisReference {
+                x: 0.0,
+                ..Default::default()
+            },
+            AxisReference {
+                x: 0.0,
+                ..Default::default()
+            },
+            AxisReference::default(),
+            AxisReference::default(),
+        ];
+        let dt = 0.001;
+        let ixx = a.inertia_kg_m2[0];
+        let disturbance = 3.0; // rad/s^2, below K_roll = 5
+        core.update(&SubsystemState::default(), &refs, dt, [true; AXES]);
+        // Kicked off the manifold: a 1 rad/s roll rate.
+        let (mut phi, mut rate) = (0.0, 1.0);
+        let mut last_v = f64::INFINITY;
+        let mut inside = false;
+        for _ in 0..3000 {
+            let state = SubsystemState {
+                angles: [phi, 0.0, 0.0],
+                angle_rates: [rate, 0.0, 0.0],
+                ..Default::default()
+            };
+            let out = core.update(&state, &refs, dt, [true; AXES]);
+            let s = out.surface[ROLL].s;
+            let v = 0.5 * s * s;
+            if s.abs() > 0.15 {
+                assert!(!inside, "left the boundary layer again: s = {s}");
+                assert!(
+                    v < last_v,
+                    "V did not decrease outside the layer: {v} >= {last_v}"
+                );
+            } else {
+                inside = true;
+            }
+            last_v = v;
+            let u = out.law(&out.inv_g(), &[6.0, 5.0, 5.0, 6.0], &[0.15; AXES]);
+            rate += (u[ROLL] / ixx + disturbance) * dt;
+            phi += rate * dt;
+        }
+        assert!(inside && phi.abs() < 0.01, "phi {phi}");
+    }
+
     #[test]
     fn yaw_error_wraps_across_pi() {
         assert!(
