@@ -146,18 +146,7 @@ impl SlidingCore {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn paper_gains() -> [SmcGains; AXES] {
-        let l = [3.0, 5.0, 5.0, 4.0];
-        let k = [3.0, 4.0, 4.0, 5.0];
-        let kk = [6.0, 5.0, 5.0, 6.0];
-        std::array::from_fn(|i| SmcGains {
-            lambda: l[i],
-            k: k[i],
-            switching: kk[i],
-            epsilon: 0.15,
-        })
-    }
+    use crate::control::fixtures::paper_gains;
 
     #[test]
     fn hover_on_reference_asks_for_exactly_the_weight() {

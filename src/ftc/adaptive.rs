@@ -128,23 +128,15 @@ impl FtcStrategy for Adaptive {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::fixtures::{hover_core, paper_gains};
     use crate::control::SurfaceSample;
 
     #[test]
     fn sinking_below_the_surface_raises_the_altitude_estimate() {
         let a = Airframe::paper();
-        let gains = [SmcGains {
-            lambda: 3.0,
-            k: 3.0,
-            switching: 6.0,
-            epsilon: 0.15,
-        }; 4];
+        let gains = paper_gains();
         let mut ad = Adaptive::new(&a, &gains, Default::default(), Default::default());
-        let mut core = CoreOutput {
-            nu: [a.gravity_m_s2, 0.0, 0.0, 0.0],
-            g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
-            ..Default::default()
-        };
+        let mut core = hover_core(&a);
         core.surface[0] = SurfaceSample {
             e: -0.2,
             de: -0.1,
@@ -159,18 +151,10 @@ mod tests {
     #[test]
     fn inside_the_boundary_layer_nothing_is_learnt() {
         let a = Airframe::paper();
-        let gains = [SmcGains {
-            lambda: 3.0,
-            k: 3.0,
-            switching: 6.0,
-            epsilon: 0.15,
-        }; 4];
+        let gains = paper_gains();
         let mut ad = Adaptive::new(&a, &gains, Default::default(), Default::default());
-        let mut core = CoreOutput {
-            nu: [a.gravity_m_s2, 0.3, 0.0, 0.0],
-            g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
-            ..Default::default()
-        };
+        let mut core = hover_core(&a);
+        core.nu[1] = 0.3;
         core.surface[1] = SurfaceSample {
             e: 0.01,
             de: 0.0,
@@ -183,18 +167,9 @@ mod tests {
     #[test]
     fn estimates_stay_within_the_projection() {
         let a = Airframe::paper();
-        let gains = [SmcGains {
-            lambda: 3.0,
-            k: 3.0,
-            switching: 6.0,
-            epsilon: 0.15,
-        }; 4];
+        let gains = paper_gains();
         let mut ad = Adaptive::new(&a, &gains, Default::default(), Default::default());
-        let mut core = CoreOutput {
-            nu: [a.gravity_m_s2, 0.0, 0.0, 0.0],
-            g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
-            ..Default::default()
-        };
+        let mut core = hover_core(&a);
         core.surface[0] = SurfaceSample {
             e: -5.0,
             de: -5.0,

@@ -256,6 +256,7 @@ impl FtcStrategy for Multiplexing {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::fixtures::{hover_core, paper_gains};
     use serde::Deserialize;
 
     #[derive(Deserialize)]
@@ -408,22 +409,13 @@ mod tests {
     #[test]
     fn selecting_a_law_follows_the_fdi_failure_set() {
         let a = Airframe::paper();
-        let gains = [SmcGains {
-            lambda: 3.0,
-            k: 3.0,
-            switching: 6.0,
-            epsilon: 0.15,
-        }; 4];
+        let gains = paper_gains();
         let mut m = Multiplexing::new(&a, &gains, Default::default(), Default::default());
         let mut fdi = FdiStatus::default();
         fdi.failed[5] = true;
         fdi.effectiveness[5] = 0.0;
         fdi.revision = 1;
-        let core = CoreOutput {
-            nu: [a.gravity_m_s2, 0.0, 0.0, 0.0],
-            g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
-            ..Default::default()
-        };
+        let core = hover_core(&a);
         let out = m.step(&core, &fdi, 0.004);
         assert_eq!(m.active_mask(), mask_of(&[6]));
         assert_eq!(out.allocation.forces[5], 0.0);

@@ -141,18 +141,7 @@ impl FtcStrategy for Stsmc {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn paper_gains() -> [SmcGains; 4] {
-        let l = [3.0, 5.0, 5.0, 4.0];
-        let k = [3.0, 4.0, 4.0, 5.0];
-        let kk = [6.0, 5.0, 5.0, 6.0];
-        std::array::from_fn(|i| SmcGains {
-            lambda: l[i],
-            k: k[i],
-            switching: kk[i],
-            epsilon: 0.15,
-        })
-    }
+    use crate::control::fixtures::{hover_core, paper_gains};
 
     #[test]
     fn gains_grow_by_g_scaled_eq_44_per_lost_motor() {
@@ -180,11 +169,7 @@ mod tests {
         fdi.effectiveness[1] = 0.0;
         fdi.failed[1] = true;
         fdi.revision = 1;
-        let core = CoreOutput {
-            nu: [a.gravity_m_s2, 0.0, 0.0, 0.0],
-            g: [1.0 / a.mass_kg, 1.0 / 0.042, 1.0 / 0.042, 1.0 / 0.075],
-            ..Default::default()
-        };
+        let core = hover_core(&a);
         let out = s.step(&core, &fdi, 0.004);
         assert_eq!(out.allocation.forces[1], 0.0);
         assert!((out.allocation.achieved[0] - a.weight_n()).abs() < 1e-9);
