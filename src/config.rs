@@ -301,6 +301,12 @@ impl Config {
             1.0,
             20.0,
         )?;
+        check(
+            "multiplexing.gain_exponent",
+            self.multiplexing.gain_exponent,
+            0.0,
+            5.0,
+        )?;
         let ad = &self.adaptive;
         for i in 0..4 {
             check(&format!("adaptive.gamma[{i}]"), ad.gamma[i], 0.0, 1e3)?;

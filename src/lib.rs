@@ -9,10 +9,12 @@
 //! - [`fdi`]: current-based fault detection and isolation, and the paper's simulated FDI (pure).
 //! - [`ftc`]: the three strategies behind one trait, health assessment and policy.
 //! - [`flight`]: the control pipeline of one vehicle, lockstep simulated flights, metrics.
+//! - [`experiment`]: the paper's 60-flight comparison as a campaign: tables, figures, data.
 //! - [`config`]: the TOML configuration (the paper's `reference/paper-setup.toml` loads as is).
 pub mod allocation;
 pub mod config;
 pub mod control;
+pub mod experiment;
 pub mod fdi;
 pub mod flight;
 pub mod ftc;

@@ -21,6 +21,8 @@ struct Cli {
 enum Command {
     /// Fly one scenario in lockstep simulation and report the tracking errors and detections.
     Simulate(cli::simulate::SimulateArgs),
+    /// Run the paper's comparison campaign (strategies x scenarios x trials) and report it beside the paper's tables.
+    Experiment(cli::experiment::ExperimentArgs),
     // (subcommands: one line here and one arm in `main`)
 }
 
@@ -32,6 +34,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate(a) => cli::simulate::run(a),
+        Command::Experiment(a) => cli::experiment::run(a),
     };
     match result {
         Ok(Ok(())) => ExitCode::SUCCESS,

@@ -125,13 +125,15 @@ impl Allocator {
                 w_inv[i] = 0.0;
             }
         }
-        let first = match fast {
-            Some(p) => Some(p * demand),
-            None => weighted_pinv(&b, &w_inv).map(|p| p * demand),
+        // The pseudo-inverse of the current weights, kept for the yaw retries below.
+        let mut p = match fast {
+            Some(p) => *p,
+            None => match weighted_pinv(&b, &w_inv) {
+                Some(p) => p,
+                None => return self.finish(&b, demand, Vector8::zeros()),
+            },
         };
-        let Some(mut forces) = first else {
-            return self.finish(&b, demand, Vector8::zeros());
-        };
+        let mut forces = p * demand;
         let limit = self.anti.eta2 * self.f_max;
         if forces.iter().all(|f| *f <= limit && *f >= self.f_min) {
             return self.finish(&b, demand, forces);
@@ -153,7 +155,10 @@ impl Allocator {
                 break;
             }
             match weighted_pinv(&b, &w_inv) {
-                Some(p) => forces = p * demand,
+                Some(next) => {
+                    p = next;
+                    forces = p * demand;
+                }
                 None => break,
             }
         }
@@ -164,9 +169,6 @@ impl Allocator {
             // that still leaves thrust, roll and pitch served (or serves them best).
             let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
             let mut best = out;
-            let Some(p) = weighted_pinv(&b, &w_inv) else {
-                return best;
-            };
             let served = |a: &Allocation| err(a) < 1e-9 * (1.0 + demand.norm());
             // Without yaw first: if even that cannot serve thrust, roll and pitch, keeping
             // some yaw cannot either; if it can, try keeping half of the yaw.

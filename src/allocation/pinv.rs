@@ -19,13 +19,12 @@ pub fn damped_weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4>
 }
 
 fn pinv_with(b: &Matrix4x8, w_inv: &Vector8, damped_fallback: bool) -> Option<Matrix8x4> {
-    let mut m = Matrix4::zeros();
-    for i in 0..b.ncols() {
-        if w_inv[i] != 0.0 {
-            let c = b.column(i);
-            m += c * c.transpose() * w_inv[i];
-        }
+    // B W^-1 (columns scaled), then M = B W^-1 B^T and P = (B W^-1)^T M^-1.
+    let mut bw = *b;
+    for (i, mut c) in bw.column_iter_mut().enumerate() {
+        c *= w_inv[i];
     }
+    let m = bw * b.transpose();
     let m_inv = match invert_spd(&m) {
         Some(inv) => inv,
         None if damped_fallback => {
@@ -37,13 +36,7 @@ fn pinv_with(b: &Matrix4x8, w_inv: &Vector8, damped_fallback: bool) -> Option<Ma
         }
         None => return None,
     };
-    let mut p = Matrix8x4::zeros();
-    for i in 0..b.ncols() {
-        if w_inv[i] != 0.0 {
-            p.set_row(i, &((m_inv * b.column(i)).transpose() * w_inv[i]));
-        }
-    }
-    Some(p)
+    Some(bw.transpose() * m_inv)
 }
 
 /// Inverse of a symmetric positive-definite 4x4 matrix, `None` when it is (nearly) singular.

@@ -1,5 +1,6 @@
 //! The subcommands of the `octoftc` binary, one module each.
 
+pub mod experiment;
 pub mod simulate;
 
 use octoftc::config::Config;

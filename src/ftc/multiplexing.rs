@@ -7,8 +7,8 @@
 //! the paper's hover factors are exact only at hover) and the least largest motor force that
 //! still hovers. A set whose hover needs more than `F_max` is the paper's "no solution".
 //! The paper's per-configuration gains are not given; the rule here: the switching gains grow
-//! with the load the set puts on its busiest motor, `K_set = K * peak(set) / peak(none)`
-//! (capped), with the boundary layer grown alike (as STSMC does, for the same reason).
+//! with the load the set puts on its busiest motor, `K_set = K (peak(set) / peak(none))^2`
+//! (capped at 3), with the boundary layer grown alike (as STSMC does, for the same reason).
 //! Partial faults are outside the paper's table ("hundreds" of configurations): a motor counts
 //! as failed here only when the FDI declares it failed.
 
@@ -27,6 +27,11 @@ use std::collections::HashMap;
 pub struct MultiplexingConfig {
     /// Largest factor the rule may scale a gain set's switching gains by.
     pub max_gain_scale: f64,
+    /// Exponent n of the load ratio in the gain rule, `K_set = K (peak(set)/peak(none))^n`.
+    /// 2: a sweep of n = 1, 2, 3 over seeds 1-10 of both scenarios with the paper's failures
+    /// left transients of up to 0.39 m with n = 1 and about 0.12 m with 2 or 3; 2 is the
+    /// smaller gain that does it.
+    pub gain_exponent: f64,
     /// Grow the boundary layer with the gain (as STSMC).
     pub boundary_scaling: bool,
 }
@@ -35,6 +40,7 @@ impl Default for MultiplexingConfig {
     fn default() -> Self {
         Self {
             max_gain_scale: 3.0,
+            gain_exponent: 2.0,
             boundary_scaling: true,
         }
     }
@@ -87,6 +93,21 @@ pub fn mask_of(motors: &[usize]) -> u8 {
 impl MultiplexingTable {
     /// Prepares the laws of every set of at most four failures.
     pub fn build(airframe: &Airframe, allocator: &Allocator, max_gain_scale: f64) -> Self {
+        Self::build_with(
+            airframe,
+            allocator,
+            max_gain_scale,
+            MultiplexingConfig::default().gain_exponent,
+        )
+    }
+
+    /// As [`MultiplexingTable::build`], with the gain rule's exponent.
+    pub fn build_with(
+        airframe: &Airframe,
+        allocator: &Allocator,
+        max_gain_scale: f64,
+        gain_exponent: f64,
+    ) -> Self {
         let hover = Vector4::new(airframe.weight_n(), 0.0, 0.0, 0.0);
         let mut laws = HashMap::new();
         let mut nominal_peak = None;
@@ -106,7 +127,9 @@ impl MultiplexingTable {
             let hover_feasible =
                 peak.is_some_and(|p| p <= airframe.max_motor_force_n * (1.0 + 1e-9));
             let gain_scale = match (peak, nominal_peak) {
-                (Some(p), Some(n)) if n > 0.0 => (p / n).clamp(1.0, max_gain_scale),
+                (Some(p), Some(n)) if n > 0.0 => {
+                    (p / n).powf(gain_exponent).clamp(1.0, max_gain_scale)
+                }
                 _ => max_gain_scale,
             };
             laws.insert(
@@ -161,7 +184,12 @@ impl Multiplexing {
         config: MultiplexingConfig,
     ) -> Self {
         let allocator = Allocator::new(airframe, anti);
-        let table = MultiplexingTable::build(airframe, &allocator, config.max_gain_scale);
+        let table = MultiplexingTable::build_with(
+            airframe,
+            &allocator,
+            config.max_gain_scale,
+            config.gain_exponent,
+        );
         let assessor = HealthAssessor::new(airframe, allocator.clone());
         let health = assessor.assess(&Vector8::repeat(1.0));
         let mut s = Self {

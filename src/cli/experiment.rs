@@ -1,0 +1,212 @@
+//! `octoftc experiment`: the paper's comparison campaign, and `experiment merge` for shards.
+
+use super::{load_config, parse_fdi, parse_scenario, parse_strategy, Usage};
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use octoftc::experiment::{self, CampaignSpec, FlightKey, Outcome, PaperFigures, Shard};
+use octoftc::fdi::FdiMode;
+use octoftc::ftc::StrategyKind;
+use octoftc_mission::Scenario;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct ExperimentArgs {
+    #[command(subcommand)]
+    command: Option<ExperimentCommand>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(clap::Subcommand)]
+enum ExperimentCommand {
+    /// Combine the output directories of shards (--shard K/N) into one report.
+    Merge(MergeArgs),
+}
+
+/// A set of scenarios (`hover`, `square` or `all`).
+#[derive(Clone)]
+struct Scenarios(Vec<Scenario>);
+
+fn parse_scenarios(s: &str) -> Result<Scenarios, String> {
+    if s.trim().eq_ignore_ascii_case("all") {
+        Ok(Scenarios(Scenario::ALL.to_vec()))
+    } else {
+        parse_scenario(s).map(|x| Scenarios(vec![x]))
+    }
+}
+
+/// A set of strategies (a name or `all`).
+#[derive(Clone)]
+struct Strategies(Vec<StrategyKind>);
+
+fn parse_strategies(s: &str) -> Result<Strategies, String> {
+    if s.trim().eq_ignore_ascii_case("all") {
+        Ok(Strategies(StrategyKind::ALL.to_vec()))
+    } else {
+        parse_strategy(s).map(|x| Strategies(vec![x]))
+    }
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// hover, square or all.
+    #[arg(long, default_value = "all", value_parser = parse_scenarios)]
+    scenario: Scenarios,
+    /// stsmc, multiplexing, adaptive or all.
+    #[arg(long, default_value = "all", value_parser = parse_strategies)]
+    strategy: Strategies,
+    /// Trials per scenario and strategy [default: the configuration's experiment.trials_per_strategy, 10].
+    #[arg(long)]
+    trials: Option<usize>,
+    /// Trial k flies with seed SEED + k.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// current (model-based detection) or paper (fixed 0.5 s after each injection).
+    #[arg(long, default_value = "current", value_parser = parse_fdi)]
+    fdi: FdiMode,
+    /// Configuration file (TOML; tables of reference/paper-setup.toml plus ours).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output directory (written all at once; replaces an earlier octoftc output there, never other files).
+    #[arg(long, default_value = "out/experiment")]
+    out: PathBuf,
+    /// Flights in parallel [default: one per core].
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only shard K of N (1 <= K <= N, a contiguous block of trials); combine the shards
+    /// with `octoftc experiment merge`.
+    #[arg(long, value_parser = Shard::parse)]
+    shard: Option<Shard>,
+    /// Keep a trace row (CSV, figures) every this many control steps (10 = 25 rows/s at 250 Hz).
+    #[arg(long, default_value_t = experiment::campaign::DEFAULT_TRACE_EVERY)]
+    trace_every: usize,
+    /// Directory with the paper's paper-results.csv and paper-cpu-time.csv [default: the
+    /// project's reference/].
+    #[arg(long)]
+    paper_dir: Option<PathBuf>,
+    /// Print summary.json instead of the tables.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct MergeArgs {
+    /// Output directories of the shards.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output directory of the merged campaign.
+    #[arg(long, default_value = "out/experiment")]
+    out: PathBuf,
+    /// Threads for reading traces and drawing [default: one per core].
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Directory with the paper's paper-results.csv and paper-cpu-time.csv.
+    #[arg(long)]
+    paper_dir: Option<PathBuf>,
+    /// Print summary.json instead of the tables.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: ExperimentArgs) -> Result<Result<(), anyhow::Error>, Usage> {
+    match args.command {
+        Some(ExperimentCommand::Merge(m)) => run_merge(m),
+        None => run_campaign(args.run),
+    }
+}
+
+fn paper_figures(dir: &Option<PathBuf>) -> Result<Option<PaperFigures>, Usage> {
+    let found = PaperFigures::locate(dir.as_deref()).map_err(Usage)?;
+    if found.is_none() {
+        eprintln!(
+            "warning: the paper's figures (reference/paper-results.csv, paper-cpu-time.csv) were not found; \
+             reporting ours alone (give --paper-dir DIR)"
+        );
+    }
+    Ok(found)
+}
+
+fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, Usage> {
+    if jobs == Some(0) {
+        return Err(Usage("--jobs must be at least 1".into()));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.unwrap_or(0))
+        .build()
+        .map_err(|e| Usage(format!("cannot start {} threads: {e}", jobs.unwrap_or(0))))
+}
+
+fn finish(outcome: &Outcome, json: bool, started: Instant) {
+    if json {
+        print!("{}", outcome.summary_json);
+    } else {
+        println!("{}", outcome.tables);
+    }
+    eprintln!(
+        "wrote {} (report.md, summary.json, timing.json, {} flight CSVs, figures) in {:.1} s",
+        outcome.dir.display(),
+        outcome.summary.flights.len(),
+        started.elapsed().as_secs_f64()
+    );
+}
+
+fn run_campaign(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
+    let started = Instant::now();
+    let config = load_config(&args.config)?;
+    let spec = CampaignSpec {
+        scenarios: args.scenario.0,
+        strategies: args.strategy.0,
+        trials: args.trials.unwrap_or(config.experiment.trials_per_strategy),
+        seed: args.seed,
+        fdi: args.fdi,
+        shard: args.shard.unwrap_or_default(),
+        trace_every: args.trace_every,
+    };
+    spec.validate().map_err(Usage)?;
+    let paper = paper_figures(&args.paper_dir)?;
+    let pool = pool(args.jobs)?;
+    let flights = spec.flights().len();
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(flights as u64), target);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} flights, {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let progress = |k: &FlightKey| {
+        bar.inc(1);
+        if bar.position() >= flights as u64 {
+            bar.set_message("writing the report and figures");
+        } else {
+            bar.set_message(k.to_string());
+        }
+    };
+    let result =
+        pool.install(|| experiment::run(&config, &spec, &args.out, paper.as_ref(), &progress));
+    bar.finish_and_clear();
+    Ok((|| {
+        let outcome = result.context("experiment failed")?;
+        finish(&outcome, args.json, started);
+        Ok(())
+    })())
+}
+
+fn run_merge(args: MergeArgs) -> Result<Result<(), anyhow::Error>, Usage> {
+    let started = Instant::now();
+    let paper = paper_figures(&args.paper_dir)?;
+    let pool = pool(args.jobs)?;
+    let result = pool.install(|| experiment::merge::merge(&args.dirs, &args.out, paper.as_ref()));
+    Ok((|| {
+        let outcome = result?;
+        finish(&outcome, args.json, started);
+        Ok(())
+    })())
+}
