@@ -18,6 +18,8 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
+// Parsed once at start-up: the size of the largest arguments does not matter.
+#[allow(clippy::large_enum_variant)]
 enum Command {
     /// Fly one scenario in lockstep simulation and report the tracking errors and detections.
     Simulate(cli::simulate::SimulateArgs),
