@@ -10,11 +10,17 @@
 //! - [`ftc`]: the three strategies behind one trait, health assessment and policy.
 //! - [`flight`]: the control pipeline of one vehicle, lockstep simulated flights, metrics.
 //! - [`experiment`]: the paper's 60-flight comparison as a campaign: tables, figures, data.
+//! - [`runtime`]: the fixed-rate real-time control loop, clocks, timing, the HAL it drives.
+//! - [`bridge`]: MAVLink (links, telemetry, commands, missions, tlog, the frame conversion).
+//! - [`params`]: the MAVLink parameter set, validated and persisted.
 //! - [`config`]: the TOML configuration (the paper's `reference/paper-setup.toml` loads as is).
 pub mod allocation;
+pub mod bridge;
 pub mod config;
 pub mod control;
 pub mod experiment;
 pub mod fdi;
 pub mod flight;
 pub mod ftc;
+pub mod params;
+pub mod runtime;

@@ -13,8 +13,9 @@ use std::process::ExitCode;
     about = "Fault-tolerant flight stack for coaxial octorotors"
 )]
 struct Cli {
+    /// Without a subcommand: `sitl` with its defaults.
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand)]
@@ -25,6 +26,8 @@ enum Command {
     Simulate(cli::simulate::SimulateArgs),
     /// Run the paper's comparison campaign (strategies x scenarios x trials) and report it beside the paper's tables.
     Experiment(cli::experiment::ExperimentArgs),
+    /// Run the stack in real time on the simulated HAL with its MAVLink bridge (like PX4 SITL).
+    Sitl(cli::sitl::SitlArgs),
     // (subcommands: one line here and one arm in `main`)
 }
 
@@ -35,8 +38,10 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Simulate(a) => cli::simulate::run(a),
-        Command::Experiment(a) => cli::experiment::run(a),
+        Some(Command::Simulate(a)) => cli::simulate::run(a),
+        Some(Command::Experiment(a)) => cli::experiment::run(a),
+        Some(Command::Sitl(a)) => cli::sitl::run(a),
+        None => cli::sitl::run(cli::sitl::SitlArgs::defaults()),
     };
     match result {
         Ok(Ok(())) => ExitCode::SUCCESS,

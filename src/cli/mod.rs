@@ -2,6 +2,7 @@
 
 pub mod experiment;
 pub mod simulate;
+pub mod sitl;
 
 use octoftc::config::Config;
 use octoftc::fdi::FdiMode;

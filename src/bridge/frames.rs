@@ -1,0 +1,224 @@
+//! The one place where the stack's frames meet MAVLink's.
+//!
+//! The paper and the whole stack use an earth frame with **z up, x forward, y left** and a body
+//! frame with z up (FLU); MAVLink speaks **NED** (x north, y east, z down) and body **FRD**.
+//! With the stack's x axis pointing north the two earth frames differ by a rotation of pi about
+//! x, `T = diag(1, -1, -1)`, and so do the body frames. For ZYX Euler angles
+//! `T Rz(psi) Ry(theta) Rx(phi) T = Rz(-psi) Ry(-theta) Rx(phi)`: roll is the same number, pitch
+//! and yaw change sign, and so do the q and r body rates.
+//!
+//! Geodetic positions come from a fixed origin (a motion-capture hall has no GPS; the origin
+//! makes GLOBAL_POSITION_INT and global mission items possible). The projection is the local
+//! equirectangular one, exact to well under a millimetre over the few hundred metres such a
+//! vehicle flies.
+
+/// Earth-frame vector (x forward/north, y left, z up) to NED.
+pub fn earth_to_ned(v: [f64; 3]) -> [f64; 3] {
+    [v[0], -v[1], -v[2]]
+}
+
+/// NED vector to the earth frame (x forward/north, y left, z up).
+pub fn ned_to_earth(v: [f64; 3]) -> [f64; 3] {
+    [v[0], -v[1], -v[2]]
+}
+
+/// Attitude [roll, pitch, yaw] (ZYX, FLU body in the z-up earth frame) to MAVLink's
+/// [roll, pitch, yaw] (FRD body in NED), rad; yaw wrapped to (-pi, pi].
+pub fn attitude_to_ned(att: [f64; 3]) -> [f64; 3] {
+    [att[0], -att[1], wrap_pi(-att[2])]
+}
+
+/// Body rates [p, q, r] (FLU) to FRD, rad/s.
+pub fn rates_to_frd(rates: [f64; 3]) -> [f64; 3] {
+    [rates[0], -rates[1], -rates[2]]
+}
+
+/// A MAVLink heading (NED yaw, rad, clockwise from north) to the stack's yaw (counter-clockwise
+/// from x), wrapped to (-pi, pi].
+pub fn yaw_from_ned(yaw_ned: f64) -> f64 {
+    wrap_pi(-yaw_ned)
+}
+
+/// Wraps an angle to (-pi, pi].
+pub fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if !a.is_finite() {
+        return 0.0;
+    }
+    let mut w = a % TAU;
+    if w > PI {
+        w -= TAU;
+    } else if w <= -PI {
+        w += TAU;
+    }
+    w
+}
+
+/// Mean earth radius used by the local projection, m.
+pub const EARTH_RADIUS_M: f64 = 6_371_000.0;
+
+/// The geodetic point of the earth frame's origin (the point on the ground where x = y = z = 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeoOrigin {
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Longitude, degrees.
+    pub lon_deg: f64,
+    /// Altitude above mean sea level, m.
+    pub alt_m: f64,
+}
+
+impl Default for GeoOrigin {
+    /// PX4 SITL's default home (Zurich), so scripts written against PX4 SITL find familiar
+    /// coordinates.
+    fn default() -> Self {
+        Self {
+            lat_deg: 47.397742,
+            lon_deg: 8.545594,
+            alt_m: 488.0,
+        }
+    }
+}
+
+impl GeoOrigin {
+    /// Parses `LAT,LON,ALT` (degrees, degrees, m AMSL).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+        let bad =
+            || format!("bad origin '{text}': expected LAT,LON,ALT, e.g. 47.397742,8.545594,488");
+        if parts.len() != 3 {
+            return Err(bad());
+        }
+        let v: Vec<f64> = parts
+            .iter()
+            .map(|p| p.parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<_, _>>()?;
+        let o = Self {
+            lat_deg: v[0],
+            lon_deg: v[1],
+            alt_m: v[2],
+        };
+        if !(o.lat_deg.abs() <= 85.0
+            && o.lon_deg.abs() <= 180.0
+            && o.alt_m.is_finite()
+            && o.alt_m.abs() < 1e5)
+        {
+            return Err(format!(
+                "bad origin '{text}': latitude must be within +-85 deg, longitude +-180 deg"
+            ));
+        }
+        Ok(o)
+    }
+
+    /// Earth-frame position (m, z up) to (latitude deg, longitude deg, altitude m AMSL).
+    pub fn to_global(&self, p: [f64; 3]) -> (f64, f64, f64) {
+        let [n, e, d] = earth_to_ned(p);
+        let lat = self.lat_deg + (n / EARTH_RADIUS_M).to_degrees();
+        let lon =
+            self.lon_deg + (e / (EARTH_RADIUS_M * self.lat_deg.to_radians().cos())).to_degrees();
+        (lat, lon, self.alt_m - d)
+    }
+
+    /// (latitude deg, longitude deg, altitude m AMSL) to the earth-frame position (m, z up).
+    pub fn to_local(&self, lat_deg: f64, lon_deg: f64, alt_m: f64) -> [f64; 3] {
+        let n = (lat_deg - self.lat_deg).to_radians() * EARTH_RADIUS_M;
+        let e = (lon_deg - self.lon_deg).to_radians()
+            * EARTH_RADIUS_M
+            * self.lat_deg.to_radians().cos();
+        ned_to_earth([n, e, self.alt_m - alt_m])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    type M3 = [[f64; 3]; 3];
+
+    fn mul(a: &M3, b: &M3) -> M3 {
+        let mut c = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                c[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+            }
+        }
+        c
+    }
+
+    /// Body-to-earth rotation of ZYX Euler angles.
+    fn rotation(att: [f64; 3]) -> M3 {
+        let [phi, theta, psi] = att;
+        let (sf, cf) = phi.sin_cos();
+        let (st, ct) = theta.sin_cos();
+        let (sp, cp) = psi.sin_cos();
+        let rz = [[cp, -sp, 0.0], [sp, cp, 0.0], [0.0, 0.0, 1.0]];
+        let ry = [[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]];
+        let rx = [[1.0, 0.0, 0.0], [0.0, cf, -sf], [0.0, sf, cf]];
+        mul(&rz, &mul(&ry, &rx))
+    }
+
+    #[test]
+    fn climbing_is_negative_down_and_flying_left_is_west() {
+        assert_eq!(earth_to_ned([0.0, 0.0, 1.0]), [0.0, 0.0, -1.0]);
+        assert_eq!(earth_to_ned([2.0, 1.0, 0.0]), [2.0, -1.0, 0.0]);
+        let p = [1.5, -0.25, 3.0];
+        assert_eq!(ned_to_earth(earth_to_ned(p)), p);
+    }
+
+    #[test]
+    fn converted_angles_describe_the_same_physical_attitude() {
+        // T R_flu(att) T must equal R_frd(converted att) for any attitude.
+        let t = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
+        for att in [
+            [0.1, 0.2, 0.3],
+            [-0.4, 0.05, 2.9],
+            [0.0, -0.3, -1.2],
+            [0.7, 0.6, 3.1],
+        ] {
+            let lhs = mul(&t, &mul(&rotation(att), &t));
+            let rhs = rotation(attitude_to_ned(att));
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((lhs[i][j] - rhs[i][j]).abs() < 1e-12, "{att:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn nose_down_pitch_in_the_paper_frame_is_negative_pitch_in_ned() {
+        // Paper frame: +theta about y-left turns the nose (body x) toward -z, i.e. down.
+        let nose = rotation([0.0, 0.2, 0.0]);
+        assert!(nose[2][0] < 0.0);
+        assert!(attitude_to_ned([0.0, 0.2, 0.0])[1] < 0.0);
+        // Turning left (counter-clockwise seen from above) is a negative NED heading.
+        assert!(attitude_to_ned([0.0, 0.0, 0.5])[2] < 0.0);
+        assert!((yaw_from_ned(attitude_to_ned([0.0, 0.0, 0.5])[2]) - 0.5).abs() < 1e-12);
+        assert_eq!(rates_to_frd([0.1, 0.2, 0.3]), [0.1, -0.2, -0.3]);
+    }
+
+    #[test]
+    fn a_metre_north_is_about_nine_microdegrees_and_round_trips() {
+        let o = GeoOrigin::default();
+        let (lat, lon, alt) = o.to_global([1.0, 0.0, 0.0]);
+        assert!((lat - o.lat_deg - 8.993e-6).abs() < 1e-8, "{lat}");
+        assert_eq!(lon, o.lon_deg);
+        assert_eq!(alt, o.alt_m);
+        let (lat, lon, alt) = o.to_global([0.0, 2.0, 1.0]);
+        assert!(lon < o.lon_deg, "y left is west");
+        assert_eq!(alt, o.alt_m + 1.0);
+        let back = o.to_local(lat, lon, alt);
+        for (b, p) in back.iter().zip([0.0, 2.0, 1.0]) {
+            assert!((b - p).abs() < 1e-6, "{back:?}");
+        }
+    }
+
+    #[test]
+    fn origin_text_is_parsed_and_checked() {
+        let o = GeoOrigin::parse("10.5, -20.25, 100").unwrap();
+        assert_eq!((o.lat_deg, o.lon_deg, o.alt_m), (10.5, -20.25, 100.0));
+        assert!(GeoOrigin::parse("91,0,0").is_err());
+        assert!(GeoOrigin::parse("nan,0,0").is_err());
+        assert!(GeoOrigin::parse("1,2").is_err());
+    }
+}

@@ -1,0 +1,787 @@
+//! The stack's parameters: every gain, the FTC strategy, the FDI thresholds, the loop rate and the
+//! supervisor's settings, by name, with type, range and effect. No MAVLink here: the bridge
+//! serves this table over the parameter protocol.
+//!
+//! Values live in a [`Model`] (the [`Config`] and the [`VehicleSettings`]); each parameter reads
+//! and writes one field of it, so a parameter can never disagree with the configuration that is
+//! flown. A set is validated (type, finiteness, range, then the whole configuration's own
+//! validation) before anything changes. Persistence and import/export use QGroundControl's
+//! `.params` text format, written atomically (temporary file, fsync, rename).
+
+use crate::config::Config;
+use crate::ftc::StrategyKind;
+use crate::runtime::VehicleSettings;
+use std::path::Path;
+
+/// Types a parameter can have (MAVLink MAV_PARAM_TYPE numbering in [`ParamType::mav_code`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamType {
+    Int32,
+    Real32,
+}
+
+impl ParamType {
+    /// MAV_PARAM_TYPE: INT32 = 6, REAL32 = 9.
+    pub fn mav_code(self) -> u8 {
+        match self {
+            ParamType::Int32 => 6,
+            ParamType::Real32 => 9,
+        }
+    }
+
+    pub fn from_mav_code(code: u8) -> Option<Self> {
+        match code {
+            6 => Some(ParamType::Int32),
+            9 => Some(ParamType::Real32),
+            _ => None,
+        }
+    }
+}
+
+/// What a change of the parameter does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Effect {
+    /// Rebuilds the flight controller; the new one takes over at the next disarmed step.
+    Controller,
+    /// Switches the FTC strategy at once, in flight too.
+    Strategy,
+    /// New supervisor settings, at once.
+    Settings,
+    /// Read by the MAVLink bridge itself, at once.
+    Bridge,
+    /// Takes effect at the next start.
+    Restart,
+}
+
+/// Everything the parameters describe.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    pub config: Config,
+    pub settings: VehicleSettings,
+    pub strategy: StrategyKind,
+    /// MAV_CMD_INJECT_FAILURE is carried out only when this is set (PX4's SYS_FAILURE_EN).
+    pub failure_injection: bool,
+}
+
+/// One parameter.
+pub struct ParamDef {
+    /// At most 16 characters (MAVLink's param_id).
+    pub name: &'static str,
+    pub kind: ParamType,
+    pub min: f64,
+    pub max: f64,
+    pub effect: Effect,
+    /// Meaning and unit.
+    pub doc: &'static str,
+    get: fn(&Model) -> f64,
+    set: fn(&mut Model, f64),
+}
+
+fn strategy_code(s: StrategyKind) -> f64 {
+    match s {
+        StrategyKind::Stsmc => 0.0,
+        StrategyKind::Multiplexing => 1.0,
+        StrategyKind::Adaptive => 2.0,
+    }
+}
+
+fn strategy_of(v: f64) -> StrategyKind {
+    match v as i64 {
+        1 => StrategyKind::Multiplexing,
+        2 => StrategyKind::Adaptive,
+        _ => StrategyKind::Stsmc,
+    }
+}
+
+macro_rules! real {
+    ($name:literal, $min:expr, $max:expr, $effect:ident, $doc:literal, |$m:ident| $field:expr) => {
+        ParamDef {
+            name: $name,
+            kind: ParamType::Real32,
+            min: $min,
+            max: $max,
+            effect: Effect::$effect,
+            doc: $doc,
+            get: |$m: &Model| $field,
+            set: |$m: &mut Model, v: f64| $field = v,
+        }
+    };
+}
+
+/// The parameter table; the index of a parameter is its place here (dense and stable).
+pub static PARAMS: &[ParamDef] = &[
+    ParamDef {
+        name: "FTC_MODE",
+        kind: ParamType::Int32,
+        min: 0.0,
+        max: 2.0,
+        effect: Effect::Strategy,
+        doc: "FTC strategy: 0 STSMC, 1 Multiplexing, 2 Adaptive (ASMCA); changes in flight",
+        get: |m| strategy_code(m.strategy),
+        set: |m, v| m.strategy = strategy_of(v),
+    },
+    real!(
+        "FDI_DROP_RATIO",
+        0.05,
+        0.99,
+        Controller,
+        "current drop (fraction of expected) that means a complete failure",
+        |m| m.config.fdi.current_drop_ratio
+    ),
+    real!(
+        "FDI_CONFIRM_S",
+        0.0,
+        5.0,
+        Controller,
+        "how long the drop must last before a failure is declared, s",
+        |m| m.config.fdi.confirmation_time_s
+    ),
+    real!(
+        "FDI_PART_THR",
+        0.0,
+        1.0,
+        Controller,
+        "estimated effectiveness below which a partial fault is declared",
+        |m| m.config.fdi.partial_threshold
+    ),
+    real!(
+        "FDI_PART_CONF_S",
+        0.0,
+        60.0,
+        Controller,
+        "how long a partial fault must last, s",
+        |m| m.config.fdi.partial_confirmation_s
+    ),
+    real!(
+        "FDI_MIN_CUR_A",
+        0.0,
+        100.0,
+        Controller,
+        "below this expected current a motor is not judged, A",
+        |m| m.config.fdi.min_expected_current_a
+    ),
+    real!(
+        "FDI_RUN_RATIO",
+        0.0,
+        1.0,
+        Controller,
+        "rotor speed ratio that means still turning (current sensor fault), -",
+        |m| m.config.fdi.running_speed_ratio
+    ),
+    real!(
+        "FDI_SENS_TAU_S",
+        0.001,
+        10.0,
+        Controller,
+        "current sensor time constant of the FDI model, s",
+        |m| m.config.fdi.current_sensor_time_constant_s
+    ),
+    real!(
+        "SMC_LAM_Z",
+        0.0,
+        1000.0,
+        Controller,
+        "sliding surface lambda, altitude, 1/s (eq. 58)",
+        |m| m.config.gains.lambda[0]
+    ),
+    real!(
+        "SMC_LAM_R",
+        0.0,
+        1000.0,
+        Controller,
+        "sliding surface lambda, roll, 1/s",
+        |m| m.config.gains.lambda[1]
+    ),
+    real!(
+        "SMC_LAM_P",
+        0.0,
+        1000.0,
+        Controller,
+        "sliding surface lambda, pitch, 1/s",
+        |m| m.config.gains.lambda[2]
+    ),
+    real!(
+        "SMC_LAM_Y",
+        0.0,
+        1000.0,
+        Controller,
+        "sliding surface lambda, yaw, 1/s",
+        |m| m.config.gains.lambda[3]
+    ),
+    real!(
+        "SMC_K_Z",
+        0.0,
+        1000.0,
+        Controller,
+        "integral gain k, altitude, 1/s^2",
+        |m| m.config.gains.k[0]
+    ),
+    real!(
+        "SMC_K_R",
+        0.0,
+        1000.0,
+        Controller,
+        "integral gain k, roll, 1/s^2",
+        |m| m.config.gains.k[1]
+    ),
+    real!(
+        "SMC_K_P",
+        0.0,
+        1000.0,
+        Controller,
+        "integral gain k, pitch, 1/s^2",
+        |m| m.config.gains.k[2]
+    ),
+    real!(
+        "SMC_K_Y",
+        0.0,
+        1000.0,
+        Controller,
+        "integral gain k, yaw, 1/s^2",
+        |m| m.config.gains.k[3]
+    ),
+    real!(
+        "SMC_KSW_Z",
+        0.0,
+        1000.0,
+        Controller,
+        "switching gain K, altitude",
+        |m| m.config.gains.switching[0]
+    ),
+    real!(
+        "SMC_KSW_R",
+        0.0,
+        1000.0,
+        Controller,
+        "switching gain K, roll",
+        |m| m.config.gains.switching[1]
+    ),
+    real!(
+        "SMC_KSW_P",
+        0.0,
+        1000.0,
+        Controller,
+        "switching gain K, pitch",
+        |m| m.config.gains.switching[2]
+    ),
+    real!(
+        "SMC_KSW_Y",
+        0.0,
+        1000.0,
+        Controller,
+        "switching gain K, yaw",
+        |m| m.config.gains.switching[3]
+    ),
+    real!(
+        "SMC_EPS",
+        0.001,
+        100.0,
+        Controller,
+        "boundary layer epsilon of sat(s/eps)",
+        |m| m.config.gains.epsilon
+    ),
+    real!(
+        "POS_LAM",
+        0.0,
+        100.0,
+        Controller,
+        "position loop lambda, 1/s",
+        |m| m.config.position.lambda
+    ),
+    real!(
+        "POS_K",
+        0.0,
+        100.0,
+        Controller,
+        "position loop integral gain, 1/s^2",
+        |m| m.config.position.k
+    ),
+    real!(
+        "POS_KSW",
+        0.0,
+        100.0,
+        Controller,
+        "position loop switching gain, m/s^2",
+        |m| m.config.position.switching
+    ),
+    real!(
+        "POS_EPS",
+        0.001,
+        100.0,
+        Controller,
+        "position loop boundary layer",
+        |m| m.config.position.epsilon
+    ),
+    real!(
+        "POS_TILT_MAX",
+        1.0,
+        60.0,
+        Controller,
+        "largest roll/pitch reference, deg",
+        |m| m.config.position.max_tilt_deg
+    ),
+    real!(
+        "ALLOC_ETA1",
+        0.0,
+        10.0,
+        Controller,
+        "anti-saturation eta1 (eq. 53)",
+        |m| m.config.allocation.eta1
+    ),
+    real!(
+        "ALLOC_ETA2",
+        0.01,
+        1.0,
+        Controller,
+        "anti-saturation eta2 (eq. 53)",
+        |m| m.config.allocation.eta2
+    ),
+    real!(
+        "MPX_MAX_GAIN",
+        1.0,
+        20.0,
+        Controller,
+        "multiplexing: largest switching-gain scale",
+        |m| m.config.multiplexing.max_gain_scale
+    ),
+    real!(
+        "ADP_GAMMA_Z",
+        0.0,
+        1000.0,
+        Controller,
+        "adaptive: adaptation rate, altitude",
+        |m| m.config.adaptive.gamma[0]
+    ),
+    real!(
+        "ADP_GAMMA_R",
+        0.0,
+        1000.0,
+        Controller,
+        "adaptive: adaptation rate, roll",
+        |m| m.config.adaptive.gamma[1]
+    ),
+    real!(
+        "ADP_GAMMA_P",
+        0.0,
+        1000.0,
+        Controller,
+        "adaptive: adaptation rate, pitch",
+        |m| m.config.adaptive.gamma[2]
+    ),
+    real!(
+        "ADP_GAMMA_Y",
+        0.0,
+        1000.0,
+        Controller,
+        "adaptive: adaptation rate, yaw",
+        |m| m.config.adaptive.gamma[3]
+    ),
+    real!(
+        "ADP_MIN_RATIO",
+        0.001,
+        1.0,
+        Controller,
+        "adaptive: lower projection bound of Y/Y_nominal",
+        |m| m.config.adaptive.min_ratio
+    ),
+    real!(
+        "ADP_MAX_RATIO",
+        1.0,
+        100.0,
+        Controller,
+        "adaptive: upper projection bound of Y/Y_nominal",
+        |m| m.config.adaptive.max_ratio
+    ),
+    real!(
+        "CTL_RATE_HZ",
+        50.0,
+        2000.0,
+        Restart,
+        "control loop rate, Hz (default 250)",
+        |m| m.config.control.rate_hz
+    ),
+    real!(
+        "TRJ_MAX_ACC",
+        0.01,
+        10.0,
+        Settings,
+        "trajectory generator Amax (Algorithm 1), m/s^2",
+        |m| m.settings.trajectory.max_accel_m_s2
+    ),
+    real!(
+        "TRJ_MAX_VEL",
+        0.01,
+        20.0,
+        Settings,
+        "trajectory generator Vmax, cruise speed, m/s",
+        |m| m.settings.trajectory.max_speed_m_s
+    ),
+    real!(
+        "MIS_TAKEOFF_ALT",
+        0.2,
+        100.0,
+        Settings,
+        "takeoff altitude above home, m",
+        |m| m.settings.takeoff_altitude_m
+    ),
+    real!(
+        "RTL_RETURN_ALT",
+        0.2,
+        100.0,
+        Settings,
+        "lowest altitude of a return to launch, m",
+        |m| m.settings.rtl_altitude_m
+    ),
+    real!(
+        "COM_DISARM_LAND",
+        -1.0,
+        60.0,
+        Settings,
+        "disarm this long after landing, s (<0: never)",
+        |m| m.settings.disarm_after_land_s
+    ),
+    real!(
+        "COM_DISARM_PRFLT",
+        -1.0,
+        300.0,
+        Settings,
+        "disarm when armed without takeoff this long, s (<0: never)",
+        |m| m.settings.disarm_preflight_s
+    ),
+    real!(
+        "COM_OF_LOSS_T",
+        0.05,
+        60.0,
+        Settings,
+        "offboard setpoint timeout, s",
+        |m| m.settings.offboard_timeout_s
+    ),
+    ParamDef {
+        name: "SYS_FAILURE_EN",
+        kind: ParamType::Int32,
+        min: 0.0,
+        max: 1.0,
+        effect: Effect::Bridge,
+        doc: "1 enables MAV_CMD_INJECT_FAILURE (simulation and test stands only)",
+        get: |m| if m.failure_injection { 1.0 } else { 0.0 },
+        set: |m, v| m.failure_injection = v >= 0.5,
+    },
+];
+
+/// A refused parameter change.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("unknown parameter {0}")]
+    Unknown(String),
+    #[error("{name}: wrong type (it is {expected:?})")]
+    WrongType {
+        name: &'static str,
+        expected: ParamType,
+    },
+    #[error("{name}: {value} is not a number")]
+    NotFinite { name: &'static str, value: f64 },
+    #[error("{name}: {value} is out of range [{min}, {max}]")]
+    OutOfRange {
+        name: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+    #[error("{name}: must be a whole number, got {value}")]
+    NotInteger { name: &'static str, value: f64 },
+    #[error("{name}: {reason}")]
+    Invalid { name: &'static str, reason: String },
+}
+
+/// The parameters of one vehicle.
+#[derive(Debug, Clone)]
+pub struct ParamStore {
+    model: Model,
+}
+
+/// Parses a parameter name from MAVLink's 16 NUL-padded bytes.
+pub fn name_from_bytes(bytes: &[u8]) -> String {
+    let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).trim().to_string()
+}
+
+impl ParamStore {
+    pub fn new(model: Model) -> Self {
+        Self { model }
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    pub fn len(&self) -> usize {
+        PARAMS.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        PARAMS.is_empty()
+    }
+
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        PARAMS.iter().position(|p| p.name == name)
+    }
+
+    pub fn def(&self, index: usize) -> Option<&'static ParamDef> {
+        PARAMS.get(index)
+    }
+
+    /// The value in force, as the parameter protocol carries it (f32).
+    pub fn value(&self, index: usize) -> Option<f32> {
+        PARAMS.get(index).map(|p| (p.get)(&self.model) as f32)
+    }
+
+    /// Validates and applies a change. `kind`: the type the client claims (None: not said).
+    /// Returns the index and effect; on error nothing changed.
+    pub fn set(
+        &mut self,
+        name: &str,
+        value: f64,
+        kind: Option<ParamType>,
+    ) -> Result<(usize, Effect), ParamError> {
+        let index = self
+            .index_of(name)
+            .ok_or_else(|| ParamError::Unknown(name.to_string()))?;
+        let p = &PARAMS[index];
+        if let Some(k) = kind {
+            if k != p.kind {
+                return Err(ParamError::WrongType {
+                    name: p.name,
+                    expected: p.kind,
+                });
+            }
+        }
+        if !value.is_finite() {
+            return Err(ParamError::NotFinite {
+                name: p.name,
+                value,
+            });
+        }
+        if p.kind == ParamType::Int32 && value.fract() != 0.0 {
+            return Err(ParamError::NotInteger {
+                name: p.name,
+                value,
+            });
+        }
+        if value < p.min || value > p.max {
+            return Err(ParamError::OutOfRange {
+                name: p.name,
+                value,
+                min: p.min,
+                max: p.max,
+            });
+        }
+        let mut next = self.model.clone();
+        (p.set)(&mut next, value);
+        // The trajectory limits fly in both places; keep them equal.
+        next.config.trajectory = next.settings.trajectory;
+        next.config
+            .validate()
+            .map_err(|reason| ParamError::Invalid {
+                name: p.name,
+                reason,
+            })?;
+        next.settings
+            .trajectory
+            .validate()
+            .map_err(|e| ParamError::Invalid {
+                name: p.name,
+                reason: e.to_string(),
+            })?;
+        self.model = next;
+        Ok((index, p.effect))
+    }
+
+    /// QGroundControl's `.params` text of every parameter.
+    pub fn to_qgc(&self, system_id: u8, component_id: u8) -> String {
+        let mut s = String::from("# Onboard parameters for Vehicle 1\n#\n# Stack: octoftc\n# Vehicle: Multi-Rotor (coaxial octorotor)\n#\n# Vehicle-Id Component-Id Name Value Type\n");
+        for (i, p) in PARAMS.iter().enumerate() {
+            let v = self.value(i).unwrap_or_default();
+            let text = match p.kind {
+                ParamType::Int32 => format!("{}", v as i64),
+                ParamType::Real32 => format!("{:.18}", v)
+                    .trim_end_matches('0')
+                    .trim_end_matches('.')
+                    .to_string(),
+            };
+            s.push_str(&format!(
+                "{system_id}\t{component_id}\t{}\t{text}\t{}\n",
+                p.name,
+                p.kind.mav_code()
+            ));
+        }
+        s
+    }
+
+    /// Applies a QGroundControl `.params` text: every line is validated as a PARAM_SET would be;
+    /// unknown names are skipped (a file of another stack holds many). Returns what was applied
+    /// and what was refused, one message per line.
+    pub fn apply_qgc(&mut self, text: &str) -> (usize, Vec<String>) {
+        let mut applied = 0;
+        let mut refused = Vec::new();
+        for (n, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() < 5 {
+                refused.push(format!(
+                    "line {}: expected 'SYSID COMPID NAME VALUE TYPE'",
+                    n + 1
+                ));
+                continue;
+            }
+            let Ok(value) = f[3].parse::<f64>() else {
+                refused.push(format!(
+                    "line {}: {}: value '{}' is not a number",
+                    n + 1,
+                    f[2],
+                    f[3]
+                ));
+                continue;
+            };
+            let kind = f[4].parse::<u8>().ok().and_then(ParamType::from_mav_code);
+            match self.set(f[2], value, kind) {
+                Ok(_) => applied += 1,
+                Err(ParamError::Unknown(_)) => {}
+                Err(e) => refused.push(format!("line {}: {e}", n + 1)),
+            }
+        }
+        (applied, refused)
+    }
+
+    /// Writes the `.params` file atomically: a temporary file beside it, synced, renamed over.
+    pub fn save(&self, path: &Path, system_id: u8, component_id: u8) -> std::io::Result<()> {
+        use std::io::Write;
+        if let Some(dir) = path.parent() {
+            if !dir.as_os_str().is_empty() {
+                std::fs::create_dir_all(dir)?;
+            }
+        }
+        let tmp = path.with_extension("params.tmp");
+        {
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(self.to_qgc(system_id, component_id).as_bytes())?;
+            f.sync_all()?;
+        }
+        std::fs::rename(&tmp, path)?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            if let Ok(d) = std::fs::File::open(dir) {
+                let _ = d.sync_all();
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn store() -> ParamStore {
+        ParamStore::new(Model {
+            config: Config::paper(),
+            settings: VehicleSettings::default(),
+            strategy: StrategyKind::Stsmc,
+            failure_injection: false,
+        })
+    }
+
+    #[test]
+    fn names_are_unique_short_and_defaults_are_in_range() {
+        let s = store();
+        for (i, p) in PARAMS.iter().enumerate() {
+            assert!(p.name.len() <= 16, "{}", p.name);
+            assert_eq!(s.index_of(p.name), Some(i), "{} is not unique", p.name);
+            let v = f64::from(s.value(i).unwrap());
+            assert!(v >= p.min - 1e-6 && v <= p.max + 1e-6, "{} = {v}", p.name);
+        }
+        for name in [
+            "FTC_MODE",
+            "FDI_DROP_RATIO",
+            "FDI_CONFIRM_S",
+            "CTL_RATE_HZ",
+            "MIS_TAKEOFF_ALT",
+            "SYS_FAILURE_EN",
+            "RTL_RETURN_ALT",
+        ] {
+            assert!(s.index_of(name).is_some(), "{name}");
+        }
+    }
+
+    #[test]
+    fn nan_out_of_range_and_wrong_type_are_refused_and_nothing_changes() {
+        let mut s = store();
+        let i = s.index_of("MIS_TAKEOFF_ALT").unwrap();
+        let before = s.value(i);
+        assert!(matches!(
+            s.set("MIS_TAKEOFF_ALT", f64::NAN, None),
+            Err(ParamError::NotFinite { .. })
+        ));
+        assert!(matches!(
+            s.set("MIS_TAKEOFF_ALT", 1e6, None),
+            Err(ParamError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            s.set("MIS_TAKEOFF_ALT", 2.0, Some(ParamType::Int32)),
+            Err(ParamError::WrongType { .. })
+        ));
+        assert!(matches!(
+            s.set("FTC_MODE", 1.5, None),
+            Err(ParamError::NotInteger { .. })
+        ));
+        assert!(matches!(
+            s.set("NO_SUCH", 1.0, None),
+            Err(ParamError::Unknown(_))
+        ));
+        assert_eq!(s.value(i), before);
+        assert_eq!(
+            s.set("MIS_TAKEOFF_ALT", 2.5, Some(ParamType::Real32)),
+            Ok((i, Effect::Settings))
+        );
+        assert_eq!(s.model().settings.takeoff_altitude_m, 2.5);
+        assert_eq!(
+            s.set("FTC_MODE", 2.0, Some(ParamType::Int32)).map(|r| r.1),
+            Ok(Effect::Strategy)
+        );
+        assert_eq!(s.model().strategy, StrategyKind::Adaptive);
+    }
+
+    #[test]
+    fn qgc_params_text_round_trips() {
+        let mut a = store();
+        a.set("FDI_DROP_RATIO", 0.7, None).unwrap();
+        a.set("SYS_FAILURE_EN", 1.0, None).unwrap();
+        let text = a.to_qgc(1, 1);
+        assert!(text.contains("1\t1\tSYS_FAILURE_EN\t1\t6\n"), "{text}");
+        let mut b = store();
+        let (n, refused) = b.apply_qgc(&text);
+        assert!(refused.is_empty(), "{refused:?}");
+        assert_eq!(n, PARAMS.len());
+        for i in 0..PARAMS.len() {
+            assert_eq!(a.value(i), b.value(i), "{}", PARAMS[i].name);
+        }
+        let (_, refused) =
+            b.apply_qgc("1 1 MIS_TAKEOFF_ALT nan 9\n1 1 OTHER_STACK 3 6\n1 1 FTC_MODE 7 6\n");
+        assert_eq!(refused.len(), 2, "{refused:?}");
+    }
+
+    #[test]
+    fn save_is_atomic_and_loads_back() {
+        let dir = std::env::temp_dir().join(format!("octoftc-params-{}", std::process::id()));
+        let path = dir.join("parameters.params");
+        let mut a = store();
+        a.set("SMC_EPS", 0.2, None).unwrap();
+        a.save(&path, 1, 1).unwrap();
+        assert!(!path.with_extension("params.tmp").exists());
+        let mut b = store();
+        b.apply_qgc(&std::fs::read_to_string(&path).unwrap());
+        assert_eq!(b.model().config.gains.epsilon, f64::from(0.2f32));
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

@@ -1,0 +1,265 @@
+//! The flight runtime: the fixed-rate control loop around the pure flight controller, with its
+//! clock, timing statistics, HAL and supervisor. No MAVLink here: the bridge talks to the loop
+//! with the types of this module, through bounded channels, so no I/O can ever block a step.
+//!
+//! # Layout
+//! - [`clock`]: when a step runs on the wall ([`PacedClock`] real time x speed, on the monotonic
+//!   clock; [`LockstepClock`] for tests). Vehicle time is always `k * period`.
+//! - [`timing`]: wake-up jitter, compute time and overruns in fixed-size histograms.
+//! - [`hal`]: [`FlightHal`], the device traits plus what a loop needs (the simulator implements it).
+//! - [`supervisor`]: arming, flight modes, takeoff/land/RTL/mission/offboard guidance, landing
+//!   detection and what to do about the FTC's health decision (pure).
+//! - [`vehicle`]: [`Vehicle`], one control step (`step`) and the paced loop (`run`), publishing
+//!   [`Telemetry`] and [`Event`]s and taking [`Request`]s.
+//!
+//! Frames: the stack's earth frame (x forward/north, y left, z up) throughout.
+
+pub mod clock;
+pub mod flightlog;
+pub mod hal;
+pub mod supervisor;
+pub mod timing;
+pub mod vehicle;
+
+pub use clock::{Clock, LockstepClock, PacedClock};
+pub use hal::{FlightHal, HalKind, InjectError};
+pub use supervisor::{Supervisor, VehicleSettings};
+pub use timing::{LoopTiming, TimingSummary};
+pub use vehicle::{LogSample, Vehicle, VehicleChannels, VehicleLinks};
+
+use crate::flight::FlightController;
+use crate::ftc::{FtcStrategy, HealthStatus, StrategyKind};
+use octoftc_hal::{EscSample, MOTORS};
+use octoftc_mission::MissionItem;
+
+/// Flight modes (the bridge maps them to PX4's custom modes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlightMode {
+    /// Hold the position (PX4 AUTO.LOITER). The mode after boot and after a takeoff.
+    Hold,
+    /// Position control without sticks: holds the position (PX4 POSCTL).
+    Position,
+    /// Altitude control without sticks: holds the position (PX4 ALTCTL).
+    Altitude,
+    /// Climb to the takeoff altitude, then hold (PX4 AUTO.TAKEOFF).
+    Takeoff,
+    /// Descend where it is and disarm on the ground (PX4 AUTO.LAND).
+    Land,
+    /// Fly back above home at the current altitude (at least the RTL altitude), land, disarm.
+    ReturnToLaunch,
+    /// Fly the uploaded mission (PX4 AUTO.MISSION).
+    Mission,
+    /// Follow SET_POSITION_TARGET_LOCAL_NED setpoints (PX4 OFFBOARD).
+    Offboard,
+}
+
+/// Landed state (EXTENDED_SYS_STATE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LandedState {
+    OnGround,
+    InAir,
+    Takeoff,
+    Landing,
+}
+
+/// Mission progress (MISSION_CURRENT's mission_state).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissionState {
+    NoMission,
+    NotStarted,
+    Active,
+    Paused,
+    Complete,
+}
+
+/// A position/velocity/yaw setpoint for offboard flight (earth frame, z up). `None` fields are
+/// not controlled by the setpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Setpoint {
+    pub position_m: Option<[f64; 3]>,
+    pub velocity_m_s: Option<[f64; 3]>,
+    pub yaw_rad: Option<f64>,
+}
+
+/// What the bridge asks of the vehicle.
+pub enum Command {
+    /// Arm; `force` skips the pre-arm checks (not the crash check).
+    Arm {
+        force: bool,
+    },
+    /// Disarm; in the air only with `force` (the motors stop).
+    Disarm {
+        force: bool,
+    },
+    /// Take off to this altitude above home, m (None: the takeoff altitude setting).
+    Takeoff {
+        altitude_m: Option<f64>,
+    },
+    Land,
+    ReturnToLaunch,
+    SetMode(FlightMode),
+    /// Start the mission at item `first` (MISSION_START / mode change to mission).
+    StartMission {
+        first: Option<usize>,
+    },
+    /// Make `seq` the current mission item (flown from there if the mission is active).
+    SetCurrentMissionItem(usize),
+    /// Replace the mission (already validated; one item per MAVLink item).
+    SetMission(Vec<MissionItem>),
+    /// Cruise speed, m/s, from now on.
+    ChangeSpeed(f64),
+    /// Make motor 1..=8 fail: effectiveness 0 stops it, 0 < l < 1 is a partial loss.
+    InjectMotorFailure {
+        motor: usize,
+        effectiveness: f64,
+    },
+    /// Undo an injected failure of motor 1..=8.
+    RestoreMotor {
+        motor: usize,
+    },
+    /// An offboard setpoint (also needed before switching to offboard).
+    Setpoint(Setpoint),
+    /// Switch the FTC strategy at once (in flight too); built off the loop.
+    SetStrategy(Box<dyn FtcStrategy>),
+    /// A controller built with new gains or FDI thresholds: takes over at the next disarmed step.
+    ReplaceController(Box<FlightController>),
+    /// New supervisor settings (takeoff altitude, disarm delays...).
+    SetSettings(VehicleSettings),
+}
+
+impl std::fmt::Debug for Command {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Command::Arm { force } => write!(f, "Arm {{ force: {force} }}"),
+            Command::Disarm { force } => write!(f, "Disarm {{ force: {force} }}"),
+            Command::Takeoff { altitude_m } => {
+                write!(f, "Takeoff {{ altitude_m: {altitude_m:?} }}")
+            }
+            Command::Land => write!(f, "Land"),
+            Command::ReturnToLaunch => write!(f, "ReturnToLaunch"),
+            Command::SetMode(m) => write!(f, "SetMode({m:?})"),
+            Command::StartMission { first } => write!(f, "StartMission {{ first: {first:?} }}"),
+            Command::SetCurrentMissionItem(s) => write!(f, "SetCurrentMissionItem({s})"),
+            Command::SetMission(items) => write!(f, "SetMission({} items)", items.len()),
+            Command::ChangeSpeed(v) => write!(f, "ChangeSpeed({v})"),
+            Command::InjectMotorFailure {
+                motor,
+                effectiveness,
+            } => {
+                write!(
+                    f,
+                    "InjectMotorFailure {{ motor: {motor}, effectiveness: {effectiveness} }}"
+                )
+            }
+            Command::RestoreMotor { motor } => write!(f, "RestoreMotor {{ motor: {motor} }}"),
+            Command::Setpoint(s) => write!(f, "Setpoint({s:?})"),
+            Command::SetStrategy(s) => write!(f, "SetStrategy({})", s.kind()),
+            Command::ReplaceController(c) => write!(f, "ReplaceController({})", c.strategy()),
+            Command::SetSettings(s) => write!(f, "SetSettings({s:?})"),
+        }
+    }
+}
+
+/// The vehicle's answer to a [`Command`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reply {
+    Accepted,
+    /// Refused, with the reason (said to the user).
+    Denied(String),
+    /// Could not be done right now (busy); the same request may work later.
+    TemporarilyRejected(String),
+}
+
+/// A command and where its answer goes.
+pub struct Request {
+    pub command: Command,
+    pub reply: Option<tokio::sync::oneshot::Sender<Reply>>,
+}
+
+impl Request {
+    pub fn new(command: Command) -> (Self, tokio::sync::oneshot::Receiver<Reply>) {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        (
+            Self {
+                command,
+                reply: Some(tx),
+            },
+            rx,
+        )
+    }
+}
+
+/// Severity of an [`Event::Text`], as MAVLink's MAV_SEVERITY (0 emergency .. 7 debug).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+pub enum Severity {
+    Emergency = 0,
+    Alert = 1,
+    Critical = 2,
+    Error = 3,
+    Warning = 4,
+    Notice = 5,
+    Info = 6,
+}
+
+/// Something that happened in the loop, to tell the ground (rare: never per step).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// A message for the operator (STATUSTEXT).
+    Text(Severity, String),
+    /// Mission item `seq` was reached (MISSION_ITEM_REACHED).
+    ItemReached(usize),
+    /// The current mission item changed (MISSION_CURRENT at once).
+    CurrentItem(usize),
+    /// Remaining control authority after an FDI decision (NAMED_VALUE_FLOAT).
+    Health(HealthStatus),
+}
+
+/// What the loop publishes after every step (a copy; the bridge samples it at its own rates).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Telemetry {
+    /// Vehicle time, s.
+    pub time_s: f64,
+    pub step: u64,
+    pub armed: bool,
+    pub mode: FlightMode,
+    pub landed: LandedState,
+    /// Estimated position, m, and velocity, m/s (earth frame, z up).
+    pub position_m: [f64; 3],
+    pub velocity_m_s: [f64; 3],
+    /// Attitude [roll, pitch, yaw], rad, and body rates, rad/s (z-up frames).
+    pub attitude_rad: [f64; 3],
+    pub rates_rad_s: [f64; 3],
+    /// Reference position being tracked, m.
+    pub reference_m: [f64; 3],
+    /// Home (the launch point), m.
+    pub home_m: [f64; 3],
+    /// A position fix has arrived.
+    pub position_ok: bool,
+    /// Commanded rotor speeds, rad/s.
+    pub motor_command_rad_s: [f64; MOTORS],
+    /// ESC telemetry (measured current and speed).
+    pub esc: [EscSample; MOTORS],
+    /// The FDI's declared effectiveness of each motor (1 healthy, 0 failed).
+    pub fdi_effectiveness: [f64; MOTORS],
+    /// Motors the FDI declared failed.
+    pub motor_failed: [bool; MOTORS],
+    pub strategy: StrategyKind,
+    pub health: Option<HealthStatus>,
+    /// Mission: current item (MAVLink seq), item count, state.
+    pub mission_seq: usize,
+    pub mission_count: usize,
+    pub mission_state: MissionState,
+    /// Battery: voltage, V; current, A; remaining, 0..1.
+    pub battery_v: f64,
+    pub battery_a: f64,
+    pub battery_remaining: f64,
+    pub crashed: bool,
+    /// Loop timing: since the start, and over the last report window.
+    pub timing: TimingSummary,
+    pub timing_window: TimingSummary,
+    /// Requests waiting to be taken by the loop, and requests it dropped for lack of room.
+    pub pending_requests: usize,
+}

@@ -1,0 +1,953 @@
+//! The supervisor: arming, flight modes and guidance. Pure: commands and the estimate in, the
+//! reference to track and whether the motors run out, plus [`Event`]s for the operator.
+//!
+//! Guidance reuses the mission crate for everything that moves: takeoff, land, return to launch
+//! and missions are [`MissionFollower`]s over small plans, so every motion of the vehicle is
+//! shaped by the paper's trajectory generator (Algorithm 1, with its limits).
+//!
+//! Missions follow PX4's behaviour where clients depend on it: armed on the ground and switched
+//! to mission, the vehicle takes off by itself to the takeoff altitude when the first item is
+//! not a takeoff; a RETURN_TO_LAUNCH item ends the mission (state complete) and switches to
+//! return-to-launch; a mission that ends elsewhere holds at its last position. Mission yaw is
+//! not flown: the heading stays where it is.
+
+use super::{Command, Event, FlightMode, LandedState, MissionState, Reply, Setpoint, Severity};
+use crate::ftc::{HealthDecision, HealthStatus};
+use octoftc_mission::{
+    MissionFollower, MissionItem, MissionPlan, Reference, TrajectoryLimits,
+    DEFAULT_ACCEPTANCE_RADIUS_M, LANDED_ALTITUDE_M,
+};
+
+/// Settings of the supervisor (MAVLink parameters in brackets). Units in the names.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleSettings {
+    /// Takeoff altitude above home, m [MIS_TAKEOFF_ALT]. Default 1 m, the paper's.
+    pub takeoff_altitude_m: f64,
+    /// Lowest altitude of a return to launch, m [RTL_RETURN_ALT]. Default 1 m.
+    pub rtl_altitude_m: f64,
+    /// Disarm this long after landing, s; negative: never [COM_DISARM_LAND]. Default 2 s (PX4).
+    pub disarm_after_land_s: f64,
+    /// Disarm when armed on the ground without a takeoff for this long, s; negative: never
+    /// [COM_DISARM_PRFLT]. Default 10 s (PX4).
+    pub disarm_preflight_s: f64,
+    /// Leave offboard for hold when no setpoint arrived for this long, s [COM_OF_LOSS_T]. 1 s.
+    pub offboard_timeout_s: f64,
+    /// Trajectory generator limits of every motion [TRJ_MAX_ACC, TRJ_MAX_VEL]; default the
+    /// paper's Algorithm 1 (0.2 m/s^2, 0.3 m/s, 0.01 s).
+    pub trajectory: TrajectoryLimits,
+}
+
+impl Default for VehicleSettings {
+    fn default() -> Self {
+        Self {
+            takeoff_altitude_m: 1.0,
+            rtl_altitude_m: 1.0,
+            disarm_after_land_s: 2.0,
+            disarm_preflight_s: 10.0,
+            offboard_timeout_s: 1.0,
+            trajectory: TrajectoryLimits::default(),
+        }
+    }
+}
+
+/// What the pre-arm checks look at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmContext {
+    pub position_ok: bool,
+    pub crashed: bool,
+    /// The controller was just replaced and its estimator is still converging.
+    pub settling: bool,
+    pub health: Option<HealthStatus>,
+    pub failed_motors: usize,
+    /// Tilt from level, rad.
+    pub tilt_rad: f64,
+}
+
+/// What to track in this step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Guidance {
+    pub reference: Reference,
+    pub yaw_rad: f64,
+    /// Motors run under control (false: stopped).
+    pub active: bool,
+}
+
+/// Largest tilt at which arming is allowed, rad.
+const MAX_ARM_TILT_RAD: f64 = 0.35;
+/// Below this the vehicle counts as on the ground for the supervisor, m.
+const GROUND_ALTITUDE_M: f64 = LANDED_ALTITUDE_M;
+
+enum Guide {
+    /// Hold this reference.
+    Hold(Reference),
+    /// Fly a plan. `base`: mission seq of the plan's first mission item; `prefix`: items the
+    /// supervisor put before it (an automatic takeoff), not reported.
+    Follow {
+        follower: Box<MissionFollower>,
+        purpose: Purpose,
+        base: usize,
+        prefix: usize,
+    },
+    Offboard(Reference),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Purpose {
+    Takeoff,
+    Land,
+    Rtl,
+    Mission,
+}
+
+/// Arming, modes and guidance of one vehicle.
+pub struct Supervisor {
+    settings: VehicleSettings,
+    armed: bool,
+    /// Motors running under control.
+    engaged: bool,
+    took_off: bool,
+    mode: FlightMode,
+    guide: Guide,
+    mission: Vec<MissionItem>,
+    mission_seq: usize,
+    mission_state: MissionState,
+    reported: usize,
+    home: [f64; 3],
+    armed_at: f64,
+    landed_at: Option<f64>,
+    setpoint: Option<(Setpoint, f64)>,
+    speed_override: Option<f64>,
+    yaw_ref: f64,
+    t: f64,
+    position: [f64; 3],
+    velocity: [f64; 3],
+    events: Vec<Event>,
+}
+
+fn wp(position_m: [f64; 3]) -> MissionItem {
+    MissionItem::Waypoint {
+        position_m,
+        hold_s: 0.0,
+        acceptance_radius_m: DEFAULT_ACCEPTANCE_RADIUS_M,
+    }
+}
+
+impl Supervisor {
+    pub fn new(settings: VehicleSettings) -> Self {
+        Self {
+            settings,
+            armed: false,
+            engaged: false,
+            took_off: false,
+            mode: FlightMode::Hold,
+            guide: Guide::Hold(Reference::default()),
+            mission: Vec::new(),
+            mission_seq: 0,
+            mission_state: MissionState::NoMission,
+            reported: 0,
+            home: [0.0; 3],
+            armed_at: 0.0,
+            landed_at: None,
+            setpoint: None,
+            speed_override: None,
+            yaw_ref: 0.0,
+            t: 0.0,
+            position: [0.0; 3],
+            velocity: [0.0; 3],
+            events: Vec::with_capacity(16),
+        }
+    }
+
+    pub fn settings(&self) -> &VehicleSettings {
+        &self.settings
+    }
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+    pub fn engaged(&self) -> bool {
+        self.engaged
+    }
+    pub fn mode(&self) -> FlightMode {
+        self.mode
+    }
+    pub fn home(&self) -> [f64; 3] {
+        self.home
+    }
+    pub fn mission_len(&self) -> usize {
+        self.mission.len()
+    }
+    pub fn mission_seq(&self) -> usize {
+        self.mission_seq
+    }
+    pub fn mission_state(&self) -> MissionState {
+        self.mission_state
+    }
+
+    /// Events since the last call.
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
+        self.events.drain(..)
+    }
+
+    fn text(&mut self, severity: Severity, text: impl Into<String>) {
+        self.events.push(Event::Text(severity, text.into()));
+    }
+
+    fn on_ground(&self) -> bool {
+        self.position[2] < GROUND_ALTITUDE_M
+    }
+
+    fn current_reference(&self) -> Reference {
+        match &self.guide {
+            Guide::Hold(r) | Guide::Offboard(r) => *r,
+            Guide::Follow { follower, .. } => follower.reference(),
+        }
+    }
+
+    /// Where to hold from now on: the current reference when flying, else the estimate.
+    fn hold_here(&mut self) {
+        let p = if self.engaged {
+            self.current_reference().position
+        } else {
+            self.position
+        };
+        self.guide = Guide::Hold(Reference::hold(p));
+    }
+
+    fn limits(&self) -> TrajectoryLimits {
+        let mut l = self.settings.trajectory;
+        if let Some(v) = self.speed_override {
+            l.max_speed_m_s = v;
+        }
+        l
+    }
+
+    fn follow(
+        &mut self,
+        items: Vec<MissionItem>,
+        purpose: Purpose,
+        base: usize,
+        prefix: usize,
+    ) -> Result<(), String> {
+        let plan = MissionPlan::new(items, self.limits()).map_err(|e| e.to_string())?;
+        let start = if self.engaged {
+            self.current_reference().position
+        } else {
+            [
+                self.position[0],
+                self.position[1],
+                self.position[2].max(0.0),
+            ]
+        };
+        let follower = Box::new(MissionFollower::new(plan, start));
+        self.guide = Guide::Follow {
+            follower,
+            purpose,
+            base,
+            prefix,
+        };
+        self.engaged = true;
+        self.landed_at = None;
+        self.reported = 0;
+        Ok(())
+    }
+
+    fn start_takeoff(&mut self, altitude_m: f64) -> Reply {
+        if !self.armed {
+            return Reply::Denied("takeoff refused: not armed".into());
+        }
+        let z = self.home[2] + altitude_m;
+        match self.follow(
+            vec![MissionItem::Takeoff { altitude_m: z }],
+            Purpose::Takeoff,
+            0,
+            0,
+        ) {
+            Ok(()) => {
+                self.mode = FlightMode::Takeoff;
+                self.text(Severity::Info, format!("takeoff to {altitude_m:.2} m"));
+                Reply::Accepted
+            }
+            Err(e) => Reply::Denied(format!("takeoff refused: {e}")),
+        }
+    }
+
+    fn start_land(&mut self) -> Reply {
+        self.mode = FlightMode::Land;
+        if !self.engaged {
+            return Reply::Accepted;
+        }
+        match self.follow(vec![MissionItem::Land], Purpose::Land, 0, 0) {
+            Ok(()) => {
+                self.text(Severity::Info, "landing");
+                Reply::Accepted
+            }
+            Err(e) => Reply::Denied(format!("land refused: {e}")),
+        }
+    }
+
+    fn start_rtl(&mut self) -> Reply {
+        if !self.engaged {
+            return Reply::Denied("return to launch refused: not flying".into());
+        }
+        let p = self.current_reference().position;
+        let z = p[2].max(self.home[2] + self.settings.rtl_altitude_m);
+        let mut items = Vec::with_capacity(3);
+        if z > p[2] + 0.05 {
+            items.push(MissionItem::Takeoff { altitude_m: z });
+        }
+        items.push(wp([self.home[0], self.home[1], z]));
+        items.push(MissionItem::Land);
+        match self.follow(items, Purpose::Rtl, 0, 0) {
+            Ok(()) => {
+                self.mode = FlightMode::ReturnToLaunch;
+                self.text(Severity::Info, "returning to launch");
+                Reply::Accepted
+            }
+            Err(e) => Reply::Denied(format!("return to launch refused: {e}")),
+        }
+    }
+
+    /// Flies the mission from `seq` (armed) or waits for arming (disarmed).
+    fn start_mission(&mut self, seq: usize) -> Reply {
+        if self.mission.is_empty() {
+            return Reply::Denied("mission refused: no mission uploaded".into());
+        }
+        if seq >= self.mission.len() {
+            return Reply::Denied(format!(
+                "mission refused: item {seq} does not exist ({} items)",
+                self.mission.len()
+            ));
+        }
+        self.mode = FlightMode::Mission;
+        self.mission_seq = seq;
+        self.events.push(Event::CurrentItem(seq));
+        if !self.armed {
+            self.mission_state = MissionState::NotStarted;
+            return Reply::Accepted;
+        }
+        let end = self.mission[seq..]
+            .iter()
+            .position(|i| matches!(i, MissionItem::ReturnToLaunch))
+            .map_or(self.mission.len(), |k| seq + k);
+        let mut items: Vec<MissionItem> = self.mission[seq..end].to_vec();
+        let mut prefix = 0;
+        if !self.engaged && !matches!(items.first(), Some(MissionItem::Takeoff { .. })) {
+            items.insert(
+                0,
+                MissionItem::Takeoff {
+                    altitude_m: self.home[2] + self.settings.takeoff_altitude_m,
+                },
+            );
+            prefix = 1;
+        }
+        match self.follow(items, Purpose::Mission, seq, prefix) {
+            Ok(()) => {
+                self.mission_state = MissionState::Active;
+                self.text(Severity::Info, format!("mission started at item {seq}"));
+                Reply::Accepted
+            }
+            Err(e) => Reply::Denied(format!("mission refused: {e}")),
+        }
+    }
+
+    fn arm(&mut self, force: bool, ctx: &ArmContext) -> Reply {
+        if self.armed {
+            return Reply::Accepted;
+        }
+        if ctx.crashed {
+            return Reply::Denied("arming refused: the vehicle crashed (restart the SITL)".into());
+        }
+        if !force {
+            if !ctx.position_ok {
+                return Reply::Denied("arming refused: no position fix".into());
+            }
+            if ctx.settling {
+                return Reply::Denied("arming refused: estimator settling after a parameter change, retry in a second".into());
+            }
+            if !self.on_ground() {
+                return Reply::Denied("arming refused: not on the ground".into());
+            }
+            if ctx.tilt_rad > MAX_ARM_TILT_RAD {
+                return Reply::Denied(format!(
+                    "arming refused: tilted {:.0} deg",
+                    ctx.tilt_rad.to_degrees()
+                ));
+            }
+            if ctx.failed_motors > 0 {
+                if let Some(h) = ctx.health {
+                    if h.decision() != HealthDecision::Continue {
+                        return Reply::Denied(format!(
+                            "arming refused: {} motors failed, health says {:?}",
+                            ctx.failed_motors,
+                            h.decision()
+                        ));
+                    }
+                }
+            }
+        }
+        self.armed = true;
+        self.armed_at = self.t;
+        self.took_off = false;
+        self.landed_at = None;
+        self.home = [self.position[0], self.position[1], 0.0];
+        self.text(
+            Severity::Info,
+            if force { "armed (forced)" } else { "armed" },
+        );
+        if self.mode == FlightMode::Mission && !self.mission.is_empty() {
+            let seq = if self.mission_state == MissionState::Complete {
+                0
+            } else {
+                self.mission_seq
+            };
+            let _ = self.start_mission(seq);
+        }
+        Reply::Accepted
+    }
+
+    fn disarm(&mut self, why: &str) {
+        if self.armed {
+            self.text(Severity::Info, format!("disarmed: {why}"));
+        }
+        self.armed = false;
+        self.engaged = false;
+        self.landed_at = None;
+        if self.mission_state == MissionState::Active {
+            self.mission_state = MissionState::Paused;
+        }
+        self.guide = Guide::Hold(Reference::hold([self.position[0], self.position[1], 0.0]));
+    }
+
+    /// Handles one command. Strategy, controller and failure commands are the vehicle's, not
+    /// the supervisor's, and are refused here.
+    pub fn handle(&mut self, command: Command, ctx: &ArmContext) -> Reply {
+        match command {
+            Command::Arm { force } => self.arm(force, ctx),
+            Command::Disarm { force } => {
+                if self.engaged && !self.on_ground() && !force {
+                    return Reply::Denied(
+                        "disarm refused: in the air (force it to stop the motors)".into(),
+                    );
+                }
+                self.disarm(if force { "forced" } else { "by command" });
+                Reply::Accepted
+            }
+            Command::Takeoff { altitude_m } => {
+                let alt = altitude_m.unwrap_or(self.settings.takeoff_altitude_m);
+                if !(alt.is_finite() && (0.2..=100.0).contains(&alt)) {
+                    return Reply::Denied(format!(
+                        "takeoff refused: altitude {alt} m above home is not in 0.2..100 m"
+                    ));
+                }
+                self.start_takeoff(alt)
+            }
+            Command::Land => self.start_land(),
+            Command::ReturnToLaunch => self.start_rtl(),
+            Command::SetMode(mode) => self.set_mode(mode),
+            Command::StartMission { first } => {
+                let seq = first.unwrap_or(if self.mission_state == MissionState::Complete {
+                    0
+                } else {
+                    self.mission_seq
+                });
+                self.start_mission(seq)
+            }
+            Command::SetCurrentMissionItem(seq) => {
+                if seq >= self.mission.len() {
+                    return Reply::Denied(format!(
+                        "item {seq} does not exist ({} items)",
+                        self.mission.len()
+                    ));
+                }
+                self.mission_seq = seq;
+                self.events.push(Event::CurrentItem(seq));
+                if self.mode == FlightMode::Mission
+                    && self.armed
+                    && self.mission_state == MissionState::Active
+                {
+                    return self.start_mission(seq);
+                }
+                if self.mission_state == MissionState::Complete {
+                    self.mission_state = MissionState::NotStarted;
+                }
+                Reply::Accepted
+            }
+            Command::SetMission(items) => {
+                let flying_it =
+                    self.mode == FlightMode::Mission && self.mission_state == MissionState::Active;
+                self.mission = items;
+                self.mission_seq = 0;
+                self.mission_state = if self.mission.is_empty() {
+                    MissionState::NoMission
+                } else {
+                    MissionState::NotStarted
+                };
+                self.events.push(Event::CurrentItem(0));
+                if flying_it {
+                    if self.mission.is_empty() {
+                        self.mode = FlightMode::Hold;
+                        self.hold_here();
+                    } else {
+                        return self.start_mission(0);
+                    }
+                }
+                Reply::Accepted
+            }
+            Command::ChangeSpeed(v) => {
+                if !(v.is_finite() && v > 0.0 && v <= octoftc_mission::MAX_SPEED_LIMIT_M_S) {
+                    return Reply::Denied(format!("speed {v} m/s refused: must be in (0, 20]"));
+                }
+                self.speed_override = Some(v);
+                if let Guide::Follow { follower, .. } = &mut self.guide {
+                    let _ = follower.set_max_speed(v);
+                }
+                self.text(Severity::Info, format!("cruise speed {v:.2} m/s"));
+                Reply::Accepted
+            }
+            Command::Setpoint(sp) => {
+                self.setpoint = Some((sp, self.t));
+                Reply::Accepted
+            }
+            Command::SetSettings(s) => {
+                self.settings = s;
+                Reply::Accepted
+            }
+            Command::InjectMotorFailure { .. }
+            | Command::RestoreMotor { .. }
+            | Command::SetStrategy(_)
+            | Command::ReplaceController(_) => Reply::Denied("not a supervisor command".into()),
+        }
+    }
+
+    fn set_mode(&mut self, mode: FlightMode) -> Reply {
+        match mode {
+            FlightMode::Hold | FlightMode::Position | FlightMode::Altitude => {
+                if self.mode == FlightMode::Mission && self.mission_state == MissionState::Active {
+                    self.mission_state = MissionState::Paused;
+                }
+                self.mode = mode;
+                if self.engaged {
+                    self.hold_here();
+                }
+                Reply::Accepted
+            }
+            FlightMode::Takeoff => self.start_takeoff(self.settings.takeoff_altitude_m),
+            FlightMode::Land => self.start_land(),
+            FlightMode::ReturnToLaunch => self.start_rtl(),
+            FlightMode::Mission => {
+                let seq = if self.mission_state == MissionState::Complete {
+                    0
+                } else {
+                    self.mission_seq
+                };
+                self.start_mission(seq)
+            }
+            FlightMode::Offboard => {
+                let fresh = self
+                    .setpoint
+                    .is_some_and(|(_, at)| self.t - at <= self.settings.offboard_timeout_s);
+                if !fresh {
+                    return Reply::Denied("offboard refused: no recent setpoint (stream SET_POSITION_TARGET_LOCAL_NED first)".into());
+                }
+                if !self.armed {
+                    return Reply::Denied("offboard refused: not armed".into());
+                }
+                let r = if self.engaged {
+                    self.current_reference()
+                } else {
+                    Reference::hold([
+                        self.position[0],
+                        self.position[1],
+                        self.position[2].max(0.0),
+                    ])
+                };
+                self.guide = Guide::Offboard(Reference::hold(r.position));
+                self.mode = FlightMode::Offboard;
+                self.engaged = true;
+                self.landed_at = None;
+                Reply::Accepted
+            }
+        }
+    }
+
+    /// The FTC's health after an FDI decision: land when it says so.
+    pub fn on_health(&mut self, health: &HealthStatus) {
+        match health.decision() {
+            HealthDecision::Continue => {}
+            HealthDecision::Land if self.engaged && self.mode != FlightMode::Land => {
+                self.text(
+                    Severity::Critical,
+                    "health: too little control authority left, landing now",
+                );
+                let _ = self.start_land();
+            }
+            HealthDecision::Uncontrollable if self.engaged && self.mode != FlightMode::Land => {
+                self.text(
+                    Severity::Emergency,
+                    "health: hover impossible with the remaining motors, landing",
+                );
+                let _ = self.start_land();
+            }
+            _ => {}
+        }
+    }
+
+    /// The vehicle crashed: stop everything.
+    pub fn on_crash(&mut self) {
+        if self.armed {
+            self.text(Severity::Emergency, "crash detected: motors stopped");
+        }
+        self.disarm("crash");
+    }
+
+    /// One step at vehicle time `t` with the estimated position and velocity (earth frame).
+    pub fn update(&mut self, t: f64, dt: f64, position: [f64; 3], velocity: [f64; 3]) -> Guidance {
+        self.t = t;
+        self.position = position;
+        self.velocity = velocity;
+        if self.armed
+            && !self.engaged
+            && !self.took_off
+            && self.settings.disarm_preflight_s >= 0.0
+            && t - self.armed_at > self.settings.disarm_preflight_s
+        {
+            self.disarm("no takeoff");
+        }
+        // Offboard: follow the setpoint while it is fresh.
+        if let Guide::Offboard(r) = &mut self.guide {
+            match self.setpoint {
+                Some((sp, at)) if t - at <= self.settings.offboard_timeout_s => {
+                    let mut next = *r;
+                    next.acceleration = [0.0; 3];
+                    if let Some(v) = sp.velocity_m_s {
+                        next.velocity = v;
+                        if sp.position_m.is_none() {
+                            for k in 0..3 {
+                                next.position[k] += v[k] * dt;
+                            }
+                        }
+                    } else {
+                        next.velocity = [0.0; 3];
+                    }
+                    if let Some(p) = sp.position_m {
+                        next.position = p;
+                    }
+                    next.position[2] = next.position[2].max(0.0);
+                    if let Some(y) = sp.yaw_rad {
+                        self.yaw_ref = y;
+                    }
+                    *r = next;
+                }
+                _ => {
+                    self.text(
+                        Severity::Warning,
+                        "offboard setpoints lost: holding position",
+                    );
+                    self.mode = FlightMode::Hold;
+                    self.hold_here();
+                }
+            }
+        }
+        let mut finished = None;
+        let mut landed = false;
+        let mut new_reached = Vec::new();
+        let mut current_seq = None;
+        if let Guide::Follow {
+            follower,
+            purpose,
+            base,
+            prefix,
+        } = &mut self.guide
+        {
+            follower.update(t, position, velocity);
+            for r in &follower.reached()[self.reported..] {
+                if *purpose == Purpose::Mission && r.index >= *prefix {
+                    new_reached.push(*base + r.index - *prefix);
+                }
+            }
+            self.reported = follower.reached().len();
+            if *purpose == Purpose::Mission {
+                if let Some(i) = follower.current_item() {
+                    if i >= *prefix {
+                        current_seq = Some(*base + i - *prefix);
+                    }
+                }
+            }
+            landed = follower.landed();
+            if follower.is_finished() {
+                finished = Some((*purpose, *base + follower.plan().len() - *prefix));
+            }
+        }
+        for seq in new_reached {
+            self.events.push(Event::ItemReached(seq));
+        }
+        if let Some(seq) = current_seq {
+            if seq != self.mission_seq {
+                self.mission_seq = seq;
+                self.events.push(Event::CurrentItem(seq));
+            }
+        }
+        if self.engaged && position[2] > 2.0 * GROUND_ALTITUDE_M {
+            self.took_off = true;
+        }
+        if landed && self.engaged {
+            // On the ground at the end of a land: motors off, disarm after the delay.
+            self.engaged = false;
+            self.landed_at = Some(t);
+            self.text(Severity::Info, "landed");
+        }
+        if let Some((purpose, end_seq)) = finished {
+            match purpose {
+                Purpose::Takeoff => {
+                    self.mode = FlightMode::Hold;
+                    self.hold_here();
+                }
+                Purpose::Mission if self.mission_state == MissionState::Active => {
+                    self.mission_state = MissionState::Complete;
+                    let rtl_next =
+                        matches!(self.mission.get(end_seq), Some(MissionItem::ReturnToLaunch));
+                    if rtl_next && self.engaged {
+                        self.mission_seq = end_seq;
+                        self.events.push(Event::CurrentItem(end_seq));
+                        self.text(Severity::Info, "mission complete, returning to launch");
+                        let _ = self.start_rtl();
+                    } else {
+                        self.text(Severity::Info, "mission complete");
+                    }
+                }
+                _ => {}
+            }
+        }
+        if let Some(at) = self.landed_at {
+            if self.armed
+                && self.settings.disarm_after_land_s >= 0.0
+                && t - at >= self.settings.disarm_after_land_s
+            {
+                self.disarm("landed");
+            }
+        }
+        let reference = if self.engaged {
+            self.current_reference()
+        } else {
+            Reference::hold([position[0], position[1], 0.0])
+        };
+        Guidance {
+            reference,
+            yaw_rad: self.yaw_ref,
+            active: self.engaged,
+        }
+    }
+
+    /// Landed state for EXTENDED_SYS_STATE.
+    pub fn landed_state(&self) -> LandedState {
+        if !self.engaged {
+            return LandedState::OnGround;
+        }
+        let descending = match &self.guide {
+            Guide::Follow { follower, .. } => {
+                let item = follower
+                    .current_item()
+                    .and_then(|i| follower.plan().items().get(i));
+                match item {
+                    Some(MissionItem::Land) => return LandedState::Landing,
+                    Some(MissionItem::Takeoff { .. })
+                        if self.position[2] < 0.5 * self.settings.takeoff_altitude_m =>
+                    {
+                        return LandedState::Takeoff
+                    }
+                    _ => false,
+                }
+            }
+            _ => false,
+        };
+        if descending {
+            LandedState::Landing
+        } else if self.position[2] < GROUND_ALTITUDE_M {
+            LandedState::Takeoff
+        } else {
+            LandedState::InAir
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ctx() -> ArmContext {
+        ArmContext {
+            position_ok: true,
+            crashed: false,
+            settling: false,
+            health: None,
+            failed_motors: 0,
+            tilt_rad: 0.0,
+        }
+    }
+
+    /// Flies the supervisor with a vehicle that tracks its reference perfectly.
+    fn fly(s: &mut Supervisor, from_s: f64, to_s: f64, pos: &mut [f64; 3]) -> Vec<Event> {
+        let dt = 0.01;
+        let mut events = Vec::new();
+        let n = ((to_s - from_s) / dt).round() as usize;
+        let mut vel = [0.0; 3];
+        for k in 1..=n {
+            let g = s.update(from_s + k as f64 * dt, dt, *pos, vel);
+            if g.active {
+                *pos = g.reference.position;
+                vel = g.reference.velocity;
+            }
+            events.extend(s.drain_events());
+        }
+        events
+    }
+
+    #[test]
+    fn arming_is_refused_without_a_position_fix_with_the_reason() {
+        let mut s = Supervisor::new(VehicleSettings::default());
+        s.update(0.0, 0.01, [0.0; 3], [0.0; 3]);
+        let r = s.handle(
+            Command::Arm { force: false },
+            &ArmContext {
+                position_ok: false,
+                ..ctx()
+            },
+        );
+        assert_eq!(r, Reply::Denied("arming refused: no position fix".into()));
+        assert!(!s.armed());
+        assert_eq!(
+            s.handle(Command::Arm { force: false }, &ctx()),
+            Reply::Accepted
+        );
+        assert!(s.armed());
+    }
+
+    #[test]
+    fn takeoff_then_land_disarms_on_the_ground() {
+        let mut s = Supervisor::new(VehicleSettings::default());
+        let mut pos = [0.0; 3];
+        s.update(0.0, 0.01, pos, [0.0; 3]);
+        assert!(matches!(
+            s.handle(Command::Takeoff { altitude_m: None }, &ctx()),
+            Reply::Denied(_)
+        ));
+        s.handle(Command::Arm { force: false }, &ctx());
+        assert_eq!(
+            s.handle(
+                Command::Takeoff {
+                    altitude_m: Some(1.0)
+                },
+                &ctx()
+            ),
+            Reply::Accepted
+        );
+        fly(&mut s, 0.0, 15.0, &mut pos);
+        assert!((pos[2] - 1.0).abs() < 1e-9, "{pos:?}");
+        assert_eq!(s.mode(), FlightMode::Hold);
+        assert_eq!(s.landed_state(), LandedState::InAir);
+        assert!(matches!(
+            s.handle(Command::Disarm { force: false }, &ctx()),
+            Reply::Denied(_)
+        ));
+        assert_eq!(s.handle(Command::Land, &ctx()), Reply::Accepted);
+        assert_eq!(s.landed_state(), LandedState::Landing);
+        fly(&mut s, 15.0, 35.0, &mut pos);
+        assert!(!s.armed(), "disarmed after landing");
+        assert_eq!(s.landed_state(), LandedState::OnGround);
+    }
+
+    #[test]
+    fn armed_and_switched_to_mission_it_takes_off_flies_and_returns() {
+        let mut s = Supervisor::new(VehicleSettings::default());
+        let mut pos = [0.0; 3];
+        s.update(0.0, 0.01, pos, [0.0; 3]);
+        let items = vec![
+            wp([1.0, 0.0, 1.0]),
+            MissionItem::ChangeSpeed { speed_m_s: 0.5 },
+            wp([1.0, 1.0, 1.0]),
+            MissionItem::ReturnToLaunch,
+        ];
+        s.handle(Command::SetMission(items), &ctx());
+        s.handle(Command::Arm { force: false }, &ctx());
+        assert_eq!(
+            s.handle(Command::SetMode(FlightMode::Mission), &ctx()),
+            Reply::Accepted
+        );
+        let events = fly(&mut s, 0.0, 60.0, &mut pos);
+        let reached: Vec<usize> = events
+            .iter()
+            .filter_map(|e| {
+                if let Event::ItemReached(i) = e {
+                    Some(*i)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        assert_eq!(reached, [0, 1, 2], "no reached for the RTL item");
+        assert_eq!(s.mission_state(), MissionState::Complete);
+        assert!(!s.armed());
+        assert!(
+            pos[0].abs() < 1e-6 && pos[1].abs() < 1e-6 && pos[2] < 0.1,
+            "{pos:?}"
+        );
+    }
+
+    #[test]
+    fn an_unhealthy_vehicle_lands() {
+        use crate::allocation::{Allocator, Vector8};
+        use crate::ftc::HealthAssessor;
+        let a = octoftc_hal::Airframe::paper();
+        let assessor = HealthAssessor::new(&a, Allocator::new(&a, Default::default()));
+        let mut e = Vector8::repeat(1.0);
+        for m in [1, 2, 3] {
+            e[m - 1] = 0.0;
+        }
+        let h = assessor.assess(&e);
+        let mut s = Supervisor::new(VehicleSettings::default());
+        let mut pos = [0.0; 3];
+        s.update(0.0, 0.01, pos, [0.0; 3]);
+        s.handle(Command::Arm { force: false }, &ctx());
+        s.handle(Command::Takeoff { altitude_m: None }, &ctx());
+        fly(&mut s, 0.0, 12.0, &mut pos);
+        s.on_health(&h);
+        assert_eq!(s.mode(), FlightMode::Land);
+    }
+
+    #[test]
+    fn offboard_needs_a_fresh_setpoint_and_falls_back_to_hold() {
+        let mut s = Supervisor::new(VehicleSettings::default());
+        let mut pos = [0.0; 3];
+        s.update(0.0, 0.01, pos, [0.0; 3]);
+        s.handle(Command::Arm { force: false }, &ctx());
+        assert!(matches!(
+            s.handle(Command::SetMode(FlightMode::Offboard), &ctx()),
+            Reply::Denied(_)
+        ));
+        s.handle(
+            Command::Setpoint(Setpoint {
+                position_m: Some([0.0, 0.0, 0.5]),
+                ..Default::default()
+            }),
+            &ctx(),
+        );
+        assert_eq!(
+            s.handle(Command::SetMode(FlightMode::Offboard), &ctx()),
+            Reply::Accepted
+        );
+        fly(&mut s, 0.0, 0.5, &mut pos);
+        assert_eq!(pos, [0.0, 0.0, 0.5]);
+        fly(&mut s, 0.5, 2.0, &mut pos);
+        assert_eq!(s.mode(), FlightMode::Hold);
+    }
+
+    #[test]
+    fn armed_without_takeoff_disarms_by_itself() {
+        let mut s = Supervisor::new(VehicleSettings::default());
+        let mut pos = [0.0; 3];
+        s.update(0.0, 0.01, pos, [0.0; 3]);
+        s.handle(Command::Arm { force: false }, &ctx());
+        fly(&mut s, 0.0, 11.0, &mut pos);
+        assert!(!s.armed());
+    }
+}

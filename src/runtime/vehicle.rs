@@ -1,0 +1,704 @@
+//! [`Vehicle`]: the control loop. One [`Vehicle::step`] reads the HAL, lets the supervisor pick
+//! the reference, runs the flight controller and commands the motors; [`Vehicle::run`] paces
+//! the steps on a [`Clock`] and measures their timing. Requests come in and telemetry, events
+//! and log samples go out through bounded channels that never block a step: a full channel
+//! drops the sample (counted) rather than wait.
+
+use super::supervisor::{ArmContext, Supervisor, VehicleSettings};
+use super::timing::{LoopTiming, TimingSummary};
+use super::{Clock, Command, Event, FlightHal, FlightMode, Reply, Request, Severity, Telemetry};
+use crate::fdi::DetectionKind;
+use crate::flight::{FlightController, Measurements};
+use octoftc_hal::{EscSample, ImuSample, MOTORS};
+use octoftc_sim::TruthState;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, watch};
+
+/// Requests the loop takes per step at most (bounded work per step).
+pub const MAX_REQUESTS_PER_STEP: usize = 16;
+/// Capacity of the request channel.
+pub const REQUEST_CAPACITY: usize = 64;
+/// Capacity of the event channel.
+pub const EVENT_CAPACITY: usize = 256;
+/// Capacity of the log channel.
+pub const LOG_CAPACITY: usize = 1024;
+/// Flight-data log rate, Hz of vehicle time.
+pub const LOG_RATE_HZ: f64 = 50.0;
+/// Arming is refused this long after a controller replacement (the estimator converges), s.
+pub const SETTLE_S: f64 = 1.0;
+/// Loop timing is logged every this many wall seconds.
+pub const TIMING_REPORT_S: f64 = 10.0;
+
+/// Battery model (not in the paper): a 4S LiPo of this capacity, Ah.
+const BATTERY_CAPACITY_AH: f64 = 5.0;
+const BATTERY_CELLS: f64 = 4.0;
+const BATTERY_RESISTANCE_OHM: f64 = 0.01;
+/// Avionics draw, A.
+const AVIONICS_A: f64 = 0.5;
+
+/// One row of the flight-data CSV.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LogSample {
+    pub telemetry: Telemetry,
+    pub truth: Option<TruthState>,
+}
+
+/// The loop's ends of the channels.
+pub struct VehicleChannels {
+    pub requests: mpsc::Receiver<Request>,
+    pub telemetry: watch::Sender<Telemetry>,
+    pub events: mpsc::Sender<Event>,
+    pub log: mpsc::Sender<LogSample>,
+}
+
+/// The other ends, for the bridge and the logger.
+pub struct VehicleLinks {
+    pub requests: mpsc::Sender<Request>,
+    pub telemetry: watch::Receiver<Telemetry>,
+    pub events: mpsc::Receiver<Event>,
+    pub log: mpsc::Receiver<LogSample>,
+}
+
+/// Makes the channels between a vehicle and the rest.
+pub fn channels(initial: Telemetry) -> (VehicleChannels, VehicleLinks) {
+    let (req_tx, req_rx) = mpsc::channel(REQUEST_CAPACITY);
+    let (tel_tx, tel_rx) = watch::channel(initial);
+    let (ev_tx, ev_rx) = mpsc::channel(EVENT_CAPACITY);
+    let (log_tx, log_rx) = mpsc::channel(LOG_CAPACITY);
+    (
+        VehicleChannels {
+            requests: req_rx,
+            telemetry: tel_tx,
+            events: ev_tx,
+            log: log_tx,
+        },
+        VehicleLinks {
+            requests: req_tx,
+            telemetry: tel_rx,
+            events: ev_rx,
+            log: log_rx,
+        },
+    )
+}
+
+/// The control loop of one vehicle over a HAL `H`.
+pub struct Vehicle<H: FlightHal> {
+    hal: H,
+    controller: FlightController,
+    pending_controller: Option<Box<FlightController>>,
+    supervisor: Supervisor,
+    channels: VehicleChannels,
+    k: u64,
+    dt: f64,
+    last_imu: ImuSample,
+    last_esc: [EscSample; MOTORS],
+    position_ok: bool,
+    settle_until: f64,
+    timing: LoopTiming,
+    window: TimingSummary,
+    battery_used_ah: f64,
+    crashed_reported: bool,
+    dropped_events: u64,
+    dropped_logs: u64,
+    log_every: u64,
+    telemetry: Telemetry,
+}
+
+fn tilt(att: [f64; 3]) -> f64 {
+    (att[0].cos() * att[1].cos()).clamp(-1.0, 1.0).acos()
+}
+
+impl<H: FlightHal> Vehicle<H> {
+    /// `wall_period_us`: the nominal wall-clock period of a step (for overrun accounting).
+    pub fn new(
+        hal: H,
+        controller: FlightController,
+        settings: VehicleSettings,
+        channels: VehicleChannels,
+        wall_period_us: f64,
+    ) -> Self {
+        let dt = controller.period_s();
+        let telemetry = *channels.telemetry.borrow();
+        Self {
+            hal,
+            controller,
+            pending_controller: None,
+            supervisor: Supervisor::new(settings),
+            channels,
+            k: 0,
+            dt,
+            last_imu: ImuSample::default(),
+            last_esc: [EscSample::default(); MOTORS],
+            position_ok: false,
+            settle_until: 0.0,
+            timing: LoopTiming::new(wall_period_us),
+            window: TimingSummary::default(),
+            battery_used_ah: 0.0,
+            crashed_reported: false,
+            dropped_events: 0,
+            dropped_logs: 0,
+            log_every: ((1.0 / LOG_RATE_HZ) / dt).round().max(1.0) as u64,
+            telemetry,
+        }
+    }
+
+    /// The telemetry a vehicle starts with (before its first step).
+    pub fn initial_telemetry(controller: &FlightController) -> Telemetry {
+        Telemetry {
+            time_s: 0.0,
+            step: 0,
+            armed: false,
+            mode: FlightMode::Hold,
+            landed: super::LandedState::OnGround,
+            position_m: [0.0; 3],
+            velocity_m_s: [0.0; 3],
+            attitude_rad: [0.0; 3],
+            rates_rad_s: [0.0; 3],
+            reference_m: [0.0; 3],
+            home_m: [0.0; 3],
+            position_ok: false,
+            motor_command_rad_s: [0.0; MOTORS],
+            esc: [EscSample::default(); MOTORS],
+            fdi_effectiveness: [1.0; MOTORS],
+            motor_failed: [false; MOTORS],
+            strategy: controller.strategy(),
+            health: controller.health().copied(),
+            mission_seq: 0,
+            mission_count: 0,
+            mission_state: super::MissionState::NoMission,
+            battery_v: BATTERY_CELLS * 4.2,
+            battery_a: 0.0,
+            battery_remaining: 1.0,
+            crashed: false,
+            timing: TimingSummary::default(),
+            timing_window: TimingSummary::default(),
+            pending_requests: 0,
+        }
+    }
+
+    pub fn hal(&self) -> &H {
+        &self.hal
+    }
+
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+
+    pub fn controller(&self) -> &FlightController {
+        &self.controller
+    }
+
+    /// Vehicle time of the next step, s.
+    pub fn time_s(&self) -> f64 {
+        self.k as f64 * self.dt
+    }
+
+    pub fn telemetry(&self) -> &Telemetry {
+        &self.telemetry
+    }
+
+    /// Loop timing since the start.
+    pub fn timing(&self) -> TimingSummary {
+        self.timing.total()
+    }
+
+    fn emit(&mut self, e: Event) {
+        if self.channels.events.try_send(e).is_err() {
+            self.dropped_events += 1;
+            if self.dropped_events.is_power_of_two() {
+                tracing::warn!(
+                    dropped = self.dropped_events,
+                    "event channel full: events dropped"
+                );
+            }
+        }
+    }
+
+    fn reply(req: Option<tokio::sync::oneshot::Sender<Reply>>, r: Reply) {
+        if let Some(tx) = req {
+            let _ = tx.send(r);
+        }
+    }
+
+    fn arm_context(&self) -> ArmContext {
+        ArmContext {
+            position_ok: self.position_ok,
+            crashed: self.hal.crashed(),
+            settling: self.time_s() < self.settle_until,
+            health: self.controller.health().copied(),
+            failed_motors: self.controller.fdi_status().failed_count(),
+            tilt_rad: tilt(self.last_imu.attitude_rad),
+        }
+    }
+
+    fn handle(&mut self, request: Request) {
+        let Request { command, reply } = request;
+        let answer = match command {
+            Command::InjectMotorFailure {
+                motor,
+                effectiveness,
+            } => match self.hal.inject_motor_failure(motor, effectiveness) {
+                Ok(()) => {
+                    let what = if effectiveness <= 0.0 {
+                        "off".to_string()
+                    } else {
+                        format!("at {:.0}% thrust", effectiveness * 100.0)
+                    };
+                    tracing::warn!(motor, effectiveness, t = self.time_s(), "failure injected");
+                    self.emit(Event::Text(
+                        Severity::Warning,
+                        format!("failure injected: motor {motor} {what}"),
+                    ));
+                    Reply::Accepted
+                }
+                Err(e) => Reply::Denied(format!("failure injection refused: {e}")),
+            },
+            Command::RestoreMotor { motor } => match self.hal.restore_motor(motor) {
+                Ok(()) => {
+                    self.emit(Event::Text(Severity::Info, format!("failure cleared: motor {motor} restored (the FDI keeps it failed until the next arming)")));
+                    Reply::Accepted
+                }
+                Err(e) => Reply::Denied(format!("restore refused: {e}")),
+            },
+            Command::SetStrategy(strategy) => {
+                let kind = strategy.kind();
+                self.controller.set_strategy(strategy);
+                if let Some(p) = self.pending_controller.as_mut() {
+                    if p.strategy() != kind {
+                        // A pending controller must not bring back the old strategy.
+                        self.pending_controller = None;
+                    }
+                }
+                tracing::info!(strategy = %kind, "FTC strategy changed");
+                self.emit(Event::Text(
+                    Severity::Notice,
+                    format!("FTC strategy now {}", kind.paper_name()),
+                ));
+                Reply::Accepted
+            }
+            Command::ReplaceController(c) => {
+                self.pending_controller = Some(c);
+                Reply::Accepted
+            }
+            other => {
+                let ctx = self.arm_context();
+                self.supervisor.handle(other, &ctx)
+            }
+        };
+        Self::reply(reply, answer);
+    }
+
+    /// One control step at vehicle time `k * period`.
+    pub fn step(&mut self) {
+        let t = self.time_s();
+        let dt = self.dt;
+        self.hal.advance_to(t);
+        let mut taken = 0;
+        while taken < MAX_REQUESTS_PER_STEP {
+            match self.channels.requests.try_recv() {
+                Ok(r) => {
+                    self.handle(r);
+                    taken += 1;
+                }
+                Err(_) => break,
+            }
+        }
+        if !self.supervisor.armed() {
+            if let Some(c) = self.pending_controller.take() {
+                self.controller = *c;
+                self.settle_until = t + SETTLE_S;
+                tracing::info!("controller rebuilt with the new parameters");
+            }
+        }
+        if self.hal.crashed() && !self.crashed_reported {
+            self.crashed_reported = true;
+            self.supervisor.on_crash();
+        }
+
+        let imu = self.hal.read_imu().unwrap_or(self.last_imu);
+        self.last_imu = imu;
+        let position = self.hal.read_position().unwrap_or(None);
+        self.position_ok |= position.is_some();
+        let esc = self.hal.read_esc().unwrap_or(self.last_esc);
+        self.last_esc = esc;
+        let (p_est, v_est) = self.controller.estimate();
+        let guidance = self.supervisor.update(t, dt, p_est, v_est);
+        let m = Measurements { imu, position, esc };
+        let out = self.controller.step(
+            t,
+            &m,
+            &guidance.reference,
+            guidance.yaw_rad,
+            guidance.active,
+        );
+        if let Err(e) = self.hal.set_speeds(&out.command) {
+            tracing::error!(error = ?e, "motor command refused by the HAL");
+        }
+
+        let current: f64 = esc
+            .iter()
+            .map(|e| {
+                if e.current_a.is_finite() {
+                    e.current_a
+                } else {
+                    0.0
+                }
+            })
+            .sum::<f64>()
+            + AVIONICS_A;
+        self.battery_used_ah += current * dt / 3600.0;
+        let remaining = (1.0 - self.battery_used_ah / BATTERY_CAPACITY_AH).clamp(0.0, 1.0);
+        let fdi = self.controller.fdi_status();
+        self.telemetry = Telemetry {
+            time_s: t,
+            step: self.k,
+            armed: self.supervisor.armed(),
+            mode: self.supervisor.mode(),
+            landed: self.supervisor.landed_state(),
+            position_m: out.position,
+            velocity_m_s: out.velocity,
+            attitude_rad: imu.attitude_rad,
+            rates_rad_s: imu.gyro_rad_s,
+            reference_m: guidance.reference.position,
+            home_m: self.supervisor.home(),
+            position_ok: self.position_ok,
+            motor_command_rad_s: out.command.speed_rad_s,
+            esc,
+            fdi_effectiveness: fdi.effectiveness,
+            motor_failed: fdi.failed,
+            strategy: self.controller.strategy(),
+            health: self.controller.health().copied(),
+            mission_seq: self.supervisor.mission_seq(),
+            mission_count: self.supervisor.mission_len(),
+            mission_state: self.supervisor.mission_state(),
+            battery_v: BATTERY_CELLS * (3.5 + 0.7 * remaining) - BATTERY_RESISTANCE_OHM * current,
+            battery_a: current,
+            battery_remaining: remaining,
+            crashed: self.hal.crashed(),
+            timing: self.timing.total(),
+            timing_window: self.window,
+            pending_requests: self.channels.requests.len(),
+        };
+        self.channels.telemetry.send_replace(self.telemetry);
+        // Events after the telemetry they describe, so a reader never sees an older state.
+        let events: Vec<Event> = self.supervisor.drain_events().collect();
+        for e in events {
+            self.emit(e);
+        }
+        if !out.detections.is_empty() {
+            self.on_detections(&out.detections);
+        }
+        if self.k.is_multiple_of(self.log_every) {
+            let sample = LogSample {
+                telemetry: self.telemetry,
+                truth: self.hal.truth(),
+            };
+            if self.channels.log.try_send(sample).is_err() {
+                self.dropped_logs += 1;
+            }
+        }
+        self.k += 1;
+    }
+
+    fn on_detections(&mut self, detections: &[crate::fdi::Detection]) {
+        let strategy = self.controller.strategy().paper_name();
+        let left = MOTORS - self.controller.fdi_status().failed_count();
+        for d in detections {
+            let text = match d.kind {
+                DetectionKind::Failed => format!(
+                    "motor {} failed, reconfigured: {strategy}, {left} motors left",
+                    d.motor
+                ),
+                DetectionKind::Partial => format!(
+                    "motor {} partial loss: {:.0}% thrust left, reconfigured: {strategy}",
+                    d.motor,
+                    d.effectiveness * 100.0
+                ),
+                DetectionKind::CurrentSensorFault => {
+                    format!("motor {} current sensor fault: motor kept running", d.motor)
+                }
+            };
+            tracing::warn!(motor = d.motor, kind = ?d.kind, t = d.time_s, "{text}");
+            self.emit(Event::Text(Severity::Critical, text));
+        }
+        if let Some(h) = self.controller.health().copied() {
+            let [a0, a1, a2, a3] = h.authority.map(|a| a * 100.0);
+            let text = format!(
+                "authority left: thrust {a0:.0}% roll {a1:.0}% pitch {a2:.0}% yaw {a3:.0}%, margin {:.2}: {:?}",
+                h.hover_margin,
+                h.decision()
+            );
+            tracing::warn!("{text}");
+            self.emit(Event::Text(Severity::Warning, text));
+            self.emit(Event::Health(h));
+            self.supervisor.on_health(&h);
+            let events: Vec<Event> = self.supervisor.drain_events().collect();
+            for e in events {
+                self.emit(e);
+            }
+        }
+    }
+
+    /// Runs steps paced by `clock` until `shutdown` is set (or vehicle time reaches `until_s`).
+    /// Returns the loop timing of the whole run.
+    pub fn run(
+        mut self,
+        clock: &mut dyn Clock,
+        shutdown: &AtomicBool,
+        until_s: Option<f64>,
+    ) -> (TimingSummary, H) {
+        let mut last_report = Instant::now();
+        let report_every = Duration::from_secs_f64(TIMING_REPORT_S);
+        while !shutdown.load(Ordering::Relaxed) {
+            let t = self.time_s();
+            if until_s.is_some_and(|u| t > u) {
+                break;
+            }
+            let late_us = clock.wait_until(t);
+            let started = Instant::now();
+            self.step();
+            let compute_us = started.elapsed().as_secs_f64() * 1e6;
+            self.timing.record(late_us, compute_us);
+            if last_report.elapsed() >= report_every {
+                last_report = Instant::now();
+                self.window = self.timing.take_window();
+                let w = &self.window;
+                tracing::info!(
+                    steps = w.steps,
+                    period_us = w.period_us,
+                    jitter_p50_us = w.jitter_p50_us,
+                    jitter_p99_us = w.jitter_p99_us,
+                    jitter_max_us = w.jitter_max_us,
+                    compute_p99_us = w.compute_p99_us,
+                    overruns = w.overruns,
+                    load = w.load,
+                    "control loop timing"
+                );
+            }
+        }
+        let total = self.timing.total();
+        tracing::info!(
+            steps = total.steps,
+            jitter_p50_us = total.jitter_p50_us,
+            jitter_p99_us = total.jitter_p99_us,
+            jitter_max_us = total.jitter_max_us,
+            overruns = total.overruns,
+            "control loop stopped"
+        );
+        (total, self.hal)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::fdi::FdiMode;
+    use crate::ftc::StrategyKind;
+    use octoftc_mission::{MissionItem, DEFAULT_ACCEPTANCE_RADIUS_M};
+    use octoftc_sim::Simulator;
+
+    fn vehicle(strategy: StrategyKind) -> (Vehicle<Simulator>, VehicleLinks) {
+        let config = Config::paper();
+        let sim = Simulator::new(config.airframe.clone(), config.sim.clone(), 3).unwrap();
+        let controller = FlightController::new(&config, strategy, FdiMode::Current, Vec::new());
+        let (ch, links) = channels(Vehicle::<Simulator>::initial_telemetry(&controller));
+        let period = controller.period_s() * 1e6;
+        (
+            Vehicle::new(sim, controller, VehicleSettings::default(), ch, period),
+            links,
+        )
+    }
+
+    fn send(v: &mut Vehicle<Simulator>, links: &VehicleLinks, c: Command) -> Reply {
+        let (req, mut rx) = Request::new(c);
+        links.requests.try_send(req).unwrap();
+        v.step();
+        rx.try_recv().unwrap()
+    }
+
+    fn wp(p: [f64; 3]) -> MissionItem {
+        MissionItem::Waypoint {
+            position_m: p,
+            hold_s: 0.5,
+            acceptance_radius_m: DEFAULT_ACCEPTANCE_RADIUS_M,
+        }
+    }
+
+    /// Distance from the square's outline A(0,0) B(2,0) C(2,2) D(0,2) in the horizontal plane.
+    fn off_square(p: [f64; 3]) -> f64 {
+        let edges = [
+            ([0.0, 0.0], [2.0, 0.0]),
+            ([2.0, 0.0], [2.0, 2.0]),
+            ([2.0, 2.0], [0.0, 2.0]),
+            ([0.0, 2.0], [0.0, 0.0]),
+        ];
+        edges
+            .iter()
+            .map(|(a, b)| {
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let s = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / (dx * dx + dy * dy))
+                    .clamp(0.0, 1.0);
+                (p[0] - a[0] - s * dx).hypot(p[1] - a[1] - s * dy)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn square_mission_with_four_top_motor_failures_finishes_and_disarms() {
+        let (mut v, mut links) = vehicle(StrategyKind::Stsmc);
+        for _ in 0..100 {
+            v.step();
+        }
+        let items = vec![
+            MissionItem::Takeoff { altitude_m: 1.0 },
+            wp([0.0, 0.0, 1.0]),
+            wp([2.0, 0.0, 1.0]),
+            wp([2.0, 2.0, 1.0]),
+            wp([0.0, 2.0, 1.0]),
+            wp([0.0, 0.0, 1.0]),
+            MissionItem::ReturnToLaunch,
+        ];
+        assert_eq!(
+            send(&mut v, &links, Command::SetMission(items)),
+            Reply::Accepted
+        );
+        assert_eq!(
+            send(&mut v, &links, Command::Arm { force: false }),
+            Reply::Accepted
+        );
+        assert_eq!(
+            send(&mut v, &links, Command::SetMode(FlightMode::Mission)),
+            Reply::Accepted
+        );
+        let failures = [(18.28, 6), (25.8, 2), (32.8, 4), (40.8, 8)];
+        let mut worst: f64 = 0.0;
+        let mut reached = Vec::new();
+        let mut texts = Vec::new();
+        while v.time_s() < 120.0 {
+            let t = v.time_s();
+            if let Some(&(_, m)) = failures.iter().find(|(ft, _)| (t - ft).abs() < 0.5 * v.dt) {
+                assert_eq!(
+                    send(
+                        &mut v,
+                        &links,
+                        Command::InjectMotorFailure {
+                            motor: m,
+                            effectiveness: 0.0
+                        }
+                    ),
+                    Reply::Accepted
+                );
+            } else {
+                v.step();
+            }
+            let tel = *v.telemetry();
+            let truth = *v.hal().truth();
+            if (1..=4).contains(&tel.mission_seq)
+                && tel.mission_state == crate::runtime::MissionState::Active
+                && truth.position_m[2] > 0.8
+            {
+                worst = worst.max(off_square(truth.position_m));
+            }
+            while let Ok(e) = links.events.try_recv() {
+                match e {
+                    Event::ItemReached(s) => reached.push(s),
+                    Event::Text(_, s) => texts.push(s),
+                    _ => {}
+                }
+            }
+            if !tel.armed && tel.mission_state == crate::runtime::MissionState::Complete {
+                break;
+            }
+        }
+        let tel = *v.telemetry();
+        assert!(!v.hal().crashed());
+        assert_eq!(
+            tel.mission_state,
+            crate::runtime::MissionState::Complete,
+            "{texts:#?}"
+        );
+        assert!(!tel.armed, "{texts:#?}");
+        assert_eq!(reached, [0, 1, 2, 3, 4, 5]);
+        assert_eq!(
+            tel.motor_failed.iter().filter(|f| **f).count(),
+            4,
+            "{texts:#?}"
+        );
+        assert!(
+            texts
+                .iter()
+                .any(|t| t == "motor 6 failed, reconfigured: STSMC, 7 motors left"),
+            "{texts:#?}"
+        );
+        assert!(worst < 0.5, "strayed {worst} m from the square");
+        eprintln!("worst distance from the square: {worst:.3} m; {texts:#?}");
+    }
+
+    #[test]
+    fn the_strategy_changes_in_flight_and_the_vehicle_keeps_its_altitude() {
+        let (mut v, links) = vehicle(StrategyKind::Stsmc);
+        for _ in 0..100 {
+            v.step();
+        }
+        assert_eq!(
+            send(&mut v, &links, Command::Arm { force: false }),
+            Reply::Accepted
+        );
+        assert_eq!(
+            send(
+                &mut v,
+                &links,
+                Command::Takeoff {
+                    altitude_m: Some(1.0)
+                }
+            ),
+            Reply::Accepted
+        );
+        while v.time_s() < 12.0 {
+            v.step();
+        }
+        assert_eq!(
+            send(
+                &mut v,
+                &links,
+                Command::InjectMotorFailure {
+                    motor: 6,
+                    effectiveness: 0.0
+                }
+            ),
+            Reply::Accepted
+        );
+        while v.time_s() < 15.0 {
+            v.step();
+        }
+        let c = Config::paper();
+        for kind in [
+            StrategyKind::Multiplexing,
+            StrategyKind::Adaptive,
+            StrategyKind::Stsmc,
+        ] {
+            let s = crate::ftc::build(
+                kind,
+                &c.airframe,
+                &c.gains.smc(),
+                c.allocation.anti_saturation(),
+                &c.ftc(),
+            );
+            assert_eq!(
+                send(&mut v, &links, Command::SetStrategy(s)),
+                Reply::Accepted
+            );
+            let until = v.time_s() + 5.0;
+            let mut lowest = f64::INFINITY;
+            while v.time_s() < until {
+                v.step();
+                lowest = lowest.min(v.hal().truth().position_m[2]);
+            }
+            assert_eq!(v.telemetry().strategy, kind);
+            assert!(lowest > 0.85, "{kind}: sank to {lowest} m after the switch");
+        }
+        assert!(v.telemetry().motor_failed[5]);
+    }
+}

@@ -1,0 +1,876 @@
+//! `octoftc sitl` over loopback with the `mavlink` crate as the client: identity, bad input of
+//! every kind (each refused or ignored, none fatal, nothing accepted lost), and a 10 s flood at
+//! 10,000 messages/s while the control loop keeps its rate.
+//!
+//! Each test starts the real binary on a UDP port the test owns (bound to 0), so tests never
+//! share ports; they run one at a time (the flood test measures timing).
+
+use mavlink::dialects::common::*;
+use mavlink::{MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader, Message};
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, UdpSocket};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
+
+struct Sitl {
+    child: Child,
+    sock: UdpSocket,
+    peer: Option<SocketAddr>,
+    seq: u8,
+    _dir: TempDir,
+}
+
+struct TempDir(std::path::PathBuf);
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+impl Sitl {
+    fn start(speed: f64, name: &str) -> Self {
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        let port = sock.local_addr().unwrap().port();
+        let dir = std::env::temp_dir().join(format!("octoftc-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let child = Command::new(env!("CARGO_BIN_EXE_octoftc"))
+            .args([
+                "sitl",
+                "--speed",
+                &speed.to_string(),
+                "--no-logs",
+                "--mavlink",
+                &format!("udpout:127.0.0.1:{port}"),
+                "--state-dir",
+            ])
+            .arg(&dir)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut s = Self {
+            child,
+            sock,
+            peer: None,
+            seq: 0,
+            _dir: TempDir(dir),
+        };
+        s.recv_until(Duration::from_secs(10), |m| {
+            matches!(m, MavMessage::HEARTBEAT(_))
+        })
+        .expect("no heartbeat");
+        s.recv_until(Duration::from_secs(10), |m| matches!(m, MavMessage::SYS_STATUS(s) if s.onboard_control_sensors_health.contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK)))
+            .expect("never armable");
+        s
+    }
+
+    /// Next decoded message from the vehicle, if any arrives within the socket timeout.
+    fn recv(&mut self) -> Option<(MavHeader, MavMessage)> {
+        let mut buf = [0u8; 2048];
+        let (n, from) = self.sock.recv_from(&mut buf).ok()?;
+        self.peer = Some(from);
+        let mut r = mavlink::MavlinkReader::new(&buf[..n]);
+        r.read_any_message::<MavMessage>().ok()
+    }
+
+    fn recv_until(
+        &mut self,
+        within: Duration,
+        mut pred: impl FnMut(&MavMessage) -> bool,
+    ) -> Option<MavMessage> {
+        let end = Instant::now() + within;
+        while Instant::now() < end {
+            if let Some((h, m)) = self.recv() {
+                assert_eq!(
+                    (h.system_id, h.component_id),
+                    (1, 1),
+                    "from system 1 component 1"
+                );
+                if pred(&m) {
+                    return Some(m);
+                }
+            }
+        }
+        None
+    }
+
+    fn send_bytes(&self, bytes: &[u8]) {
+        if let Some(p) = self.peer {
+            self.sock.send_to(bytes, p).unwrap();
+        }
+    }
+
+    fn send(&mut self, m: &MavMessage) {
+        let mut raw = MAVLinkV2MessageRaw::new();
+        self.seq = self.seq.wrapping_add(1);
+        raw.serialize_message(
+            MavHeader {
+                sequence: self.seq,
+                ..GCS
+            },
+            m,
+        );
+        self.send_bytes(raw.raw_bytes());
+    }
+
+    fn send_v1(&mut self, m: &MavMessage) {
+        let mut raw = MAVLinkV1MessageRaw::new();
+        self.seq = self.seq.wrapping_add(1);
+        raw.serialize_message(
+            MavHeader {
+                sequence: self.seq,
+                ..GCS
+            },
+            m,
+        );
+        self.send_bytes(raw.raw_bytes());
+    }
+
+    fn command(&mut self, command: MavCmd, p: [f32; 7], target: u8) -> Option<MavResult> {
+        self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command,
+            target_system: target,
+            target_component: 1,
+            confirmation: 0,
+        }));
+        match self.recv_until(
+            Duration::from_millis(1500),
+            |m| matches!(m, MavMessage::COMMAND_ACK(a) if a.command == command),
+        ) {
+            Some(MavMessage::COMMAND_ACK(a)) => Some(a.result),
+            _ => None,
+        }
+    }
+
+    fn param_set(&mut self, name: &str, value: f32, kind: MavParamType) -> Option<f32> {
+        let mut id = [0u8; 16];
+        id[..name.len()].copy_from_slice(name.as_bytes());
+        self.send(&MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: id.into(),
+            param_type: kind,
+        }));
+        match self.recv_until(
+            Duration::from_secs(2),
+            |m| matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str().ok() == Some(name)),
+        ) {
+            Some(MavMessage::PARAM_VALUE(p)) => Some(p.param_value),
+            _ => None,
+        }
+    }
+
+    fn mission_upload(&mut self, items: &[MISSION_ITEM_INT_DATA]) -> Option<MavMissionResult> {
+        self.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }));
+        let end = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < end {
+            match self.recv_until(Duration::from_secs(2), |m| {
+                matches!(
+                    m,
+                    MavMessage::MISSION_REQUEST_INT(_) | MavMessage::MISSION_ACK(_)
+                )
+            })? {
+                MavMessage::MISSION_REQUEST_INT(r) => {
+                    let item = items[usize::from(r.seq)].clone();
+                    self.send(&MavMessage::MISSION_ITEM_INT(item));
+                }
+                MavMessage::MISSION_ACK(a) => return Some(a.mavtype),
+                _ => {}
+            }
+        }
+        None
+    }
+
+    /// Stops with SIGINT (Ctrl-C) and returns the binary's stdout.
+    fn stop(mut self) -> String {
+        let _ = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status();
+        let mut out = String::new();
+        if let Some(stdout) = self.child.stdout.take() {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                out.push_str(&line);
+                out.push('\n');
+            }
+        }
+        let end = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < end {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                assert!(status.success(), "exit status {status}: {out}");
+                return out;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.child.kill();
+        panic!("the SITL did not stop on Ctrl-C: {out}");
+    }
+}
+
+fn item(
+    seq: u16,
+    command: MavCmd,
+    frame: MavFrame,
+    x: i32,
+    y: i32,
+    z: f32,
+) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        seq,
+        command,
+        frame,
+        x,
+        y,
+        z,
+        target_system: 1,
+        target_component: 1,
+        autocontinue: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        ..Default::default()
+    }
+}
+
+fn named_value(s: &mut Sitl, name: &str) -> Option<f32> {
+    match s.recv_until(
+        Duration::from_secs(5),
+        |m| matches!(m, MavMessage::NAMED_VALUE_FLOAT(v) if v.name.to_str().ok() == Some(name)),
+    ) {
+        Some(MavMessage::NAMED_VALUE_FLOAT(v)) => Some(v.value),
+        _ => None,
+    }
+}
+
+#[test]
+fn sitl_speaks_as_a_px4_octorotor_and_answers_mavlink_1_requests_in_mavlink_2() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut s = Sitl::start(4.0, "identity");
+    let Some(MavMessage::HEARTBEAT(hb)) = s.recv_until(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::HEARTBEAT(_))
+    }) else {
+        panic!()
+    };
+    assert_eq!(hb.mavtype, MavType::MAV_TYPE_OCTOROTOR);
+    assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
+    assert!(hb
+        .base_mode
+        .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED));
+    assert_eq!(hb.custom_mode, 50593792, "AUTO.LOITER (hold) after boot");
+    // A MAVLink 1 request, as pymavlink sends before it has seen MAVLink 2.
+    s.send_v1(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: 148.0,
+        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    let Some(MavMessage::AUTOPILOT_VERSION(v)) = s.recv_until(Duration::from_secs(2), |m| {
+        matches!(m, MavMessage::AUTOPILOT_VERSION(_))
+    }) else {
+        panic!("no AUTOPILOT_VERSION")
+    };
+    for c in [
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+    ] {
+        assert!(v.capabilities.contains(c), "{c:?}");
+    }
+    // Home, origin and the local position of a vehicle on the ground at the origin.
+    let Some(MavMessage::LOCAL_POSITION_NED(p)) = s.recv_until(Duration::from_secs(2), |m| {
+        matches!(m, MavMessage::LOCAL_POSITION_NED(_))
+    }) else {
+        panic!()
+    };
+    assert!(
+        p.x.abs() < 0.05 && p.y.abs() < 0.05 && p.z.abs() < 0.05,
+        "{p:?}"
+    );
+    assert!(s
+        .recv_until(Duration::from_secs(6), |m| matches!(
+            m,
+            MavMessage::HOME_POSITION(_)
+        ))
+        .is_some());
+    assert!(s
+        .recv_until(Duration::from_secs(6), |m| matches!(
+            m,
+            MavMessage::GPS_GLOBAL_ORIGIN(_)
+        ))
+        .is_some());
+    // SET_MESSAGE_INTERVAL: ATTITUDE off, then back to its default.
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    let _ = s.recv_until(Duration::from_millis(300), |_| false);
+    assert!(
+        s.recv_until(Duration::from_secs(1), |m| matches!(
+            m,
+            MavMessage::ATTITUDE(_)
+        ))
+        .is_none(),
+        "ATTITUDE was switched off"
+    );
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [30.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    assert!(s
+        .recv_until(Duration::from_secs(1), |m| matches!(
+            m,
+            MavMessage::ATTITUDE(_)
+        ))
+        .is_some());
+    let out = s.stop();
+    assert!(out.contains("loop timing json:"), "{out}");
+}
+
+#[test]
+fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut s = Sitl::start(4.0, "badinput");
+    // Malformed frames: random bytes, a truncated frame, a frame with a broken checksum, a
+    // valid frame of an unknown message id.
+    let mut rng = 0x1234_5678_u64;
+    let mut noise = || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        rng as u8
+    };
+    for _ in 0..50 {
+        let junk: Vec<u8> = (0..(16 + usize::from(noise()))).map(|_| noise()).collect();
+        s.send_bytes(&junk);
+    }
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message(GCS, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+    let good = raw.raw_bytes().to_vec();
+    s.send_bytes(&good[..good.len() / 2]);
+    let mut bad_crc = good.clone();
+    let n = bad_crc.len();
+    bad_crc[n - 1] ^= 0xff;
+    s.send_bytes(&bad_crc);
+    let mut unknown = good.clone();
+    unknown[7] = 0x60; // message id 0xEA60 = 60000 (no such message)
+    unknown[8] = 0xEA;
+    s.send_bytes(&unknown);
+
+    // A command for another system gets no answer and changes nothing.
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            7
+        ),
+        None
+    );
+    let Some(MavMessage::HEARTBEAT(hb)) = s.recv_until(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::HEARTBEAT(_))
+    }) else {
+        panic!()
+    };
+    assert!(!hb
+        .base_mode
+        .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
+
+    // A command id no dialect knows: MAV_RESULT_UNSUPPORTED, with the id echoed.
+    let mut cmd = MAVLinkV2MessageRaw::new();
+    cmd.serialize_message(
+        GCS,
+        &MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }),
+    );
+    let mut bytes = cmd.raw_bytes().to_vec();
+    // COMMAND_LONG trims its zero params: rebuild a full payload with command 31999.
+    let mut payload = vec![0u8; 33];
+    payload[28..30].copy_from_slice(&31999u16.to_le_bytes());
+    payload[30] = 1;
+    payload[31] = 1;
+    bytes.truncate(10);
+    bytes[1] = payload.len() as u8;
+    bytes.extend_from_slice(&payload);
+    let crc = mavlink::calculate_crc(
+        &bytes[1..],
+        <COMMAND_LONG_DATA as mavlink::MessageData>::EXTRA_CRC,
+    );
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    s.send_bytes(&bytes);
+    let mut got_unsupported = false;
+    let end = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < end && !got_unsupported {
+        let mut buf = [0u8; 512];
+        if let Ok((n, _)) = s.sock.recv_from(&mut buf) {
+            // id 77 COMMAND_ACK with command 31999 (the dialect cannot decode it: read the bytes).
+            if n > 14
+                && buf[0] == 0xFD
+                && buf[7] == 77
+                && u16::from_le_bytes([buf[10], buf[11]]) == 31999
+            {
+                assert_eq!(buf[12], MavResult::MAV_RESULT_UNSUPPORTED as u8);
+                got_unsupported = true;
+            }
+        }
+    }
+    assert!(got_unsupported, "unknown command not refused");
+
+    // Parameters out of range, NaN, of the wrong type: the old value echoed.
+    let old = s
+        .param_set("MIS_TAKEOFF_ALT", 1.0, MavParamType::MAV_PARAM_TYPE_REAL32)
+        .unwrap();
+    assert_eq!(
+        s.param_set("MIS_TAKEOFF_ALT", 1e9, MavParamType::MAV_PARAM_TYPE_REAL32),
+        Some(old)
+    );
+    assert_eq!(
+        s.param_set(
+            "MIS_TAKEOFF_ALT",
+            f32::NAN,
+            MavParamType::MAV_PARAM_TYPE_REAL32
+        ),
+        Some(old)
+    );
+    assert_eq!(
+        s.param_set("MIS_TAKEOFF_ALT", 3.0, MavParamType::MAV_PARAM_TYPE_UINT8),
+        Some(old)
+    );
+    assert!(s.recv_until(Duration::from_secs(2), |m| matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").contains("refused"))).is_some());
+
+    // Missions with a NaN coordinate and with an unknown command.
+    let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT;
+    let nan = [
+        item(0, MavCmd::MAV_CMD_NAV_TAKEOFF, rel, 0, 0, 1.0),
+        item(
+            1,
+            MavCmd::MAV_CMD_NAV_WAYPOINT,
+            rel,
+            473977420,
+            85455940,
+            f32::NAN,
+        ),
+    ];
+    assert_eq!(
+        s.mission_upload(&nan),
+        Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
+    );
+    let jump = [item(
+        0,
+        MavCmd::MAV_CMD_DO_JUMP,
+        MavFrame::MAV_FRAME_MISSION,
+        0,
+        0,
+        0.0,
+    )];
+    assert_eq!(
+        s.mission_upload(&jump),
+        Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
+    );
+    // A mode that does not exist.
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 42.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_DENIED)
+    );
+
+    // Nothing accepted is lost: 40 reads by index mixed with garbage all get their answer.
+    let mut answered = std::collections::BTreeSet::new();
+    for i in 0..40i16 {
+        s.send_bytes(&[0xFD, 0x09, 0x00, 0x00]);
+        s.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: i,
+            target_system: 1,
+            target_component: 1,
+            param_id: [0u8; 16].into(),
+        }));
+    }
+    let end = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < end && answered.len() < 40 {
+        if let Some((_, MavMessage::PARAM_VALUE(p))) = s.recv() {
+            answered.insert(p.param_index);
+        }
+    }
+    assert_eq!(answered.len(), 40, "{answered:?}");
+    // And the vehicle still flies: valid commands after all that.
+    assert_eq!(
+        s.param_set("MIS_TAKEOFF_ALT", 1.25, MavParamType::MAV_PARAM_TYPE_REAL32),
+        Some(1.25)
+    );
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    let Some(MavMessage::SYS_STATUS(st)) = s.recv_until(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::SYS_STATUS(_))
+    }) else {
+        panic!()
+    };
+    assert!(st.errors_comm > 0, "malformed input is counted");
+    s.stop();
+}
+
+/// Overruns allowed during the flood: none. (An overrun is a step that started a full control
+/// period or more after its scheduled time, or computed for a period or longer.)
+const FLOOD_OVERRUN_TOLERANCE: f32 = 0.0;
+
+#[test]
+fn a_flood_of_10000_messages_per_second_for_10_s_leaves_the_control_loop_on_time() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut s = Sitl::start(1.0, "flood");
+    let before = named_value(&mut s, "LOOP_OVR").expect("loop timing over MAVLink");
+    // Pre-serialised traffic: heartbeats, parameter reads, unknown-id frames and garbage.
+    let mut frames: Vec<Vec<u8>> = Vec::new();
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message(GCS, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+    frames.push(raw.raw_bytes().to_vec());
+    let mut unknown = raw.raw_bytes().to_vec();
+    unknown[7] = 0x61;
+    unknown[8] = 0xEA;
+    frames.push(unknown);
+    frames.push(vec![0xFE, 0x05, 0x00, 0x01, 0x02, 0x03, 0x04]);
+    raw.serialize_message(
+        GCS,
+        &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: 3,
+            target_system: 1,
+            target_component: 1,
+            param_id: [0u8; 16].into(),
+        }),
+    );
+    frames.push(raw.raw_bytes().to_vec());
+    let peer = s.peer.unwrap();
+    let flood = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let start = Instant::now();
+    let mut sent = 0u64;
+    // 10,000 per second for 10 s, in bursts of 100 every 10 ms, on a schedule (no drift).
+    for burst in 0..1000u64 {
+        let due = start + Duration::from_millis(10 * burst);
+        while Instant::now() < due {
+            std::hint::spin_loop();
+            std::thread::yield_now();
+        }
+        for k in 0..100 {
+            let f = &frames[(k % frames.len() as u64 as usize) % frames.len()];
+            let _ = flood.send_to(f, peer);
+            sent += 1;
+        }
+        // Keep our own socket drained so replies do not pile up.
+        if burst % 10 == 0 {
+            while s.sock.set_nonblocking(true).is_ok() && s.sock.recv_from(&mut [0u8; 2048]).is_ok()
+            {
+            }
+            s.sock.set_nonblocking(false).unwrap();
+        }
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    assert_eq!(sent, 100_000);
+    assert!(elapsed < 11.0, "the flood itself took {elapsed} s");
+    // Still answering during and after the flood.
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    let after = named_value(&mut s, "LOOP_OVR").expect("loop timing over MAVLink");
+    let j99 = named_value(&mut s, "LOOP_J99").unwrap_or(f32::NAN);
+    let out = s.stop();
+    let json = out
+        .lines()
+        .find_map(|l| l.strip_prefix("loop timing json: "))
+        .expect("timing summary")
+        .to_string();
+    eprintln!("flood: {sent} messages in {elapsed:.2} s; overruns before {before}, after {after}; window jitter p99 {j99} us; whole run {json}");
+    assert!(
+        after - before <= FLOOD_OVERRUN_TOLERANCE,
+        "{} overruns during the flood: {json}",
+        after - before
+    );
+}
+
+#[test]
+fn message_targets_are_typed() {
+    // Guards the dialect assumption the bridge relies on: commands carry a target.
+    let m = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        target_system: 7,
+        ..Default::default()
+    });
+    assert_eq!(m.target_system_id(), Some(7));
+}
+
+#[test]
+fn a_tcp_server_link_serves_a_client_with_the_crates_tokio_transport() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = TempDir(std::env::temp_dir().join(format!("octoftc-tcp-{}", std::process::id())));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_octoftc"))
+        .args([
+            "sitl",
+            "--speed",
+            "4",
+            "--no-logs",
+            "--duration",
+            "60",
+            "--mavlink",
+            "tcpin:127.0.0.1:0",
+            "--state-dir",
+        ])
+        .arg(&dir.0)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let local = lines
+        .by_ref()
+        .take(10)
+        .map_while(Result::ok)
+        .find_map(|l| {
+            l.split("(local ")
+                .nth(1)
+                .map(|r| r.trim_end_matches(')').to_string())
+        })
+        .expect("the banner names the TCP port");
+    let stream = std::net::TcpStream::connect(&local).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    let mut reader = mavlink::MavlinkReader::new(stream);
+    let end = Instant::now() + Duration::from_secs(10);
+    let mut heartbeat = false;
+    while Instant::now() < end && !heartbeat {
+        if let Ok((h, MavMessage::HEARTBEAT(hb))) = reader.read_any_message::<MavMessage>() {
+            assert_eq!((h.system_id, h.component_id), (1, 1));
+            assert_eq!(hb.mavtype, MavType::MAV_TYPE_OCTOROTOR);
+            heartbeat = true;
+        }
+    }
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let _ = child.wait();
+    assert!(heartbeat, "no heartbeat over TCP");
+}
+
+#[test]
+fn parameters_export_and_import_as_qgroundcontrol_files_and_persist() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = TempDir(std::env::temp_dir().join(format!("octoftc-params-{}", std::process::id())));
+    std::fs::create_dir_all(&dir.0).unwrap();
+    let file = dir.0.join("exported.params");
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_octoftc"))
+            .arg("sitl")
+            .args(args)
+            .arg("--state-dir")
+            .arg(&dir.0)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    run(&["--export-params", file.to_str().unwrap()]);
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(text.starts_with("# Onboard parameters"), "{text}");
+    assert!(text.contains("\tFDI_DROP_RATIO\t0.8"), "{text}");
+    let edited = text
+        .replace("\tFDI_DROP_RATIO\t0.8", "\tFDI_DROP_RATIO\t0.7")
+        .replace("\tMIS_TAKEOFF_ALT\t1\t", "\tMIS_TAKEOFF_ALT\tnan\t");
+    std::fs::write(&file, edited).unwrap();
+    // Import (the NaN line is refused, the rest applied), run briefly, and it persists.
+    run(&[
+        "--import-params",
+        file.to_str().unwrap(),
+        "--duration",
+        "0.2",
+        "--no-logs",
+        "--mavlink",
+        "udpout:127.0.0.1:9",
+    ]);
+    let saved = std::fs::read_to_string(dir.0.join("parameters.params")).unwrap();
+    assert!(
+        saved.contains("\tFDI_DROP_RATIO\t0.699999988079071"),
+        "{saved}"
+    );
+    assert!(saved.contains("\tMIS_TAKEOFF_ALT\t1\t"), "{saved}");
+}
+
+#[test]
+#[allow(deprecated)] // MISSION_SET_CURRENT: QGroundControl and older clients still send it.
+fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confirmed() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut s = Sitl::start(4.0, "offboard");
+    // MISSION_SET_CURRENT is confirmed by MISSION_CURRENT with that item.
+    let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT;
+    let items = [
+        item(0, MavCmd::MAV_CMD_NAV_TAKEOFF, rel, 0, 0, 1.0),
+        item(
+            1,
+            MavCmd::MAV_CMD_NAV_WAYPOINT,
+            rel,
+            473977420,
+            85455940,
+            1.0,
+        ),
+        item(2, MavCmd::MAV_CMD_NAV_LAND, rel, 0, 0, 0.0),
+    ];
+    assert_eq!(
+        s.mission_upload(&items),
+        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
+    );
+    s.send(&MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+        seq: 2,
+        target_system: 1,
+        target_component: 1,
+    }));
+    assert!(s
+        .recv_until(
+            Duration::from_secs(3),
+            |m| matches!(m, MavMessage::MISSION_CURRENT(c) if c.seq == 2 && c.total == 3)
+        )
+        .is_some());
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    assert!(s
+        .recv_until(
+            Duration::from_secs(3),
+            |m| matches!(m, MavMessage::MISSION_CURRENT(c) if c.seq == 1)
+        )
+        .is_some());
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, 0.5, -1.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, 50.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_DENIED)
+    );
+    // Offboard: setpoints first (refused without), then the mode, then the vehicle follows.
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_DENIED)
+    );
+    let setpoint = MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        x: 0.0,
+        y: 0.0,
+        z: -0.8,
+        type_mask: PositionTargetTypemask::from_bits_truncate(0b0000_1111_1111_1000),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    });
+    for _ in 0..5 {
+        s.send(&setpoint);
+        let _ = s.recv_until(Duration::from_millis(30), |_| false);
+    }
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    let end = Instant::now() + Duration::from_secs(20);
+    let mut reached = false;
+    while Instant::now() < end && !reached {
+        s.send(&setpoint);
+        if let Some(MavMessage::LOCAL_POSITION_NED(p)) = s
+            .recv_until(Duration::from_millis(60), |m| {
+                matches!(m, MavMessage::LOCAL_POSITION_NED(_))
+            })
+        {
+            reached = (p.z + 0.8).abs() < 0.05 && p.x.abs() < 0.1 && p.y.abs() < 0.1;
+        }
+    }
+    assert!(reached, "did not reach the offboard setpoint");
+    let Some(MavMessage::HEARTBEAT(hb)) = s.recv_until(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::HEARTBEAT(_))
+    }) else {
+        panic!()
+    };
+    assert_eq!(hb.custom_mode, 393216, "OFFBOARD");
+    s.stop();
+}
