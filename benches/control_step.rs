@@ -106,5 +106,25 @@ fn whole_flight(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, control_steps, whole_flight);
+/// The health assessment (exact LPs) a strategy runs on each FDI decision.
+fn health_assessment(c: &mut Criterion) {
+    use octoftc::allocation::{Allocator, Vector8};
+    use octoftc::ftc::HealthAssessor;
+    let a = octoftc_hal::Airframe::paper();
+    let assessor = HealthAssessor::new(&a, Allocator::new(&a, Default::default()));
+    for (label, failed) in [
+        ("one_failure", &[6][..]),
+        ("four_failures", &[6, 2, 4, 8][..]),
+    ] {
+        let mut eff = Vector8::repeat(1.0);
+        for m in failed {
+            eff[m - 1] = 0.0;
+        }
+        c.bench_function(&format!("health_assessment/{label}"), |b| {
+            b.iter(|| black_box(assessor.assess(black_box(&eff))))
+        });
+    }
+}
+
+criterion_group!(benches, control_steps, whole_flight, health_assessment);
 criterion_main!(benches);

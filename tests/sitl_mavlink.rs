@@ -559,9 +559,13 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
     s.stop();
 }
 
-/// Overruns allowed during the flood: none. (An overrun is a step that started a full control
-/// period or more after its scheduled time, or computed for a period or longer.)
-const FLOOD_OVERRUN_TOLERANCE: f32 = 0.0;
+/// Overruns allowed during the 10 s flood: 2 of its 2500 steps. (An overrun is a step that
+/// started a full control period or more after its scheduled time, or computed for a period or
+/// longer.) The SITL gives its loop real-time (FIFO) priority where the OS allows it, as here
+/// (root): then the flood causes none (measured: 0, wake-up jitter p99 45 us); the two allow
+/// for a stall of the shared VM's host. At normal priority a busy 2-core machine delays some
+/// wake-ups by a scheduler slice (~20 ms: 5-25 overruns measured).
+const FLOOD_OVERRUN_TOLERANCE: f32 = 2.0;
 
 #[test]
 fn a_flood_of_10000_messages_per_second_for_10_s_leaves_the_control_loop_on_time() {

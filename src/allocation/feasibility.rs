@@ -10,7 +10,7 @@
 //! that space.
 
 use super::effectiveness::{Matrix4x8, Vector4};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix4};
 use octoftc_hal::MOTORS;
 
 const TOL: f64 = 1e-9;
@@ -94,11 +94,106 @@ fn solve(m: DMatrix<f64>, rhs: &DVector<f64>) -> Option<DVector<f64>> {
     lu.solve(rhs)
 }
 
+fn alive_of(b: &Matrix4x8) -> Vec<usize> {
+    (0..MOTORS)
+        .filter(|&i| b.column(i).iter().any(|x| *x != 0.0))
+        .collect()
+}
+
+/// Inverse of a 4x4 basis, `None` when its columns are (nearly) dependent (determinant against
+/// Hadamard's bound, the product of the column norms).
+fn basis_inverse4(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
+    let bound: f64 = m.column_iter().map(|c| c.norm()).product();
+    if bound.is_nan() || bound <= 0.0 || m.determinant().abs() < 1e-9 * bound {
+        return None;
+    }
+    m.try_inverse()
+}
+
+/// `min_max_force` for a full-rank B, on fixed-size matrices (no allocation per basis).
+fn min_max_force4(b: &Matrix4x8, v: &Vector4, alive: &[usize]) -> Option<f64> {
+    let n = alive.len();
+    let mut best: Option<f64> = None;
+    for_each_subset(n, 3, &mut |basis| {
+        let others: Vec<usize> = (0..n).filter(|i| !basis.contains(i)).collect();
+        for mask in 1u32..(1 << others.len()) {
+            let mut at_t = Vector4::zeros();
+            for (k, &j) in others.iter().enumerate() {
+                if mask & (1 << k) != 0 {
+                    at_t += b.column(alive[j]);
+                }
+            }
+            let m = Matrix4::from_fn(|r, c| {
+                if c < 3 {
+                    b[(r, alive[basis[c]])]
+                } else {
+                    at_t[r]
+                }
+            });
+            let Some(inv) = basis_inverse4(&m) else {
+                continue;
+            };
+            let x = inv * v;
+            let t = x[3];
+            if t >= -TOL
+                && (0..3).all(|k| x[k] >= -TOL * (1.0 + t) && x[k] <= t * (1.0 + TOL) + TOL)
+                && best.is_none_or(|bst| t < bst)
+            {
+                best = Some(t);
+            }
+        }
+    });
+    best
+}
+
+/// `max_along` for a full-rank B, on fixed-size matrices.
+fn max_along4(
+    b: &Matrix4x8,
+    base: &Vector4,
+    dir: &Vector4,
+    hi: f64,
+    alive: &[usize],
+) -> Option<f64> {
+    let n = alive.len();
+    let mut best: Option<f64> = None;
+    for_each_subset(n, 3, &mut |basis| {
+        let m = Matrix4::from_fn(|r, c| {
+            if c < 3 {
+                b[(r, alive[basis[c]])]
+            } else {
+                -dir[r]
+            }
+        });
+        let Some(inv) = basis_inverse4(&m) else {
+            return;
+        };
+        let others: Vec<usize> = (0..n).filter(|i| !basis.contains(i)).collect();
+        for mask in 0u32..(1 << others.len()) {
+            let mut rhs = *base;
+            for (k, &j) in others.iter().enumerate() {
+                if mask & (1 << k) != 0 {
+                    rhs -= b.column(alive[j]) * hi;
+                }
+            }
+            let x = inv * rhs;
+            if (0..3).all(|k| x[k] >= -TOL * (1.0 + hi) && x[k] <= hi * (1.0 + TOL) + TOL)
+                && best.is_none_or(|bst| x[3] > bst)
+            {
+                best = Some(x[3]);
+            }
+        }
+    });
+    best
+}
+
 /// The least possible largest motor force that still gives `v` exactly, N; `None` when no
 /// allocation gives `v` at any force. Exact: the LP `min t, A F = v, 0 <= F_i <= t` has
 /// vertices made of `t` and r - 1 motors strictly inside, every other motor at 0 or at `t`.
 pub fn min_max_force(b: &Matrix4x8, v: &Vector4) -> Option<f64> {
     let red = reduce(b, v, &Vector4::zeros())?;
+    if red.a.nrows() == 4 {
+        return min_max_force4(b, v, &alive_of(b));
+    }
     if !red.consistent {
         return None;
     }
@@ -146,6 +241,9 @@ pub fn is_feasible(b: &Matrix4x8, v: &Vector4, hi: f64) -> bool {
 /// A direction the remaining motors cannot produce independently gives `Some(0)` at most.
 pub fn max_along(b: &Matrix4x8, base: &Vector4, dir: &Vector4, hi: f64) -> Option<f64> {
     let red = reduce(b, base, dir)?;
+    if red.a.nrows() == 4 {
+        return max_along4(b, base, dir, hi, &alive_of(b));
+    }
     if !red.consistent {
         // The direction (or the base) leaves the reachable space: only a = 0 can work.
         return is_feasible(b, base, hi).then_some(0.0);

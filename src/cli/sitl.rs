@@ -180,6 +180,7 @@ fn serve(
     let control = std::thread::Builder::new()
         .name("control".into())
         .spawn(move || {
+            raise_loop_priority();
             let (timing, _hal) = vehicle.run(&mut clock, &stop_loop, duration);
             timing
         })?;
@@ -274,4 +275,25 @@ async fn terminate() {
 #[cfg(not(unix))]
 async fn terminate() {
     std::future::pending::<()>().await
+}
+
+/// Gives the control-loop thread real-time (FIFO) priority where the OS allows it (root or
+/// CAP_SYS_NICE), as a flight controller's loop needs: at normal priority a busy machine can
+/// delay a wake-up by a whole scheduler slice. Elsewhere the loop keeps normal priority.
+fn raise_loop_priority() {
+    use thread_priority::{
+        set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+        ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+    };
+    let Ok(value) = ThreadPriorityValue::try_from(50u8) else {
+        return;
+    };
+    match set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Crossplatform(value),
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    ) {
+        Ok(()) => tracing::info!("control loop runs at real-time priority (SCHED_FIFO 50)"),
+        Err(e) => tracing::warn!("control loop keeps normal priority: real-time refused ({e:?})"),
+    }
 }
