@@ -20,7 +20,7 @@
 
 use super::health::HealthStatus;
 use super::{limit_demand_scaled, FtcStep, FtcStrategy, StrategyKind};
-use crate::allocation::{Allocator, AntiSaturation, Vector8};
+use crate::allocation::{Allocator, AntiSaturation, Matrix8x4, Vector8};
 use crate::control::{sat, CoreOutput, SmcGains};
 use crate::fdi::FdiStatus;
 use octoftc_hal::Airframe;
@@ -55,6 +55,8 @@ pub struct Adaptive {
     nominal: [f64; 4],
     y: [f64; 4],
     ones: Vector8,
+    /// The nominal pseudo-inverse (all motors, W = I), computed once.
+    nominal_pinv: Option<Matrix8x4>,
 }
 
 impl Adaptive {
@@ -74,6 +76,8 @@ impl Adaptive {
             nominal,
             y: nominal,
             ones: Vector8::repeat(1.0),
+            nominal_pinv: Allocator::new(airframe, anti)
+                .pinv(&Vector8::repeat(1.0), &Vector8::repeat(1.0)),
         }
     }
 
@@ -110,9 +114,9 @@ impl FtcStrategy for Adaptive {
         // The demand is inflated by Y to make up for lost effectiveness: what Table 5 limits is
         // the torque the motors give, so the limit grows with the estimate too.
         let demand = limit_demand_scaled(&self.airframe, u, self.estimate_ratios());
-        let allocation = self
-            .allocator
-            .allocate(&demand, &self.ones, &self.ones, None);
+        let allocation =
+            self.allocator
+                .allocate(&demand, &self.ones, &self.ones, self.nominal_pinv.as_ref());
         FtcStep { demand, allocation }
     }
 
