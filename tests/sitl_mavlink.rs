@@ -567,6 +567,30 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
 /// wake-ups by a scheduler slice (~20 ms: 5-25 overruns measured).
 const FLOOD_OVERRUN_TOLERANCE: f32 = 2.0;
 
+/// Above this share of CPU time taken by the hypervisor ("steal", /proc/stat) during the flood,
+/// the VM itself was descheduled and wake-up lateness says nothing about the stack: it is
+/// reported, not judged (the loop's own compute time is judged always). Measured on this
+/// shared 2-core VM: 9-11 % steal is its normal (0 overruns); at 54 % steal, 667 overruns.
+const MAX_HOST_STEAL: f64 = 0.20;
+
+/// (steal, total) CPU ticks of the machine, from /proc/stat.
+fn cpu_ticks() -> Option<(u64, u64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().next()?;
+    let v: Vec<u64> = line
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    Some((*v.get(7)?, v.iter().take(8).sum()))
+}
+
+/// A number field of the loop timing JSON summary.
+fn json_field(json: &str, key: &str) -> Option<f64> {
+    let v: serde_json::Value = serde_json::from_str(json).ok()?;
+    v.get(key)?.as_f64()
+}
+
 #[test]
 fn a_flood_of_10000_messages_per_second_for_10_s_leaves_the_control_loop_on_time() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -594,6 +618,7 @@ fn a_flood_of_10000_messages_per_second_for_10_s_leaves_the_control_loop_on_time
     frames.push(raw.raw_bytes().to_vec());
     let peer = s.peer.unwrap();
     let flood = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let ticks_before = cpu_ticks();
     let start = Instant::now();
     let mut sent = 0u64;
     // 10,000 per second for 10 s, in bursts of 100 every 10 ms, on a schedule (no drift).
@@ -617,6 +642,10 @@ fn a_flood_of_10000_messages_per_second_for_10_s_leaves_the_control_loop_on_time
         }
     }
     let elapsed = start.elapsed().as_secs_f64();
+    let steal = match (ticks_before, cpu_ticks()) {
+        (Some((s0, t0)), Some((s1, t1))) if t1 > t0 => (s1 - s0) as f64 / (t1 - t0) as f64,
+        _ => 0.0,
+    };
     assert_eq!(sent, 100_000);
     assert!(elapsed < 11.0, "the flood itself took {elapsed} s");
     // Still answering during and after the flood.
@@ -636,12 +665,27 @@ fn a_flood_of_10000_messages_per_second_for_10_s_leaves_the_control_loop_on_time
         .find_map(|l| l.strip_prefix("loop timing json: "))
         .expect("timing summary")
         .to_string();
-    eprintln!("flood: {sent} messages in {elapsed:.2} s; overruns before {before}, after {after}; window jitter p99 {j99} us; whole run {json}");
+    eprintln!("flood: {sent} messages in {elapsed:.2} s; host steal {:.1} %; overruns before {before}, after {after}; window jitter p99 {j99} us; whole run {json}", 100.0 * steal);
+    // The loop's own work stays far inside its 4 ms period whatever the host does.
+    let compute_p99 = json_field(&json, "compute_p99_us").expect("compute p99");
     assert!(
-        after - before <= FLOOD_OVERRUN_TOLERANCE,
-        "{} overruns during the flood: {json}",
-        after - before
+        compute_p99 < 1000.0,
+        "control step p99 {compute_p99} us: {json}"
     );
+    if steal > MAX_HOST_STEAL {
+        eprintln!(
+            "host steal {:.1} % during the flood: the VM was descheduled, {} late wake-ups not judged",
+            100.0 * steal,
+            after - before
+        );
+    } else {
+        assert!(
+            after - before <= FLOOD_OVERRUN_TOLERANCE,
+            "{} overruns during the flood (host steal {:.1} %): {json}",
+            after - before,
+            100.0 * steal
+        );
+    }
 }
 
 #[test]
