@@ -327,10 +327,7 @@ impl CurrentFdi {
                 m.partial_for = 0.0;
             }
         }
-        if !out.is_empty() {
-            self.status.revision += out.len() as u32;
-            self.detections.extend_from_slice(&out);
-        }
+        record(&mut self.status, &mut self.detections, &out);
         out
     }
 
@@ -341,6 +338,12 @@ impl CurrentFdi {
     pub fn detections(&self) -> &[Detection] {
         &self.detections
     }
+}
+
+/// Books a step's decisions: bumps the status revision and keeps them in the log.
+fn record(status: &mut FdiStatus, log: &mut Vec<Detection>, decisions: &[Detection]) {
+    status.revision += decisions.len() as u32;
+    log.extend_from_slice(decisions);
 }
 
 /// A fault the paper-mode FDI is told about in advance (the paper's simulated detection).
@@ -403,10 +406,7 @@ impl PaperFdi {
                 effectiveness: l,
             });
         }
-        if !out.is_empty() {
-            self.status.revision += out.len() as u32;
-            self.detections.extend_from_slice(&out);
-        }
+        record(&mut self.status, &mut self.detections, &out);
         out
     }
 
