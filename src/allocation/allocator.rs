@@ -3,7 +3,7 @@
 //! demand that could not be allocated reported.
 
 use super::effectiveness::{effectiveness_matrix, Matrix4x8, Matrix8x4, Vector4, Vector8};
-use super::pinv::damped_weighted_pinv as weighted_pinv;
+use super::pinv::WeightedLeastNorm;
 use octoftc_hal::{Airframe, MOTORS};
 
 /// Effectiveness below which a motor is treated as dead (its column is dropped).
@@ -40,6 +40,14 @@ pub struct Allocation {
     pub unallocated: Vector4,
     /// Some motor sits at a limit.
     pub saturated: bool,
+}
+
+/// A solve prepared beforehand for one set of motor effectiveness (a multiplexing law, the
+/// nominal set of a passive scheme).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreparedSolve {
+    effectiveness: Vector8,
+    solve: WeightedLeastNorm,
 }
 
 /// Weighted pseudo-inverse allocator with anti-saturation and motor limits.
@@ -105,35 +113,55 @@ impl Allocator {
     /// Weighted pseudo-inverse of `B L` (the offline matrices of multiplexing use this); damped
     /// where the remaining motors do not span the four axes.
     pub fn pinv(&self, effectiveness: &Vector8, w_inv: &Vector8) -> Option<Matrix8x4> {
-        weighted_pinv(&self.effective_b(effectiveness), w_inv)
+        let b = self.effective_b(effectiveness);
+        WeightedLeastNorm::damped(&b, &self.used(effectiveness, w_inv)).map(|s| s.matrix(&b))
+    }
+
+    /// The solve of `B L F = v` for these motors and weights, to prepare once and pass to
+    /// [`allocate`](Self::allocate).
+    pub fn prepare(&self, effectiveness: &Vector8, w_inv: &Vector8) -> Option<PreparedSolve> {
+        let b = self.effective_b(effectiveness);
+        Some(PreparedSolve {
+            effectiveness: *effectiveness,
+            solve: WeightedLeastNorm::damped(&b, &self.used(effectiveness, w_inv))?,
+        })
+    }
+
+    /// The inverse weights of the motors used: dead motors get none.
+    fn used(&self, effectiveness: &Vector8, w_inv: &Vector8) -> Vector8 {
+        Vector8::from_fn(|i, _| {
+            if effectiveness[i] < DEAD_EFFECTIVENESS {
+                0.0
+            } else {
+                w_inv[i]
+            }
+        })
     }
 
     /// Allocates `demand` on motors of effectiveness `effectiveness` with inverse cost weights
-    /// `w_inv`. `fast` is an already computed pseudo-inverse for these weights: when its
-    /// answer is within `eta2 F_max` and the limits, it is used as is.
+    /// `w_inv`. `prepared` is a solve computed beforehand (see [`prepare`](Self::prepare)):
+    /// for the same effectiveness it saves inverting, and it is where the reweighting starts.
     pub fn allocate(
         &self,
         demand: &Vector4,
         effectiveness: &Vector8,
         w_inv: &Vector8,
-        fast: Option<&Matrix8x4>,
+        prepared: Option<&PreparedSolve>,
     ) -> Allocation {
         let b = self.effective_b(effectiveness);
-        let mut w_inv = *w_inv;
-        for i in 0..MOTORS {
-            if effectiveness[i] < DEAD_EFFECTIVENESS {
-                w_inv[i] = 0.0;
+        let mut w_inv = self.used(effectiveness, w_inv);
+        // A solve prepared for other motors is of no use.
+        let start = match prepared.filter(|p| p.effectiveness == *effectiveness) {
+            Some(p) => {
+                let mut s = p.solve;
+                s.set_weights(&b, &w_inv).then_some(s)
             }
-        }
-        // The pseudo-inverse of the current weights, kept for the yaw retries below.
-        let mut p = match fast {
-            Some(p) => *p,
-            None => match weighted_pinv(&b, &w_inv) {
-                Some(p) => p,
-                None => return self.finish(&b, demand, Vector8::zeros()),
-            },
+            None => WeightedLeastNorm::damped(&b, &w_inv),
         };
-        let mut forces = p * demand;
+        let Some(mut base) = start else {
+            return self.finish(&b, demand, Vector8::zeros());
+        };
+        let mut forces = base.forces(&b, demand);
         let limit = self.anti.eta2 * self.f_max;
         if forces.iter().all(|f| *f <= limit && *f >= self.f_min) {
             return self.finish(&b, demand, forces);
@@ -154,15 +182,12 @@ impl Allocator {
             if !changed {
                 break;
             }
-            match weighted_pinv(&b, &w_inv) {
-                Some(next) => {
-                    p = next;
-                    forces = p * demand;
-                }
-                None => break,
+            if !base.set_weights(&b, &w_inv) {
+                break;
             }
+            forces = base.forces(&b, demand);
         }
-        forces = self.redistribute(&b, demand, &w_inv, forces);
+        forces = self.redistribute(&b, demand, &base, forces);
         let out = self.finish(&b, demand, forces);
         if out.unallocated.norm() > 1e-9 * (1.0 + demand.norm()) && demand[3] != 0.0 {
             // Yaw is given up first (as PX4 does): keep the largest share of the yaw demand
@@ -175,7 +200,7 @@ impl Allocator {
             for scale in [0.0, 0.5] {
                 let mut reduced = *demand;
                 reduced[3] *= scale;
-                let f = self.redistribute(&b, &reduced, &w_inv, p * reduced);
+                let f = self.redistribute(&b, &reduced, &base, base.forces(&b, &reduced));
                 let alt = self.finish(&b, demand, f);
                 let ok = served(&alt);
                 if ok || err(&alt) + 1e-12 < err(&best) {
@@ -196,10 +221,11 @@ impl Allocator {
         &self,
         b: &Matrix4x8,
         demand: &Vector4,
-        w_inv: &Vector8,
+        base: &WeightedLeastNorm,
         mut forces: Vector8,
     ) -> Vector8 {
-        let mut free = *w_inv;
+        let mut free = *base.w_inv();
+        let mut solve = *base;
         let mut fixed = Vector8::zeros();
         for _ in 0..MOTORS {
             let mut violated = false;
@@ -221,20 +247,17 @@ impl Allocator {
                 break;
             }
             let rest = demand - b * fixed;
-            match weighted_pinv(b, &free) {
-                Some(p) => {
-                    let f = p * rest;
-                    for i in 0..MOTORS {
-                        forces[i] = if free[i] > 0.0 { f[i] } else { fixed[i] };
-                    }
+            if solve.set_weights(b, &free) {
+                let f = solve.forces(b, &rest);
+                for i in 0..MOTORS {
+                    forces[i] = if free[i] > 0.0 { f[i] } else { fixed[i] };
                 }
-                None => {
-                    // Too few free motors to serve all four axes: best effort on what is fixed.
-                    for i in 0..MOTORS {
-                        forces[i] = if free[i] > 0.0 { forces[i] } else { fixed[i] };
-                    }
-                    break;
+            } else {
+                // No free motor left: what is fixed is all there is.
+                for i in 0..MOTORS {
+                    forces[i] = if free[i] > 0.0 { forces[i] } else { fixed[i] };
                 }
+                break;
             }
         }
         forces

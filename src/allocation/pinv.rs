@@ -1,56 +1,249 @@
 //! Weighted pseudo-inverse (eq. 14-15 in the consistent reading of NOTES.md):
 //! minimising `F^T W F` subject to `B F = v` gives `F = W^-1 B^T (B W^-1 B^T)^-1 v`.
 //! A **larger cost weight means the motor is used less**; a motor with `W^-1 = 0` is not used.
+//!
+//! The allocator needs `F` for a few demands and a few weight sets per step (eq. 53 raises
+//! some weights, redistribution drops motors), so [`WeightedLeastNorm`] keeps `M^-1`,
+//! `M = B W^-1 B^T`, and solves per demand without forming the 8x4 matrix; a change of one
+//! motor's weight is a rank-1 change of `M`, applied to `M^-1` by the Sherman-Morrison formula
+//! instead of inverting again.
 
-use super::effectiveness::{Matrix4x8, Matrix8x4, Vector8};
+use super::effectiveness::{Matrix4x8, Matrix8x4, Vector4, Vector8};
 use nalgebra::Matrix4;
+use octoftc_hal::MOTORS;
 
-/// Weighted pseudo-inverse of `b` with inverse cost weights `w_inv` (0 drops a column).
-/// `None` when the used columns do not span the four axes.
-pub fn weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4> {
-    pinv_with(b, w_inv, false)
+/// Frobenius condition number of `M` beyond which the used columns are taken not to span the
+/// four axes (a full set of motors is about 1e4; a rank-deficient set, 1e16 or more).
+const SINGULAR_CONDITION: f64 = 1e12;
+
+/// Relative damping `delta / max(M_ii)` of the damped fallback.
+const DAMPING: f64 = 1e-9;
+
+/// Sherman-Morrison denominator below which a weight change is applied by inverting afresh:
+/// it is `1 - h_i` for a dropped motor of leverage `h_i`, and the condition number of the
+/// updated `M` grows like its inverse, so a small one means the set is close to losing an axis
+/// and deserves the exact test of [`WeightedLeastNorm::damped`].
+const MIN_UPDATE_DENOMINATOR: f64 = 1e-6;
+
+/// The minimum-cost solution of `B F = v` for one set of weights. It does not keep `B`: every
+/// method takes the same `B` it was built with (the allocator owns it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WeightedLeastNorm {
+    w_inv: Vector8,
+    m_inv: Matrix4<f64>,
+    /// `M` did not span the four axes and `m_inv` is the damped inverse.
+    damped: bool,
 }
 
-/// Damped weighted pseudo-inverse `W^-1 B^T (B W^-1 B^T + delta I)^-1`, for a set of columns
-/// that no longer spans the four axes: it serves the reachable part of a demand (least squares)
-/// instead of failing. `None` only when no column is left.
-pub fn damped_weighted_pinv(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix8x4> {
-    pinv_with(b, w_inv, true)
+impl WeightedLeastNorm {
+    /// `None` when the used columns (`w_inv > 0`) do not span the four axes.
+    pub fn new(b: &Matrix4x8, w_inv: &Vector8) -> Option<Self> {
+        Self::exact(&normal_matrix(b, w_inv)?, w_inv)
+    }
+
+    /// Like [`new`](Self::new), but where the used columns do not span the four axes it
+    /// solves `W^-1 B^T (B W^-1 B^T + delta I)^-1 v` instead: the reachable part of a demand,
+    /// in the least-squares sense, rather than failing. `None` only when no column is used.
+    pub fn damped(b: &Matrix4x8, w_inv: &Vector8) -> Option<Self> {
+        let m = normal_matrix(b, w_inv)?;
+        // Fewer than four columns never span the four axes: no use trying the exact inverse.
+        let used = w_inv.iter().filter(|w| **w > 0.0).count();
+        let exact = if used >= 4 {
+            Self::exact(&m, w_inv)
+        } else {
+            None
+        };
+        exact.or_else(|| {
+            let delta = DAMPING * m.diagonal().max();
+            Some(Self {
+                w_inv: *w_inv,
+                m_inv: (m + Matrix4::identity() * delta).try_inverse()?,
+                damped: true,
+            })
+        })
+    }
+
+    fn exact(m: &Matrix4<f64>, w_inv: &Vector8) -> Option<Self> {
+        // nalgebra's closed-form 4x4 inverse (cheaper here than a Cholesky factorisation),
+        // refused when the matrix is nearly singular.
+        let m_inv = m.try_inverse()?;
+        let cond = m.norm() * m_inv.norm();
+        (cond < SINGULAR_CONDITION).then_some(Self {
+            w_inv: *w_inv,
+            m_inv,
+            damped: false,
+        })
+    }
+
+    /// Moves to new inverse weights (0 drops a motor): one rank-1 update of `M^-1` per changed
+    /// motor, or [`damped`](Self::damped) afresh where an update would be ill-conditioned.
+    /// `false` (and `self` unchanged) only when no column is left.
+    pub fn set_weights(&mut self, b: &Matrix4x8, w_inv: &Vector8) -> bool {
+        // Dropping or discounting motors of a damped set leaves it damped (fewer columns span
+        // no more axes), and `M + delta I` updates as well as `M` does.
+        let reduces = w_inv
+            .iter()
+            .zip(self.w_inv.iter())
+            .all(|(new, old)| new <= old);
+        if (!self.damped || reduces) && self.update(b, w_inv) {
+            return true;
+        }
+        match Self::damped(b, w_inv) {
+            Some(fresh) => {
+                *self = fresh;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The Sherman-Morrison updates; `false` (and `self` unchanged) where one is ill-conditioned.
+    fn update(&mut self, b: &Matrix4x8, w_inv: &Vector8) -> bool {
+        let mut m_inv = self.m_inv;
+        for i in 0..MOTORS {
+            let delta = self.w_inv[i] - w_inv[i];
+            if delta == 0.0 {
+                continue;
+            }
+            // M' = M - delta b b^T  =>  M'^-1 = M^-1 + delta u u^T / (1 - delta b^T u).
+            let bi = b.column(i);
+            let u = m_inv * bi;
+            let denom = 1.0 - delta * bi.dot(&u);
+            if !(denom >= MIN_UPDATE_DENOMINATOR && w_inv[i].is_finite()) {
+                return false;
+            }
+            m_inv.ger(delta / denom, &u, &u, 1.0);
+        }
+        self.m_inv = m_inv;
+        self.w_inv = *w_inv;
+        true
+    }
+
+    /// The inverse weights this solve is for.
+    pub fn w_inv(&self) -> &Vector8 {
+        &self.w_inv
+    }
+
+    /// Motor forces `W^-1 B^T M^-1 v`.
+    pub fn forces(&self, b: &Matrix4x8, v: &Vector4) -> Vector8 {
+        b.tr_mul(&(self.m_inv * v)).component_mul(&self.w_inv)
+    }
+
+    /// The pseudo-inverse itself, `W^-1 B^T M^-1` (for tables computed offline).
+    pub fn matrix(&self, b: &Matrix4x8) -> Matrix8x4 {
+        let mut p = b.tr_mul(&self.m_inv);
+        for (i, mut row) in p.row_iter_mut().enumerate() {
+            row *= self.w_inv[i];
+        }
+        p
+    }
 }
 
-fn pinv_with(b: &Matrix4x8, w_inv: &Vector8, damped_fallback: bool) -> Option<Matrix8x4> {
-    // B W^-1 (columns scaled), then M = B W^-1 B^T and P = (B W^-1)^T M^-1.
+/// `M = B W^-1 B^T`; `None` for non-finite input or no used column.
+fn normal_matrix(b: &Matrix4x8, w_inv: &Vector8) -> Option<Matrix4<f64>> {
     let mut bw = *b;
     for (i, mut c) in bw.column_iter_mut().enumerate() {
         c *= w_inv[i];
     }
     let m = bw * b.transpose();
-    let m_inv = match invert_spd(&m) {
-        Some(inv) => inv,
-        None if damped_fallback => {
-            let scale = m.diagonal().max();
-            if !scale.is_finite() || scale <= 0.0 {
-                return None;
-            }
-            (m + Matrix4::identity() * (1e-9 * scale)).try_inverse()?
-        }
-        None => return None,
-    };
-    Some(bw.transpose() * m_inv)
+    let scale = m.diagonal().max();
+    (scale.is_finite() && scale > 0.0 && m.iter().all(|v| v.is_finite())).then_some(m)
 }
 
-/// Inverse of a symmetric positive-definite 4x4 matrix, `None` when it is (nearly) singular.
-pub fn invert_spd(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
-    let scale = m.diagonal().max();
-    if !scale.is_finite() || scale <= 0.0 {
-        return None;
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::allocation::effectiveness_matrix;
+    use octoftc_hal::Airframe;
+
+    fn b() -> Matrix4x8 {
+        effectiveness_matrix(&Airframe::paper())
     }
-    // nalgebra's closed-form 4x4 inverse, refused when the matrix is (nearly) singular: the
-    // Frobenius condition number beyond 1e12 (a full set of motors is about 1e4).
-    let inv = m.try_inverse()?;
-    let cond = m.norm() * inv.norm();
-    if cond.is_nan() || cond >= 1e12 {
-        return None;
+
+    #[test]
+    fn solving_a_demand_gives_exactly_that_demand() {
+        let b = b();
+        let w = Vector8::from_fn(|i, _| 0.3 + 0.1 * i as f64);
+        let v = Vector4::new(15.0, 0.4, -0.3, 0.05);
+        let s = WeightedLeastNorm::new(&b, &w).unwrap();
+        assert!((b * s.forces(&b, &v) - v).norm() < 1e-12);
+        assert!((s.matrix(&b) * v - s.forces(&b, &v)).norm() < 1e-12);
     }
-    Some(inv)
+
+    #[test]
+    fn the_solution_costs_least_among_solutions() {
+        // Any other solution F + n, with n in the null space of B, costs more under W.
+        let b = b();
+        let w = Vector8::from_fn(|i, _| 1.0 / (1.0 + i as f64));
+        let v = Vector4::new(15.0, 0.4, -0.3, 0.05);
+        let f = WeightedLeastNorm::new(&b, &w).unwrap().forces(&b, &v);
+        let cost = |x: &Vector8| (0..8).map(|i| x[i] * x[i] / w[i]).sum::<f64>();
+        let ones = WeightedLeastNorm::new(&b, &Vector8::repeat(1.0)).unwrap();
+        for k in 0..8 {
+            let mut e = Vector8::zeros();
+            e[k] = 0.1;
+            let n = e - ones.matrix(&b) * (b * e);
+            assert!((b * n).norm() < 1e-12);
+            assert!(cost(&(f + n)) > cost(&f));
+        }
+    }
+
+    #[test]
+    fn columns_that_do_not_span_the_axes_are_refused_or_damped() {
+        // Three columns can never span four axes.
+        let b = b();
+        let mut w = Vector8::zeros();
+        for i in [0, 1, 2] {
+            w[i] = 1.0;
+        }
+        assert!(WeightedLeastNorm::new(&b, &w).is_none());
+        let d = WeightedLeastNorm::damped(&b, &w).unwrap();
+        let v = Vector4::new(5.0, 0.0, 0.0, 0.0);
+        let f = d.forces(&b, &v);
+        assert!(f.iter().all(|x| x.is_finite()));
+        assert_eq!(f.rows(3, 5).abs().sum(), 0.0, "unused motors get nothing");
+        assert!(WeightedLeastNorm::damped(&b, &Vector8::zeros()).is_none());
+    }
+
+    #[test]
+    fn weight_updates_agree_with_a_fresh_solve() {
+        // Eq. 53 lowers some weights, redistribution drops motors (weight 0), down to a set
+        // that no longer spans the axes: each step must match inverting afresh.
+        let b = b();
+        let v = Vector4::new(15.0, 0.4, -0.3, 0.05);
+        let mut w = Vector8::repeat(1.0);
+        let mut s = WeightedLeastNorm::new(&b, &w).unwrap();
+        let steps: [&[(usize, f64)]; 5] = [
+            &[(1, 0.4), (5, 0.7)],
+            &[(1, 0.1)],
+            &[(5, 0.0)],
+            &[(1, 0.0), (3, 0.0)],
+            &[(7, 0.0)],
+        ];
+        for changes in steps {
+            for &(i, wi) in changes {
+                w[i] = wi;
+            }
+            assert!(s.set_weights(&b, &w));
+            let fresh = WeightedLeastNorm::damped(&b, &w).unwrap();
+            assert_eq!(s.damped, fresh.damped, "weights {w:?}");
+            let (ours, theirs) = (s.forces(&b, &v), fresh.forces(&b, &v));
+            assert!(
+                (ours - theirs).norm() < 1e-9 * theirs.norm(),
+                "{ours} vs {theirs}"
+            );
+        }
+        assert!(!s.set_weights(&b, &Vector8::zeros()));
+    }
+
+    #[test]
+    fn non_finite_weights_are_refused() {
+        let mut w = Vector8::repeat(1.0);
+        w[2] = f64::NAN;
+        assert!(WeightedLeastNorm::damped(&b(), &w).is_none());
+        let mut s = WeightedLeastNorm::new(&b(), &Vector8::repeat(1.0)).unwrap();
+        let before = s;
+        assert!(!s.set_weights(&b(), &w));
+        assert_eq!(s, before);
+    }
 }

@@ -20,7 +20,7 @@
 
 use super::health::HealthStatus;
 use super::{limit_demand_scaled, FtcStep, FtcStrategy, StrategyKind};
-use crate::allocation::{Allocator, AntiSaturation, Matrix8x4, Vector8};
+use crate::allocation::{Allocator, AntiSaturation, PreparedSolve, Vector8};
 use crate::control::{sat, CoreOutput, SmcGains};
 use crate::fdi::FdiStatus;
 use octoftc_hal::Airframe;
@@ -55,8 +55,8 @@ pub struct Adaptive {
     nominal: [f64; 4],
     y: [f64; 4],
     ones: Vector8,
-    /// The nominal pseudo-inverse (all motors, W = I), computed once.
-    nominal_pinv: Option<Matrix8x4>,
+    /// The nominal solve (all motors, W = I), computed once.
+    nominal_solve: Option<PreparedSolve>,
 }
 
 impl Adaptive {
@@ -68,16 +68,17 @@ impl Adaptive {
     ) -> Self {
         let [ixx, iyy, izz] = airframe.inertia_kg_m2;
         let nominal = [airframe.mass_kg, ixx, iyy, izz];
+        let allocator = Allocator::new(airframe, anti);
+        let ones = Vector8::repeat(1.0);
         Self {
             airframe: airframe.clone(),
             gains: *gains,
             config,
-            allocator: Allocator::new(airframe, anti),
+            nominal_solve: allocator.prepare(&ones, &ones),
+            allocator,
             nominal,
             y: nominal,
-            ones: Vector8::repeat(1.0),
-            nominal_pinv: Allocator::new(airframe, anti)
-                .pinv(&Vector8::repeat(1.0), &Vector8::repeat(1.0)),
+            ones,
         }
     }
 
@@ -116,7 +117,7 @@ impl FtcStrategy for Adaptive {
         let demand = limit_demand_scaled(&self.airframe, u, self.estimate_ratios());
         let allocation =
             self.allocator
-                .allocate(&demand, &self.ones, &self.ones, self.nominal_pinv.as_ref());
+                .allocate(&demand, &self.ones, &self.ones, self.nominal_solve.as_ref());
         FtcStep { demand, allocation }
     }
 

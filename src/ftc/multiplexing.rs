@@ -15,7 +15,7 @@
 use super::health::{HealthAssessor, HealthStatus};
 use super::{limit_demand, FtcStep, FtcStrategy, StrategyKind};
 use crate::allocation::feasibility::{min_max_force, rank};
-use crate::allocation::{Allocator, AntiSaturation, Matrix8x4, Vector4, Vector8};
+use crate::allocation::{Allocator, AntiSaturation, Matrix8x4, PreparedSolve, Vector4, Vector8};
 use crate::control::{CoreOutput, SmcGains};
 use crate::fdi::FdiStatus;
 use octoftc_hal::{Airframe, MOTORS};
@@ -53,6 +53,8 @@ pub struct MixingLaw {
     pub mask: u8,
     /// `F = P u` for this set (W = I on the healthy motors).
     pub pinv: Option<Matrix8x4>,
+    /// The same law as a prepared solve for the allocator.
+    pub solve: Option<PreparedSolve>,
     /// Least largest motor force that still hovers, N.
     pub hover_peak_force_n: Option<f64>,
     /// Hover is possible within the motor limits (the paper's tables list a solution).
@@ -117,7 +119,9 @@ impl MultiplexingTable {
                 continue;
             }
             let eff = Vector8::from_fn(|i, _| if mask & (1 << i) != 0 { 0.0 } else { 1.0 });
-            let pinv = allocator.pinv(&eff, &Allocator::weights_from_effectiveness(&eff));
+            let w_inv = Allocator::weights_from_effectiveness(&eff);
+            let pinv = allocator.pinv(&eff, &w_inv);
+            let solve = allocator.prepare(&eff, &w_inv);
             let peak = min_max_force(&allocator.effective_b(&eff), &hover);
             if mask == 0 {
                 nominal_peak = peak;
@@ -137,6 +141,7 @@ impl MultiplexingTable {
                 MixingLaw {
                     mask,
                     pinv,
+                    solve,
                     hover_peak_force_n: peak,
                     hover_feasible,
                     rank,
@@ -264,7 +269,7 @@ impl FtcStrategy for Multiplexing {
         }
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
-        let fast = self.table.law(self.mask).and_then(|l| l.pinv.as_ref());
+        let fast = self.table.law(self.mask).and_then(|l| l.solve.as_ref());
         let allocation = self
             .allocator
             .allocate(&demand, &self.effectiveness, &self.w_inv, fast);
