@@ -333,39 +333,34 @@ mod tests {
     #[test]
     fn nan_coordinates_unknown_commands_and_frames_are_refused() {
         let o = GeoOrigin::default();
-        let nan = item(
-            MavCmd::MAV_CMD_NAV_WAYPOINT,
-            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
-            0,
-            0,
-            f32::NAN,
-        );
-        assert_eq!(
-            to_mission_item(&nan, &o, 1.0).unwrap_err().0,
-            MavMissionResult::MAV_MISSION_INVALID_PARAM7
-        );
-        let jump = item(
-            MavCmd::MAV_CMD_DO_JUMP,
-            MavFrame::MAV_FRAME_MISSION,
-            0,
-            0,
-            0.0,
-        );
-        assert_eq!(
-            to_mission_item(&jump, &o, 1.0).unwrap_err().0,
-            MavMissionResult::MAV_MISSION_UNSUPPORTED
-        );
-        let body = item(
-            MavCmd::MAV_CMD_NAV_WAYPOINT,
-            MavFrame::MAV_FRAME_BODY_FRD,
-            0,
-            0,
-            0.0,
-        );
-        assert_eq!(
-            to_mission_item(&body, &o, 1.0).unwrap_err().0,
-            MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME
-        );
+        let refused = [
+            (
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                f32::NAN,
+                MavMissionResult::MAV_MISSION_INVALID_PARAM7,
+            ),
+            (
+                MavCmd::MAV_CMD_DO_JUMP,
+                MavFrame::MAV_FRAME_MISSION,
+                0.0,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            ),
+            (
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                MavFrame::MAV_FRAME_BODY_FRD,
+                0.0,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+            ),
+        ];
+        for (command, frame, z, expected) in refused {
+            let bad = item(command, frame, 0, 0, z);
+            assert_eq!(
+                to_mission_item(&bad, &o, 1.0).unwrap_err().0,
+                expected,
+                "{command:?} in {frame:?}"
+            );
+        }
         let legacy = MISSION_ITEM_DATA {
             command: MavCmd::MAV_CMD_NAV_WAYPOINT,
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
