@@ -7,9 +7,14 @@
 //! `M = B W^-1 B^T`, and solves per demand without forming the 8x4 matrix; a change of one
 //! motor's weight is a rank-1 change of `M`, applied to `M^-1` by the Sherman-Morrison formula
 //! instead of inverting again.
+//!
+//! Sets that do not span the four axes get the damped (least-squares) solve, always computed
+//! afresh: its inverse is of order `1/delta`, too large to update accurately. Three motors or
+//! fewer never span the axes, and redistribution reaches such sets often when a demand is out
+//! of reach; their solve goes through a 3x3 system, cheaper than the 4x4 one and more accurate.
 
 use super::effectiveness::{Matrix4x8, Matrix8x4, Vector4, Vector8};
-use nalgebra::Matrix4;
+use nalgebra::{Matrix3, Matrix4, Vector3};
 use octoftc_hal::MOTORS;
 
 /// Frobenius condition number of `M` beyond which the used columns are taken not to span the
@@ -19,10 +24,10 @@ const SINGULAR_CONDITION: f64 = 1e12;
 /// Relative damping `delta / max(M_ii)` of the damped fallback.
 const DAMPING: f64 = 1e-9;
 
-/// Sherman-Morrison denominator below which a weight change is applied by inverting afresh:
-/// it is `1 - h_i` for a dropped motor of leverage `h_i`, and the condition number of the
-/// updated `M` grows like its inverse, so a small one means the set is close to losing an axis
-/// and deserves the exact test of [`WeightedLeastNorm::damped`].
+/// Sherman-Morrison denominator below which a weight change is applied by solving afresh: it
+/// is `1 - h_i` for a dropped motor of leverage `h_i`, and the condition number of the updated
+/// `M` grows like its inverse, so below it a dropped motor takes an axis with it (the
+/// denominators seen there are at rounding level, 1e-15) and the set gets the damped solve.
 const MIN_UPDATE_DENOMINATOR: f64 = 1e-6;
 
 /// The minimum-cost solution of `B F = v` for one set of weights. It does not keep `B`: every
@@ -30,9 +35,23 @@ const MIN_UPDATE_DENOMINATOR: f64 = 1e-6;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WeightedLeastNorm {
     w_inv: Vector8,
-    m_inv: Matrix4<f64>,
-    /// `M` did not span the four axes and `m_inv` is the damped inverse.
-    damped: bool,
+    inverse: Inverse,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Inverse {
+    /// `M^-1`: the used columns span the four axes.
+    Exact(Matrix4<f64>),
+    /// `(M + delta I)^-1`: four or more used columns that do not span the four axes.
+    Damped(Matrix4<f64>),
+    /// Three used columns or fewer, `F_f = W_f (B_f^T B_f W_f + delta I)^-1 B_f^T v`: the
+    /// same damped solve, by the push-through identity `B^T (B W B^T + delta I)^-1 =
+    /// (B^T B W + delta I)^-1 B^T`, on a 3x3 system (padded with identity below three).
+    Few {
+        columns: [usize; 3],
+        count: usize,
+        h_inv: Matrix3<f64>,
+    },
 }
 
 impl WeightedLeastNorm {
@@ -45,21 +64,74 @@ impl WeightedLeastNorm {
     /// solves `W^-1 B^T (B W^-1 B^T + delta I)^-1 v` instead: the reachable part of a demand,
     /// in the least-squares sense, rather than failing. `None` only when no column is used.
     pub fn damped(b: &Matrix4x8, w_inv: &Vector8) -> Option<Self> {
-        let m = normal_matrix(b, w_inv)?;
-        // Fewer than four columns never span the four axes: no use trying the exact inverse.
         let used = w_inv.iter().filter(|w| **w > 0.0).count();
-        let exact = if used >= 4 {
-            Self::exact(&m, w_inv)
-        } else {
-            None
-        };
-        exact.or_else(|| {
-            let delta = DAMPING * m.diagonal().max();
-            Some(Self {
-                w_inv: *w_inv,
-                m_inv: (m + Matrix4::identity() * delta).try_inverse()?,
-                damped: true,
+        if used <= 3 {
+            return Self::few(b, w_inv);
+        }
+        let m = normal_matrix(b, w_inv)?;
+        Self::exact(&m, w_inv).or_else(|| Self::damped_inverse(&m, w_inv))
+    }
+
+    /// The damped solve of columns known not to span the four axes.
+    fn deficient(b: &Matrix4x8, w_inv: &Vector8) -> Option<Self> {
+        let used = w_inv.iter().filter(|w| **w > 0.0).count();
+        if used <= 3 {
+            return Self::few(b, w_inv);
+        }
+        Self::damped_inverse(&normal_matrix(b, w_inv)?, w_inv)
+    }
+
+    fn damped_inverse(m: &Matrix4<f64>, w_inv: &Vector8) -> Option<Self> {
+        let delta = DAMPING * m.diagonal().max();
+        Some(Self {
+            w_inv: *w_inv,
+            inverse: Inverse::Damped((m + Matrix4::identity() * delta).try_inverse()?),
+        })
+    }
+
+    /// The damped solve of at most three used columns; `None` for none or non-finite input.
+    fn few(b: &Matrix4x8, w_inv: &Vector8) -> Option<Self> {
+        let mut columns = [0; 3];
+        let mut count = 0;
+        for i in 0..MOTORS {
+            if w_inv[i] > 0.0 {
+                columns[count] = i;
+                count += 1;
+            } else if !(w_inv[i] == 0.0) {
+                return None;
+            }
+        }
+        if count == 0 {
+            return None;
+        }
+        // delta as for the 4x4 system: relative to the largest diagonal entry of M.
+        let diag_max = (0..4)
+            .map(|row| {
+                columns[..count]
+                    .iter()
+                    .map(|&i| w_inv[i] * b[(row, i)] * b[(row, i)])
+                    .sum::<f64>()
             })
+            .fold(0.0, f64::max);
+        if !(diag_max.is_finite() && diag_max > 0.0) {
+            return None;
+        }
+        let delta = DAMPING * diag_max;
+        let h = Matrix3::from_fn(|j, l| {
+            if j >= count || l >= count {
+                return if j == l { 1.0 } else { 0.0 };
+            }
+            let (cj, cl) = (columns[j], columns[l]);
+            let g = b.column(cj).dot(&b.column(cl));
+            g * w_inv[cl] + if j == l { delta } else { 0.0 }
+        });
+        Some(Self {
+            w_inv: *w_inv,
+            inverse: Inverse::Few {
+                columns,
+                count,
+                h_inv: h.try_inverse()?,
+            },
         })
     }
 
@@ -70,25 +142,35 @@ impl WeightedLeastNorm {
         let cond = m.norm() * m_inv.norm();
         (cond < SINGULAR_CONDITION).then_some(Self {
             w_inv: *w_inv,
-            m_inv,
-            damped: false,
+            inverse: Inverse::Exact(m_inv),
         })
     }
 
     /// Moves to new inverse weights (0 drops a motor): one rank-1 update of `M^-1` per changed
-    /// motor, or [`damped`](Self::damped) afresh where an update would be ill-conditioned.
-    /// `false` (and `self` unchanged) only when no column is left.
+    /// motor, or a fresh solve where an update would be ill-conditioned. `false` (and `self`
+    /// unchanged) only when no column is left.
     pub fn set_weights(&mut self, b: &Matrix4x8, w_inv: &Vector8) -> bool {
-        // Dropping or discounting motors of a damped set leaves it damped (fewer columns span
-        // no more axes), and `M + delta I` updates as well as `M` does.
         let reduces = w_inv
             .iter()
             .zip(self.w_inv.iter())
             .all(|(new, old)| new <= old);
-        if (!self.damped || reduces) && self.update(b, w_inv) {
-            return true;
+        // A damped set is solved afresh: its inverse is too large (1/delta) to update
+        // accurately. Dropping or discounting motors of it spans no more axes.
+        // Three motors or fewer never span the axes, and their solve is cheaper than updates.
+        let used = w_inv.iter().filter(|w| **w > 0.0).count();
+        let mut deficient = (self.is_damped() && reduces) || used <= 3;
+        if !deficient && !self.is_damped() {
+            match self.update(b, w_inv) {
+                Ok(()) => return true,
+                Err(lost_axis) => deficient = lost_axis,
+            }
         }
-        match Self::damped(b, w_inv) {
+        let fresh = if deficient {
+            Self::deficient(b, w_inv)
+        } else {
+            Self::damped(b, w_inv)
+        };
+        match fresh {
             Some(fresh) => {
                 *self = fresh;
                 true
@@ -97,9 +179,13 @@ impl WeightedLeastNorm {
         }
     }
 
-    /// The Sherman-Morrison updates; `false` (and `self` unchanged) where one is ill-conditioned.
-    fn update(&mut self, b: &Matrix4x8, w_inv: &Vector8) -> bool {
-        let mut m_inv = self.m_inv;
+    /// The Sherman-Morrison updates of an exact solve; `Err` (and `self` unchanged) where one is
+    /// ill-conditioned, `Err(true)` when that is a motor dropped from a set it leaves unable
+    /// to span the four axes.
+    fn update(&mut self, b: &Matrix4x8, w_inv: &Vector8) -> Result<(), bool> {
+        let Inverse::Exact(mut m_inv) = self.inverse else {
+            return Err(false);
+        };
         for i in 0..MOTORS {
             let delta = self.w_inv[i] - w_inv[i];
             if delta == 0.0 {
@@ -110,13 +196,18 @@ impl WeightedLeastNorm {
             let u = m_inv * bi;
             let denom = 1.0 - delta * bi.dot(&u);
             if !(denom >= MIN_UPDATE_DENOMINATOR && w_inv[i].is_finite()) {
-                return false;
+                return Err(w_inv[i] == 0.0);
             }
             m_inv.ger(delta / denom, &u, &u, 1.0);
         }
-        self.m_inv = m_inv;
+        self.inverse = Inverse::Exact(m_inv);
         self.w_inv = *w_inv;
-        true
+        Ok(())
+    }
+
+    /// The motors used do not span the four axes: this is the damped (least-squares) solve.
+    pub fn is_damped(&self) -> bool {
+        !matches!(self.inverse, Inverse::Exact(_))
     }
 
     /// The inverse weights this solve is for.
@@ -126,16 +217,35 @@ impl WeightedLeastNorm {
 
     /// Motor forces `W^-1 B^T M^-1 v`.
     pub fn forces(&self, b: &Matrix4x8, v: &Vector4) -> Vector8 {
-        b.tr_mul(&(self.m_inv * v)).component_mul(&self.w_inv)
+        match &self.inverse {
+            Inverse::Exact(m_inv) | Inverse::Damped(m_inv) => {
+                b.tr_mul(&(m_inv * v)).component_mul(&self.w_inv)
+            }
+            Inverse::Few {
+                columns,
+                count,
+                h_inv,
+            } => {
+                let g = Vector3::from_fn(|j, _| {
+                    if j < *count {
+                        b.column(columns[j]).dot(v)
+                    } else {
+                        0.0
+                    }
+                });
+                let x = h_inv * g;
+                let mut f = Vector8::zeros();
+                for j in 0..*count {
+                    f[columns[j]] = self.w_inv[columns[j]] * x[j];
+                }
+                f
+            }
+        }
     }
 
     /// The pseudo-inverse itself, `W^-1 B^T M^-1` (for tables computed offline).
     pub fn matrix(&self, b: &Matrix4x8) -> Matrix8x4 {
-        let mut p = b.tr_mul(&self.m_inv);
-        for (i, mut row) in p.row_iter_mut().enumerate() {
-            row *= self.w_inv[i];
-        }
-        p
+        Matrix8x4::from_columns(&[0, 1, 2, 3].map(|k| self.forces(b, &Vector4::ith(k, 1.0))))
     }
 }
 
@@ -226,7 +336,7 @@ mod tests {
             }
             assert!(s.set_weights(&b, &w));
             let fresh = WeightedLeastNorm::damped(&b, &w).unwrap();
-            assert_eq!(s.damped, fresh.damped, "weights {w:?}");
+            assert_eq!(s.is_damped(), fresh.is_damped(), "weights {w:?}");
             let (ours, theirs) = (s.forces(&b, &v), fresh.forces(&b, &v));
             assert!(
                 (ours - theirs).norm() < 1e-9 * theirs.norm(),
@@ -245,5 +355,28 @@ mod tests {
         let before = s;
         assert!(!s.set_weights(&b(), &w));
         assert_eq!(s, before);
+    }
+
+    #[test]
+    fn three_motors_or_fewer_give_the_least_squares_fit_of_the_demand() {
+        // Damped least squares: the residual is orthogonal to every used column (the normal
+        // equations), up to the damping. (Independent columns: that fixes the solution.)
+        let b = b();
+        let v = Vector4::new(15.0, 0.4, -0.3, 0.05);
+        for used in [&[0usize, 3, 5][..], &[2, 7][..], &[4][..]] {
+            let mut w = Vector8::zeros();
+            for (k, &i) in used.iter().enumerate() {
+                w[i] = 0.5 + 0.2 * k as f64;
+            }
+            let s = WeightedLeastNorm::damped(&b, &w).unwrap();
+            assert!(s.is_damped());
+            let f = s.forces(&b, &v);
+            let residual = v - b * f;
+            for &i in used {
+                let normal = b.column(i).dot(&residual);
+                assert!(normal.abs() < 1e-6 * v.norm(), "motors {used:?}: {normal}");
+            }
+            assert!((0..MOTORS).all(|i| used.contains(&i) || f[i] == 0.0));
+        }
     }
 }
