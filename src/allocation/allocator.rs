@@ -1,6 +1,8 @@
 //! The allocator every strategy shares: weighted pseudo-inverse, the paper's anti-saturation
 //! reweighting (eq. 53), then motor limits enforced by redistribution, with the part of the
-//! demand that could not be allocated reported.
+//! demand that could not be allocated reported. Where the whole demand does not fit, yaw is
+//! given up first: thrust, roll and pitch are redistributed without it, then as much yaw is
+//! added back as the motors left free can give without disturbing them.
 
 use super::effectiveness::{effectiveness_matrix, Matrix4x8, Matrix8x4, Vector4, Vector8};
 use super::pinv::WeightedLeastNorm;
@@ -15,7 +17,7 @@ pub const DEAD_EFFECTIVENESS: f64 = 0.05;
 pub struct AntiSaturation {
     pub eta1: f64,
     pub eta2: f64,
-    /// Reweighting passes before the limits are enforced.
+    /// Reweighting passes before the limits are enforced: the paper applies eq. (53) once.
     pub iterations: usize,
 }
 
@@ -24,7 +26,7 @@ impl Default for AntiSaturation {
         Self {
             eta1: 0.2,
             eta2: 0.8,
-            iterations: 3,
+            iterations: 1,
         }
     }
 }
@@ -47,6 +49,8 @@ pub struct Allocation {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PreparedSolve {
     effectiveness: Vector8,
+    /// `B L` for that effectiveness.
+    b: Matrix4x8,
     solve: WeightedLeastNorm,
 }
 
@@ -124,6 +128,7 @@ impl Allocator {
         Some(PreparedSolve {
             effectiveness: *effectiveness,
             solve: WeightedLeastNorm::damped(&b, &self.used(effectiveness, w_inv))?,
+            b,
         })
     }
 
@@ -148,10 +153,14 @@ impl Allocator {
         w_inv: &Vector8,
         prepared: Option<&PreparedSolve>,
     ) -> Allocation {
-        let b = self.effective_b(effectiveness);
         let mut w_inv = self.used(effectiveness, w_inv);
         // A solve prepared for other motors is of no use.
-        let start = match prepared.filter(|p| p.effectiveness == *effectiveness) {
+        let prepared = prepared.filter(|p| p.effectiveness == *effectiveness);
+        let b = match prepared {
+            Some(p) => p.b,
+            None => self.effective_b(effectiveness),
+        };
+        let start = match prepared {
             Some(p) => {
                 let mut s = p.solve;
                 s.set_weights(&b, &w_inv).then_some(s)
@@ -173,11 +182,10 @@ impl Allocator {
         for _ in 0..iterations {
             let mut changed = false;
             for i in 0..MOTORS {
-                if w_inv[i] > 0.0 && forces[i] > limit {
-                    let xi = (1.0 + self.anti.eta1) * forces[i] / limit;
-                    w_inv[i] /= xi * xi;
-                    changed = true;
-                }
+                let near = (w_inv[i] > 0.0) & (forces[i] > limit);
+                let xi = (1.0 + self.anti.eta1) * forces[i] / limit;
+                w_inv[i] = if near { w_inv[i] / (xi * xi) } else { w_inv[i] };
+                changed |= near;
             }
             if !changed {
                 break;
@@ -187,32 +195,84 @@ impl Allocator {
             }
             forces = base.forces(&b, demand);
         }
-        forces = self.redistribute(&b, demand, &base, forces);
-        let out = self.finish(&b, demand, forces);
-        if out.unallocated.norm() > 1e-9 * (1.0 + demand.norm()) && demand[3] != 0.0 {
-            // Yaw is given up first (as PX4 does): keep the largest share of the yaw demand
-            // that still leaves thrust, roll and pitch served (or serves them best).
-            let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
-            let mut best = out;
-            let served = |a: &Allocation| err(a) < 1e-9 * (1.0 + demand.norm());
-            // Without yaw first: if even that cannot serve thrust, roll and pitch, keeping
-            // some yaw cannot either; if it can, try keeping half of the yaw.
-            for scale in [0.0, 0.5] {
-                let mut reduced = *demand;
-                reduced[3] *= scale;
-                let f = self.redistribute(&b, &reduced, &base, base.forces(&b, &reduced));
-                let alt = self.finish(&b, demand, f);
-                let ok = served(&alt);
-                if ok || err(&alt) + 1e-12 < err(&best) {
-                    best = alt;
-                }
-                if !ok {
-                    break;
-                }
-            }
+        let yaw = demand[3];
+        let tol = 1e-9 * (1.0 + demand.norm());
+        let (f, _) = self.redistribute(&b, demand, &base, forces);
+        let first = self.finish(&b, demand, f);
+        if first.unallocated.norm() <= tol || yaw == 0.0 {
+            return first;
+        }
+        // Yaw is given up first (as PX4 does): serve thrust, roll and pitch, then add as much
+        // of the yaw demand as the motors left free can take without disturbing them. Where
+        // even thrust, roll and pitch do not fit, keep whichever attempt comes closer to them.
+        let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
+        let mut reduced = *demand;
+        reduced[3] = 0.0;
+        let (f0, free) = self.redistribute(&b, &reduced, &base, base.forces(&b, &reduced));
+        let without = self.finish(&b, demand, f0);
+        let best = if err(&first) + 1e-12 < err(&without) {
+            first
+        } else {
+            without
+        };
+        if err(&without) >= tol {
             return best;
         }
-        out
+        let Some(free) = free else { return best };
+        let with = self.finish(&b, demand, self.add_yaw(&b, yaw, f0, free));
+        if err(&with) < tol {
+            with
+        } else {
+            best
+        }
+    }
+
+    /// Adds up to `yaw` of yaw torque to `forces` along the solve of the motors left free, a
+    /// pure yaw change that leaves thrust, roll and pitch as they are. A motor that reaches a
+    /// limit is fixed there and the rest of the yaw goes to the others, while they span the axes.
+    fn add_yaw(
+        &self,
+        b: &Matrix4x8,
+        yaw: f64,
+        mut forces: Vector8,
+        mut solve: WeightedLeastNorm,
+    ) -> Vector8 {
+        let mut remaining = yaw;
+        for _ in 0..MOTORS {
+            if solve.is_damped() || remaining == 0.0 {
+                break;
+            }
+            let d = solve.forces(b, &Vector4::new(0.0, 0.0, 0.0, remaining));
+            let w = *solve.w_inv();
+            // The largest share of the step that keeps every free motor within its limits.
+            let mut share = 1.0;
+            let mut limiting = None;
+            for i in 0..MOTORS {
+                if w[i] == 0.0 || d[i] == 0.0 {
+                    continue;
+                }
+                let bound = if d[i] > 0.0 { self.f_max } else { self.f_min };
+                let room = ((bound - forces[i]) / d[i]).max(0.0);
+                if room < share {
+                    share = room;
+                    limiting = Some((i, bound));
+                }
+            }
+            for i in 0..MOTORS {
+                if w[i] > 0.0 {
+                    forces[i] += share * d[i];
+                }
+            }
+            remaining *= 1.0 - share;
+            let Some((i, bound)) = limiting else { break };
+            forces[i] = bound;
+            let mut w = w;
+            w[i] = 0.0;
+            if !solve.set_weights(b, &w) {
+                break;
+            }
+        }
+        forces
     }
 
     /// Redistributed pseudo-inverse: motors beyond a limit are fixed at it and the rest of the
@@ -223,25 +283,21 @@ impl Allocator {
         demand: &Vector4,
         base: &WeightedLeastNorm,
         mut forces: Vector8,
-    ) -> Vector8 {
+    ) -> (Vector8, Option<WeightedLeastNorm>) {
         let mut free = *base.w_inv();
         let mut solve = *base;
         let mut fixed = Vector8::zeros();
         for _ in 0..MOTORS {
+            // Selects rather than branches: which motors cross a limit is data, not a pattern
+            // a branch predictor learns.
             let mut violated = false;
             for i in 0..MOTORS {
-                if free[i] == 0.0 {
-                    continue;
-                }
-                if forces[i] > self.f_max {
-                    fixed[i] = self.f_max;
-                    free[i] = 0.0;
-                    violated = true;
-                } else if forces[i] < self.f_min {
-                    fixed[i] = self.f_min;
-                    free[i] = 0.0;
-                    violated = true;
-                }
+                let over = forces[i] > self.f_max;
+                let hit = (free[i] != 0.0) & (over | (forces[i] < self.f_min));
+                let bound = if over { self.f_max } else { self.f_min };
+                fixed[i] = if hit { bound } else { fixed[i] };
+                free[i] = if hit { 0.0 } else { free[i] };
+                violated |= hit;
             }
             if !violated {
                 break;
@@ -257,10 +313,10 @@ impl Allocator {
                 for i in 0..MOTORS {
                     forces[i] = if free[i] > 0.0 { forces[i] } else { fixed[i] };
                 }
-                break;
+                return (forces, None);
             }
         }
-        forces
+        (forces, Some(solve))
     }
 
     fn finish(&self, b: &Matrix4x8, demand: &Vector4, forces: Vector8) -> Allocation {
@@ -393,5 +449,36 @@ mod tests {
         let v = Vector4::new(2.0, 1.5, 0.0, 0.0);
         let out = al.allocate(&v, &ones, &ones, None);
         assert!(out.forces.iter().all(|f| *f >= 0.0), "{:?}", out.forces);
+    }
+
+    #[test]
+    fn an_unreachable_yaw_demand_keeps_thrust_roll_pitch_and_as_much_yaw_as_fits() {
+        use crate::allocation::feasibility::max_along;
+        let (a, al) = paper();
+        let yaw = Vector4::new(0.0, 0.0, 0.0, 1.0);
+        for failed in [&[][..], &[6][..], &[6, 2][..], &[6, 2, 4][..]] {
+            let mut eff = Vector8::repeat(1.0);
+            for m in failed {
+                eff[m - 1] = 0.0;
+            }
+            let w = Allocator::weights_from_effectiveness(&eff);
+            let b = al.effective_b(&eff);
+            let hover = Vector4::new(a.weight_n(), 0.05, -0.05, 0.0);
+            // The most yaw any allocation within [0, F_max] gives at this thrust and tilt (the
+            // allocator also keeps motors above idle, so it may get a little less).
+            let most = max_along(&b, &hover, &yaw, a.max_motor_force_n).unwrap();
+            let out = al.allocate(&(hover + yaw * 2.0 * most), &eff, &w, None);
+            assert!(
+                out.unallocated.fixed_rows::<3>(0).norm() < 1e-9,
+                "failed {failed:?}: {:?}",
+                out.unallocated
+            );
+            assert!(out.achieved[3] <= most * (1.0 + 1e-9));
+            assert!(
+                out.achieved[3] >= 0.8 * most,
+                "failed {failed:?}: yaw {} of {most}",
+                out.achieved[3]
+            );
+        }
     }
 }
