@@ -116,12 +116,34 @@ impl PositionEstimator {
     }
 }
 
-/// Earth-frame acceleration (z up) of thrust `thrust_n` along body +z at attitude
-/// [phi, theta, psi] (ZYX), minus gravity.
-pub fn thrust_acceleration(angles: [f64; 3], thrust_n: f64, mass: f64, gravity: f64) -> [f64; 3] {
-    let (sphi, cphi) = angles[0].sin_cos();
-    let (sth, cth) = angles[1].sin_cos();
-    let (spsi, cpsi) = angles[2].sin_cos();
+/// Sines and cosines of the attitude [phi, theta, psi] (ZYX), computed once per step for
+/// everything that needs them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeTrig {
+    pub sin: [f64; 3],
+    pub cos: [f64; 3],
+}
+
+impl AttitudeTrig {
+    pub fn new(angles: [f64; 3]) -> Self {
+        let sc = angles.map(f64::sin_cos);
+        Self {
+            sin: sc.map(|(s, _)| s),
+            cos: sc.map(|(_, c)| c),
+        }
+    }
+}
+
+/// Earth-frame acceleration (z up) of thrust `thrust_n` along body +z at the attitude `trig`
+/// is of, minus gravity.
+pub fn thrust_acceleration(
+    trig: &AttitudeTrig,
+    thrust_n: f64,
+    mass: f64,
+    gravity: f64,
+) -> [f64; 3] {
+    let [sphi, sth, spsi] = trig.sin;
+    let [cphi, cth, cpsi] = trig.cos;
     let a = thrust_n / mass;
     [
         a * (cphi * sth * cpsi + sphi * spsi),
@@ -131,10 +153,11 @@ pub fn thrust_acceleration(angles: [f64; 3], thrust_n: f64, mass: f64, gravity: 
 }
 
 /// Euler-angle rates from body rates (the inverse of the paper's transform T, eq. 6-7).
-pub fn euler_rates(angles: [f64; 3], body_rates: [f64; 3]) -> [f64; 3] {
-    let (sphi, cphi) = angles[0].sin_cos();
-    let cth = angles[1].cos().max(1e-3);
-    let tth = angles[1].sin() / cth;
+pub fn euler_rates(trig: &AttitudeTrig, body_rates: [f64; 3]) -> [f64; 3] {
+    let [sphi, sth, _] = trig.sin;
+    let [cphi, cth, _] = trig.cos;
+    let cth = cth.max(1e-3);
+    let tth = sth / cth;
     let [p, q, r] = body_rates;
     [
         p + sphi * tth * q + cphi * tth * r,
@@ -196,12 +219,15 @@ mod tests {
 
     #[test]
     fn level_hover_thrust_cancels_gravity() {
-        let a = thrust_acceleration([0.0; 3], 1.6 * 9.81, 1.6, 9.81);
+        let a = thrust_acceleration(&AttitudeTrig::new([0.0; 3]), 1.6 * 9.81, 1.6, 9.81);
         assert!(a.iter().all(|v| v.abs() < 1e-12));
     }
 
     #[test]
     fn euler_rates_equal_body_rates_when_level() {
-        assert_eq!(euler_rates([0.0; 3], [0.1, 0.2, 0.3]), [0.1, 0.2, 0.3]);
+        assert_eq!(
+            euler_rates(&AttitudeTrig::new([0.0; 3]), [0.1, 0.2, 0.3]),
+            [0.1, 0.2, 0.3]
+        );
     }
 }

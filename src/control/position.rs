@@ -21,6 +21,8 @@ pub struct PositionLoop {
     gains: SmcGains,
     surfaces: [IntegralSurface; 2],
     max_tilt_rad: f64,
+    /// The horizontal acceleration the tilt limit allows, `g tan(max tilt)`.
+    max_accel: f64,
     gravity: f64,
 }
 
@@ -30,6 +32,7 @@ impl PositionLoop {
             gains,
             surfaces: [IntegralSurface::new(gains.lambda, gains.k); 2],
             max_tilt_rad,
+            max_accel: gravity * max_tilt_rad.tan(),
             gravity,
         }
     }
@@ -38,14 +41,15 @@ impl PositionLoop {
         self.surfaces.iter_mut().for_each(IntegralSurface::reset);
     }
 
-    /// One step. `position`/`velocity`: estimated, earth frame; `yaw`: heading, rad.
+    /// One step. `position`/`velocity`: estimated, earth frame; `heading`: sine and cosine of
+    /// the yaw angle (computed once per step with the rest of the attitude).
     /// `integrate` false holds the integrals (on the ground, or while tilt is saturated).
     pub fn update(
         &mut self,
         position: &[f64; 3],
         velocity: &[f64; 3],
         reference: &Reference3,
-        yaw: f64,
+        heading: (f64, f64),
         dt: f64,
         integrate: bool,
     ) -> TiltReference {
@@ -61,7 +65,7 @@ impl PositionLoop {
                 - g.switching * sat(s / g.epsilon);
         }
         // Limit the horizontal acceleration to what the tilt limit allows, keeping direction.
-        let a_max = self.gravity * self.max_tilt_rad.tan();
+        let a_max = self.max_accel;
         let norm = (a[0] * a[0] + a[1] * a[1]).sqrt();
         if norm > a_max && norm.is_finite() {
             a[0] *= a_max / norm;
@@ -70,7 +74,7 @@ impl PositionLoop {
         if !norm.is_finite() {
             a = [0.0, 0.0];
         }
-        let (s, c) = yaw.sin_cos();
+        let (s, c) = heading;
         // Small-angle inversion of x'' = g (theta cos psi + phi sin psi),
         // y'' = g (theta sin psi - phi cos psi) (z up, ZYX angles).
         let pitch = ((a[0] * c + a[1] * s) / self.gravity).atan();
@@ -104,7 +108,14 @@ mod tests {
             position: [1.0, 0.0, 1.0],
             ..Default::default()
         };
-        let t = l.update(&[0.0, 0.0, 1.0], &[0.0; 3], &r, 0.0, 0.01, true);
+        let t = l.update(
+            &[0.0, 0.0, 1.0],
+            &[0.0; 3],
+            &r,
+            0.0f64.sin_cos(),
+            0.01,
+            true,
+        );
         assert!(t.pitch > 0.0 && t.roll.abs() < 1e-12, "{t:?}");
     }
 
@@ -116,7 +127,14 @@ mod tests {
             position: [0.0, -1.0, 1.0],
             ..Default::default()
         };
-        let t = l.update(&[0.0, 0.0, 1.0], &[0.0; 3], &r, 0.0, 0.01, true);
+        let t = l.update(
+            &[0.0, 0.0, 1.0],
+            &[0.0; 3],
+            &r,
+            0.0f64.sin_cos(),
+            0.01,
+            true,
+        );
         assert!(t.roll > 0.0 && t.pitch.abs() < 1e-12, "{t:?}");
     }
 
@@ -132,7 +150,7 @@ mod tests {
             &[0.0; 3],
             &[0.0; 3],
             &r,
-            std::f64::consts::FRAC_PI_2,
+            std::f64::consts::FRAC_PI_2.sin_cos(),
             0.01,
             true,
         );
@@ -146,7 +164,7 @@ mod tests {
             position: [100.0, 100.0, 1.0],
             ..Default::default()
         };
-        let t = l.update(&[0.0; 3], &[0.0; 3], &r, 0.3, 0.01, true);
+        let t = l.update(&[0.0; 3], &[0.0; 3], &r, 0.3f64.sin_cos(), 0.01, true);
         assert!(t.roll.abs() <= 0.2 && t.pitch.abs() <= 0.2);
     }
 }

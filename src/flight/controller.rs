@@ -5,7 +5,9 @@
 
 use crate::allocation::{speed_for_force, Allocation, Vector4};
 use crate::config::Config;
-use crate::control::estimator::{euler_rates, thrust_acceleration, PositionEstimator};
+use crate::control::estimator::{
+    euler_rates, thrust_acceleration, AttitudeTrig, PositionEstimator,
+};
 use crate::control::{
     AxisReference, CoreOutput, PositionLoop, PositionReference, SlidingCore, SubsystemState,
     TiltReference, AXES,
@@ -147,8 +149,9 @@ impl FlightController {
         // Estimation: propagate with the thrust the motors should be giving, then fuse the fix.
         let lag = (dt / a.motor_time_constant_s).min(1.0);
         let att = m.imu.attitude_rad;
+        let trig = AttitudeTrig::new(att);
         let accel = if active || self.engaged {
-            thrust_acceleration(att, self.model_thrust, a.mass_kg, a.gravity_m_s2)
+            thrust_acceleration(&trig, self.model_thrust, a.mass_kg, a.gravity_m_s2)
         } else {
             [0.0; 3]
         };
@@ -180,16 +183,16 @@ impl FlightController {
         }
         self.engaged = true;
 
-        let yaw = att[2];
+        let heading = (trig.sin[2], trig.cos[2]);
         let airborne = pos[2] > 0.05;
         let tilt = self
             .position_loop
-            .update(&pos, &vel, reference, yaw, dt, airborne);
+            .update(&pos, &vel, reference, heading, dt, airborne);
         let state = SubsystemState {
             z: pos[2],
             dz: vel[2],
             angles: att,
-            angle_rates: euler_rates(att, m.imu.gyro_rad_s),
+            angle_rates: euler_rates(&trig, m.imu.gyro_rad_s),
         };
         let refs = [
             AxisReference {
