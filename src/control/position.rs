@@ -100,71 +100,45 @@ mod tests {
         }
     }
 
+    /// One step of a fresh loop at rest at `position` toward a fixed `reference`, facing `yaw`.
+    fn first_tilt(
+        position: [f64; 3],
+        reference: [f64; 3],
+        yaw: f64,
+        max_tilt: f64,
+    ) -> TiltReference {
+        let mut l = PositionLoop::new(gains(), max_tilt, 9.81);
+        let r = Reference3 {
+            position: reference,
+            ..Default::default()
+        };
+        l.update(&position, &[0.0; 3], &r, yaw.sin_cos(), 0.01, true)
+    }
+
     #[test]
     fn behind_the_reference_in_x_pitches_nose_down_forward() {
         // z up, x forward: a positive pitch (about +y) tilts thrust toward +x.
-        let mut l = PositionLoop::new(gains(), 0.35, 9.81);
-        let r = Reference3 {
-            position: [1.0, 0.0, 1.0],
-            ..Default::default()
-        };
-        let t = l.update(
-            &[0.0, 0.0, 1.0],
-            &[0.0; 3],
-            &r,
-            0.0f64.sin_cos(),
-            0.01,
-            true,
-        );
+        let t = first_tilt([0.0, 0.0, 1.0], [1.0, 0.0, 1.0], 0.0, 0.35);
         assert!(t.pitch > 0.0 && t.roll.abs() < 1e-12, "{t:?}");
     }
 
     #[test]
     fn left_of_the_reference_rolls_right() {
         // Reference at -y (to the right): positive roll moves the vehicle toward -y.
-        let mut l = PositionLoop::new(gains(), 0.35, 9.81);
-        let r = Reference3 {
-            position: [0.0, -1.0, 1.0],
-            ..Default::default()
-        };
-        let t = l.update(
-            &[0.0, 0.0, 1.0],
-            &[0.0; 3],
-            &r,
-            0.0f64.sin_cos(),
-            0.01,
-            true,
-        );
+        let t = first_tilt([0.0, 0.0, 1.0], [0.0, -1.0, 1.0], 0.0, 0.35);
         assert!(t.roll > 0.0 && t.pitch.abs() < 1e-12, "{t:?}");
     }
 
     #[test]
     fn heading_rotates_the_tilt() {
         // Facing +y (yaw 90 deg), a reference ahead in +y needs pitch, not roll.
-        let mut l = PositionLoop::new(gains(), 0.35, 9.81);
-        let r = Reference3 {
-            position: [0.0, 1.0, 1.0],
-            ..Default::default()
-        };
-        let t = l.update(
-            &[0.0; 3],
-            &[0.0; 3],
-            &r,
-            std::f64::consts::FRAC_PI_2.sin_cos(),
-            0.01,
-            true,
-        );
+        let t = first_tilt([0.0; 3], [0.0, 1.0, 1.0], std::f64::consts::FRAC_PI_2, 0.35);
         assert!(t.pitch > 0.0 && t.roll.abs() < 1e-9, "{t:?}");
     }
 
     #[test]
     fn tilt_is_limited() {
-        let mut l = PositionLoop::new(gains(), 0.2, 9.81);
-        let r = Reference3 {
-            position: [100.0, 100.0, 1.0],
-            ..Default::default()
-        };
-        let t = l.update(&[0.0; 3], &[0.0; 3], &r, 0.3f64.sin_cos(), 0.01, true);
+        let t = first_tilt([0.0; 3], [100.0, 100.0, 1.0], 0.3, 0.2);
         assert!(t.roll.abs() <= 0.2 && t.pitch.abs() <= 0.2);
     }
 }
