@@ -64,21 +64,23 @@ impl WeightedLeastNorm {
     /// solves `W^-1 B^T (B W^-1 B^T + delta I)^-1 v` instead: the reachable part of a demand,
     /// in the least-squares sense, rather than failing. `None` only when no column is used.
     pub fn damped(b: &Matrix4x8, w_inv: &Vector8) -> Option<Self> {
+        Self::fresh(b, w_inv, true)
+    }
+
+    /// A fresh solve; `may_span` false for columns known not to span the four axes, which
+    /// skips the exact attempt.
+    fn fresh(b: &Matrix4x8, w_inv: &Vector8, may_span: bool) -> Option<Self> {
         let used = w_inv.iter().filter(|w| **w > 0.0).count();
         if used <= 3 {
             return Self::few(b, w_inv);
         }
         let m = normal_matrix(b, w_inv)?;
-        Self::exact(&m, w_inv).or_else(|| Self::damped_inverse(&m, w_inv))
-    }
-
-    /// The damped solve of columns known not to span the four axes.
-    fn deficient(b: &Matrix4x8, w_inv: &Vector8) -> Option<Self> {
-        let used = w_inv.iter().filter(|w| **w > 0.0).count();
-        if used <= 3 {
-            return Self::few(b, w_inv);
-        }
-        Self::damped_inverse(&normal_matrix(b, w_inv)?, w_inv)
+        let exact = if may_span {
+            Self::exact(&m, w_inv)
+        } else {
+            None
+        };
+        exact.or_else(|| Self::damped_inverse(&m, w_inv))
     }
 
     fn damped_inverse(m: &Matrix4<f64>, w_inv: &Vector8) -> Option<Self> {
@@ -154,23 +156,18 @@ impl WeightedLeastNorm {
             .iter()
             .zip(self.w_inv.iter())
             .all(|(new, old)| new <= old);
-        // A damped set is solved afresh: its inverse is too large (1/delta) to update
-        // accurately. Dropping or discounting motors of it spans no more axes.
-        // Three motors or fewer never span the axes, and their solve is cheaper than updates.
+        // Only an exact solve is updated: a damped one's inverse is too large (1/delta) to
+        // update accurately, and three motors or fewer are cheaper to solve afresh. Dropping
+        // or discounting motors of a damped set, or keeping three or fewer, spans no axis more.
         let used = w_inv.iter().filter(|w| **w > 0.0).count();
-        let mut deficient = (self.is_damped() && reduces) || used <= 3;
-        if !deficient && !self.is_damped() {
+        let mut may_span = !(self.is_damped() && reduces) && used > 3;
+        if may_span && !self.is_damped() {
             match self.update(b, w_inv) {
                 Ok(()) => return true,
-                Err(lost_axis) => deficient = lost_axis,
+                Err(lost_axis) => may_span = !lost_axis,
             }
         }
-        let fresh = if deficient {
-            Self::deficient(b, w_inv)
-        } else {
-            Self::damped(b, w_inv)
-        };
-        match fresh {
+        match Self::fresh(b, w_inv, may_span) {
             Some(fresh) => {
                 *self = fresh;
                 true
