@@ -54,6 +54,15 @@ pub struct PreparedSolve {
     solve: WeightedLeastNorm,
 }
 
+/// What redistribution reached.
+struct Redistribution {
+    forces: Vector8,
+    /// The solve of the motors left free (`None`: none is).
+    free: Option<WeightedLeastNorm>,
+    /// It stopped where the motors left free no longer span the four axes.
+    gave_up: bool,
+}
+
 /// Weighted pseudo-inverse allocator with anti-saturation and motor limits.
 #[derive(Debug, Clone)]
 pub struct Allocator {
@@ -197,29 +206,31 @@ impl Allocator {
         }
         let yaw = demand[3];
         let tol = 1e-9 * (1.0 + demand.norm());
-        let (f, _) = self.redistribute(&b, demand, &base, forces);
-        let first = self.finish(&b, demand, f);
+        // The whole demand first. Once the motors left free no longer span the four axes it
+        // cannot be met, and with a yaw demand redistribution gives up there: yaw is given up
+        // first (as PX4 does). Thrust, roll and pitch are served, then as much of the yaw as
+        // the motors left free can take without disturbing them.
+        let whole = self.redistribute(&b, demand, &base, forces, yaw != 0.0);
+        let first = self.finish(&b, demand, whole.forces);
         if first.unallocated.norm() <= tol || yaw == 0.0 {
             return first;
         }
-        // Yaw is given up first (as PX4 does): serve thrust, roll and pitch, then add as much
-        // of the yaw demand as the motors left free can take without disturbing them. Where
-        // even thrust, roll and pitch do not fit, keep whichever attempt comes closer to them.
+        let first = (!whole.gave_up).then_some(first);
         let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
         let mut reduced = *demand;
         reduced[3] = 0.0;
-        let (f0, free) = self.redistribute(&b, &reduced, &base, base.forces(&b, &reduced));
-        let without = self.finish(&b, demand, f0);
-        let best = if err(&first) + 1e-12 < err(&without) {
-            first
-        } else {
-            without
+        let part = self.redistribute(&b, &reduced, &base, base.forces(&b, &reduced), false);
+        let without = self.finish(&b, demand, part.forces);
+        // Where even thrust, roll and pitch do not fit, whichever comes closer to them.
+        let best = match first {
+            Some(first) if err(&first) + 1e-12 < err(&without) => first,
+            _ => without,
         };
         if err(&without) >= tol {
             return best;
         }
-        let Some(free) = free else { return best };
-        let with = self.finish(&b, demand, self.add_yaw(&b, yaw, f0, free));
+        let Some(free) = part.free else { return best };
+        let with = self.finish(&b, demand, self.add_yaw(&b, yaw, part.forces, free));
         if err(&with) < tol {
             with
         } else {
@@ -276,14 +287,17 @@ impl Allocator {
     }
 
     /// Redistributed pseudo-inverse: motors beyond a limit are fixed at it and the rest of the
-    /// demand is spread over the others, until none is beyond a limit.
+    /// demand is spread over the others, until none is beyond a limit. With `give_up`, it stops
+    /// (returning the damped solve it reached) as soon as the motors left free no longer span
+    /// the four axes; otherwise it spreads the rest over them in the least-squares sense.
     fn redistribute(
         &self,
         b: &Matrix4x8,
         demand: &Vector4,
         base: &WeightedLeastNorm,
         mut forces: Vector8,
-    ) -> (Vector8, Option<WeightedLeastNorm>) {
+        give_up: bool,
+    ) -> Redistribution {
         let mut free = *base.w_inv();
         let mut solve = *base;
         let mut fixed = Vector8::zeros();
@@ -304,6 +318,13 @@ impl Allocator {
             }
             let rest = demand - b * fixed;
             if solve.set_weights(b, &free) {
+                if give_up && solve.is_damped() {
+                    return Redistribution {
+                        forces,
+                        free: Some(solve),
+                        gave_up: true,
+                    };
+                }
                 let f = solve.forces(b, &rest);
                 for i in 0..MOTORS {
                     forces[i] = if free[i] > 0.0 { f[i] } else { fixed[i] };
@@ -313,10 +334,18 @@ impl Allocator {
                 for i in 0..MOTORS {
                     forces[i] = if free[i] > 0.0 { forces[i] } else { fixed[i] };
                 }
-                return (forces, None);
+                return Redistribution {
+                    forces,
+                    free: None,
+                    gave_up: false,
+                };
             }
         }
-        (forces, Some(solve))
+        Redistribution {
+            forces,
+            free: Some(solve),
+            gave_up: false,
+        }
     }
 
     fn finish(&self, b: &Matrix4x8, demand: &Vector4, forces: Vector8) -> Allocation {
