@@ -915,10 +915,19 @@ fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confi
         }
     }
     assert!(reached, "did not reach the offboard setpoint");
-    let Some(MavMessage::HEARTBEAT(hb)) = s.recv_until(Duration::from_secs(3), |m| {
-        matches!(m, MavMessage::HEARTBEAT(_))
-    }) else {
-        panic!()
+    // Still in offboard: the setpoints keep streaming while we wait for a heartbeat, as an
+    // offboard client's must (a pause longer than COM_OF_LOSS_T, 1 s of vehicle time, a
+    // quarter second here at speed 4, rightly drops the vehicle to Hold).
+    let end = Instant::now() + Duration::from_secs(3);
+    let mut heartbeat = None;
+    while Instant::now() < end && heartbeat.is_none() {
+        s.send(&setpoint);
+        heartbeat = s.recv_until(Duration::from_millis(60), |m| {
+            matches!(m, MavMessage::HEARTBEAT(_))
+        });
+    }
+    let Some(MavMessage::HEARTBEAT(hb)) = heartbeat else {
+        panic!("no heartbeat")
     };
     assert_eq!(hb.custom_mode, 393216, "OFFBOARD");
     s.stop();
