@@ -39,7 +39,7 @@ impl ClosedLoop {
             schedule.push(ScheduledFault {
                 motor: f.motor,
                 injected_at_s: f.time_s,
-                effectiveness: f.effectiveness,
+                effectiveness: f.effectiveness(),
             });
         }
         let ctl = FlightController::new(&config, strategy, FdiMode::Paper, schedule);
@@ -96,6 +96,7 @@ fn whole_flight(c: &mut Criterion) {
             strategy,
             seed: 1,
             fdi: FdiMode::Current,
+            world: octoftc_sim::World::Paper,
             failures: parse_failures("paper", &config).unwrap(),
             trace_every: 0,
         };

@@ -28,6 +28,7 @@ fn spec(
         strategy,
         seed,
         fdi,
+        world: octoftc_sim::World::Paper,
         failures: parse_failures(failures, &config).unwrap(),
         trace_every: 0,
     }

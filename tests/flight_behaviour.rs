@@ -18,6 +18,7 @@ fn flight(
         strategy,
         seed,
         fdi,
+        world: octoftc_sim::World::Paper,
         failures: parse_failures(failures, &Config::paper()).unwrap(),
         trace_every: 25,
     }

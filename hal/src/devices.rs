@@ -17,6 +17,9 @@ pub struct EscSample {
     pub current_a: f64,
     /// Measured rotor speed, rad/s.
     pub speed_rad_s: f64,
+    /// Time the sample was taken, s, on the vehicle clock (a link that stopped sending keeps
+    /// its last sample, with this old time).
+    pub time_s: f64,
 }
 
 /// One IMU sample (an AHRS such as the paper's 3DM-GX3-25 gives attitude as well as rates).

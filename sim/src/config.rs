@@ -63,6 +63,47 @@ fn sensor_rate(field: &str, v: f64, physics_rate_hz: f64) -> Result<(), SimConfi
     Ok(())
 }
 
+/// Which world a simulated flight happens in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum World {
+    /// The paper's simulations: no plant uncertainty (the plant is the controller's model) and
+    /// today's sensors; the physics is still honest (reaction torques, fault classes).
+    #[default]
+    Paper,
+    /// The robustness campaign's world: plant parameters drawn per flight, realistic sensors
+    /// (bias, drift, vibration, telemetry rates and dropouts), wind and gusts.
+    Realistic,
+}
+
+impl World {
+    pub const ALL: [World; 2] = [World::Paper, World::Realistic];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            World::Paper => "paper",
+            World::Realistic => "realistic",
+        }
+    }
+}
+
+impl std::fmt::Display for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for World {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "paper" => Ok(World::Paper),
+            "realistic" => Ok(World::Realistic),
+            _ => Err(format!("unknown world '{s}' (expected paper or realistic)")),
+        }
+    }
+}
+
 /// All simulator settings. Missing fields keep their defaults; unknown fields are refused.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -8,6 +8,109 @@
 use octoftc_hal::MOTORS;
 use serde::{Deserialize, Serialize};
 
+/// How a motor fails: the physical fault classes of the failure injector (`MOTOR@TIME[:CLASS]`
+/// on the command line: `stop`, `brake`, `seize`, `prop_loss`, `desync`, or a number in (0, 1)
+/// for a partial loss).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "class", rename_all = "snake_case")]
+pub enum MotorFailure {
+    /// The paper's stop command: the drive is switched off and the intact propeller freewheels
+    /// down under its own drag.
+    Stop,
+    /// ESC active braking: the rotor is driven to zero speed within tens of milliseconds.
+    Brake,
+    /// The rotor stops at once (bearing or winding seizure, a propeller strike).
+    Seize,
+    /// The propeller is lost: thrust and drag gone; the motor's speed loop still follows the
+    /// command and its current falls to the no-load current.
+    PropLoss,
+    /// The ESC loses commutation sync: speed collapses, current spikes then drops.
+    Desync,
+    /// A damaged propeller giving `effectiveness` (0 < l < 1) of its thrust and drag.
+    Partial { effectiveness: f64 },
+}
+
+impl MotorFailure {
+    /// The complete-loss classes (everything but `Partial`), in command-line order.
+    pub const COMPLETE: [MotorFailure; 5] = [
+        MotorFailure::Stop,
+        MotorFailure::Brake,
+        MotorFailure::Seize,
+        MotorFailure::PropLoss,
+        MotorFailure::Desync,
+    ];
+
+    /// Thrust the propeller still gives, as a fraction (0 for every complete loss).
+    pub fn effectiveness(&self) -> f64 {
+        match *self {
+            MotorFailure::Partial { effectiveness } => effectiveness,
+            _ => 0.0,
+        }
+    }
+
+    /// Whether the motor gives no thrust at all after the fault.
+    pub fn is_complete(&self) -> bool {
+        !matches!(self, MotorFailure::Partial { .. })
+    }
+
+    /// The command-line name (`stop`, `brake`, ...; `partial` for a partial loss).
+    pub fn name(&self) -> &'static str {
+        match self {
+            MotorFailure::Stop => "stop",
+            MotorFailure::Brake => "brake",
+            MotorFailure::Seize => "seize",
+            MotorFailure::PropLoss => "prop_loss",
+            MotorFailure::Desync => "desync",
+            MotorFailure::Partial { .. } => "partial",
+        }
+    }
+
+    fn validate(&self) -> Result<(), FaultError> {
+        match *self {
+            MotorFailure::Partial { effectiveness }
+                if !(effectiveness > 0.0 && effectiveness < 1.0) =>
+            {
+                Err(FaultError::Effectiveness {
+                    value: effectiveness,
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl std::fmt::Display for MotorFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MotorFailure::Partial { effectiveness } => write!(f, "{effectiveness}"),
+            other => f.write_str(other.name()),
+        }
+    }
+}
+
+impl std::str::FromStr for MotorFailure {
+    type Err = String;
+    /// `stop`, `brake`, `seize`, `prop_loss`, `desync`, or a number in (0, 1) (partial loss).
+    fn from_str(s: &str) -> Result<Self, String> {
+        let s = s.trim();
+        let named = MotorFailure::COMPLETE
+            .into_iter()
+            .find(|c| c.name().eq_ignore_ascii_case(s));
+        if let Some(c) = named {
+            return Ok(c);
+        }
+        match s.parse::<f64>() {
+            Ok(l) if l > 0.0 && l < 1.0 => Ok(MotorFailure::Partial { effectiveness: l }),
+            Ok(l) => Err(format!(
+                "a partial loss must leave an effectiveness in (0, 1), got {l}"
+            )),
+            Err(_) => Err(format!(
+                "unknown failure class '{s}' (expected stop, brake, seize, prop_loss, desync, or a number in (0, 1))"
+            )),
+        }
+    }
+}
+
 /// One fault. Motors are numbered 1..=8 as in the paper.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
@@ -20,6 +123,8 @@ pub enum Fault {
     /// propeller is intact: it freewheels down under its own drag (`I w' = -Kt w^2`), giving
     /// thrust and drag torque while it turns, and the motor draws no current.
     MotorStop { motor: usize },
+    /// A motor fails in one of the physical [`MotorFailure`] classes.
+    MotorFailure { motor: usize, failure: MotorFailure },
     /// Motor back to full health (driven, effectiveness 1).
     MotorRestore { motor: usize },
     /// No motion-capture fix for this long, s; reads hold the last fix (with its old time stamp).
@@ -36,6 +141,15 @@ pub enum Fault {
     CurrentSensorZero { motor: usize },
     /// The current sensor of a motor works again.
     CurrentSensorRestore { motor: usize },
+    /// The current sensor of a motor repeats its last reading from now on.
+    CurrentSensorStuck { motor: usize },
+    /// The speed (eRPM) telemetry of a motor repeats its last reading from now on.
+    RpmSensorStuck { motor: usize },
+    /// The ESC of a motor stops sending telemetry: no new samples (reads return the last one,
+    /// with its old time stamp).
+    EscTelemetryLost { motor: usize },
+    /// Every telemetry fault of a motor cleared (current, speed, link).
+    EscTelemetryRestore { motor: usize },
 }
 
 /// A fault at a time, s, on the simulator clock.
@@ -93,10 +207,18 @@ impl Fault {
                 }
                 Ok(())
             }
+            Fault::MotorFailure { motor, failure } => {
+                check_motor(motor)?;
+                failure.validate()
+            }
             Fault::MotorRestore { motor }
             | Fault::MotorStop { motor }
             | Fault::CurrentSensorZero { motor }
-            | Fault::CurrentSensorRestore { motor } => check_motor(motor),
+            | Fault::CurrentSensorRestore { motor }
+            | Fault::CurrentSensorStuck { motor }
+            | Fault::RpmSensorStuck { motor }
+            | Fault::EscTelemetryLost { motor }
+            | Fault::EscTelemetryRestore { motor } => check_motor(motor),
             Fault::PositionDropout { duration_s } | Fault::ImuStuck { duration_s } => {
                 check_duration(duration_s)
             }

@@ -62,9 +62,9 @@ pub mod simulator;
 pub mod wind;
 
 pub use config::{
-    AeroConfig, EscConfig, GroundConfig, ImuConfig, MocapConfig, SimConfig, SimConfigError,
+    AeroConfig, EscConfig, GroundConfig, ImuConfig, MocapConfig, SimConfig, SimConfigError, World,
 };
-pub use injector::{FailureEvent, FailureInjector, Fault, FaultError};
+pub use injector::{FailureEvent, FailureInjector, Fault, FaultError, MotorFailure};
 pub use motors::{MotorBank, RotorModel, RotorWrench};
 pub use rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 pub use simulator::{SimError, Simulator, TruthState};

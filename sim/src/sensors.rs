@@ -280,6 +280,7 @@ impl EscSensor {
             let speed = truth.motor_speed_rad_s[i] + normal(&mut self.rng, self.speed_std);
             si.current_a = if self.zeroed[i] { 0.0 } else { current };
             si.speed_rad_s = speed.max(0.0);
+            si.time_s = truth.time_s;
         }
         self.buf.push(step, s);
     }

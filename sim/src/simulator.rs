@@ -8,7 +8,7 @@ use octoftc_hal::{
 };
 
 use crate::config::{SimConfig, SimConfigError};
-use crate::injector::{FailureInjector, Fault, FaultError};
+use crate::injector::{FailureInjector, Fault, FaultError, MotorFailure};
 use crate::motors::{MotorBank, RotorModel};
 use crate::rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 use crate::sensors::{
@@ -355,6 +355,13 @@ impl Simulator {
                 effectiveness,
             } => self.motors.effectiveness[motor - 1] = effectiveness,
             Fault::MotorStop { motor } => self.motors.driven[motor - 1] = false,
+            // Interim mapping until each class has its own physical model.
+            Fault::MotorFailure { motor, failure } => match failure {
+                MotorFailure::Partial { effectiveness } => {
+                    self.motors.effectiveness[motor - 1] = effectiveness
+                }
+                _ => self.motors.driven[motor - 1] = false,
+            },
             Fault::MotorRestore { motor } => {
                 self.motors.effectiveness[motor - 1] = 1.0;
                 self.motors.driven[motor - 1] = true;
@@ -369,6 +376,11 @@ impl Simulator {
             }
             Fault::CurrentSensorZero { motor } => self.esc.zeroed[motor - 1] = true,
             Fault::CurrentSensorRestore { motor } => self.esc.zeroed[motor - 1] = false,
+            // Interim: telemetry faults are recorded only until the ESC model carries them.
+            Fault::CurrentSensorStuck { .. }
+            | Fault::RpmSensorStuck { .. }
+            | Fault::EscTelemetryLost { .. }
+            | Fault::EscTelemetryRestore { .. } => {}
         }
         self.injector.record(t, fault);
     }

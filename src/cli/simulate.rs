@@ -41,6 +41,7 @@ pub fn run(args: SimulateArgs) -> Result<Result<(), anyhow::Error>, Usage> {
         strategy: args.strategy,
         seed: args.seed,
         fdi: args.fdi,
+        world: octoftc_sim::World::Paper,
         failures,
         trace_every: 0,
     };

@@ -9,6 +9,7 @@ use crate::fdi::FdiMode;
 use crate::flight::{fly, parse_failures, FailureSpec, FlightSpec};
 use crate::ftc::StrategyKind;
 use octoftc_mission::Scenario;
+use octoftc_sim::{MotorFailure, World};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -128,7 +129,7 @@ pub const DEFAULT_TRACE_EVERY: usize = 10;
 pub struct Failure {
     pub motor: usize,
     pub time_s: f64,
-    pub effectiveness: f64,
+    pub failure: MotorFailure,
 }
 
 /// What a campaign was, as written in `summary.json` (what shards must agree on to merge).
@@ -177,7 +178,7 @@ impl CampaignInfo {
                 .map(|f| Failure {
                     motor: f.motor,
                     time_s: f.time_s,
-                    effectiveness: f.effectiveness,
+                    failure: f.failure,
                 })
                 .collect(),
             metrics_window_s: config.experiment.metrics_window_s,
@@ -218,6 +219,7 @@ pub fn run_flights(
                 strategy: key.strategy,
                 seed: spec.seed + key.trial as u64,
                 fdi: spec.fdi,
+                world: World::Paper,
                 failures: failures.clone(),
                 trace_every: spec.trace_every,
             };

@@ -735,8 +735,8 @@ fn mark_failures<DB: DrawingBackend>(
     let top = y.1 - 0.015 * (y.1 - y.0);
     chart
         .draw_series(inside.iter().map(|f| {
-            let label = if f.effectiveness > 0.0 {
-                format!(" M{} {:.0}%", f.motor, 100.0 * f.effectiveness)
+            let label = if f.failure.effectiveness() > 0.0 {
+                format!(" M{} {:.0}%", f.motor, 100.0 * f.failure.effectiveness())
             } else {
                 format!(" M{} off", f.motor)
             };

@@ -250,11 +250,11 @@ fn header_section(s: &Summary) -> String {
         c.failures
             .iter()
             .map(|f| {
-                if f.effectiveness > 0.0 {
+                if f.failure.effectiveness() > 0.0 {
                     format!(
                         "motor {} to {:.0} % at {} s",
                         f.motor,
-                        100.0 * f.effectiveness,
+                        100.0 * f.failure.effectiveness(),
                         f.time_s
                     )
                 } else {

@@ -495,6 +495,7 @@ mod tests {
                 esc[i] = EscSample {
                     current_a: measured[i],
                     speed_rad_s: w * sr,
+                    time_s: t,
                 };
             }
             all.extend(fdi.update(t, DT, &cmd, &esc));
@@ -538,6 +539,7 @@ mod tests {
             let esc = [EscSample {
                 current_a: measured,
                 speed_rad_s: speed,
+                time_s: t,
             }; MOTORS];
             let d = fdi.update(
                 t,

@@ -9,7 +9,7 @@ use crate::fdi::{DetectionKind, FdiMode, ScheduledFault};
 use crate::ftc::{HealthDecision, HealthStatus, StrategyKind};
 use octoftc_hal::{EscTelemetry, Imu, ImuSample, MotorOutputs, PositionSource, MOTORS};
 use octoftc_mission::{MissionFollower, MissionPlan, Scenario};
-use octoftc_sim::{FailureEvent, Fault, Simulator};
+use octoftc_sim::{FailureEvent, Fault, MotorFailure, Simulator, World};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -19,27 +19,29 @@ pub struct FailureSpec {
     /// Motor number, 1..=8.
     pub motor: usize,
     pub time_s: f64,
-    /// Effectiveness after the fault: 0 = complete failure (the motor's drive stops, as the
-    /// paper's stop commands do, and its propeller freewheels down); 0 < l < 1 = a damaged
-    /// propeller giving l of its thrust.
-    pub effectiveness: f64,
+    /// How it fails; the paper's failures are `stop` (the drive stops, the propeller
+    /// freewheels down).
+    pub failure: MotorFailure,
 }
 
 impl FailureSpec {
     /// The simulator fault that carries this failure out.
     pub fn fault(&self) -> Fault {
-        if self.effectiveness <= 0.0 {
-            Fault::MotorStop { motor: self.motor }
-        } else {
-            Fault::Motor {
-                motor: self.motor,
-                effectiveness: self.effectiveness,
-            }
+        Fault::MotorFailure {
+            motor: self.motor,
+            failure: self.failure,
         }
+    }
+
+    /// Thrust the motor still gives after the fault (0 for a complete loss).
+    pub fn effectiveness(&self) -> f64 {
+        self.failure.effectiveness()
     }
 }
 
-/// Parses `paper`, `none`, or `M@T[:L],...` (motor M at time T s, optional effectiveness L).
+/// Parses `paper`, `none`, or `M@T[:CLASS],...`: motor M at time T s, CLASS one of `stop` (the
+/// default, the paper's), `brake`, `seize`, `prop_loss`, `desync`, or a number in (0, 1) for a
+/// partial loss.
 pub fn parse_failures(text: &str, config: &Config) -> Result<Vec<FailureSpec>, String> {
     match text.trim() {
         "paper" => Ok(config
@@ -47,23 +49,34 @@ pub fn parse_failures(text: &str, config: &Config) -> Result<Vec<FailureSpec>, S
             .failed_motors_in_order
             .iter()
             .zip(&config.experiment.failure_times_s)
-            .map(|(&motor, &time_s)| FailureSpec { motor, time_s, effectiveness: 0.0 })
+            .map(|(&motor, &time_s)| FailureSpec {
+                motor,
+                time_s,
+                failure: MotorFailure::Stop,
+            })
             .collect()),
         "none" | "" => Ok(Vec::new()),
         list => list
             .split(',')
             .map(|item| {
-                let bad = || format!("bad failure '{item}': expected MOTOR@TIME or MOTOR@TIME:EFFECTIVENESS, e.g. 6@18.28 or 6@18.28:0.5");
+                let bad = || {
+                    format!(
+                        "bad failure '{item}': expected MOTOR@TIME[:CLASS], CLASS one of stop, brake, \
+                         seize, prop_loss, desync or a number in (0, 1), e.g. 6@18.28 or 6@18.28:brake or 6@18.28:0.5"
+                    )
+                };
                 let (m, rest) = item.trim().split_once('@').ok_or_else(bad)?;
-                let (t, l) = match rest.split_once(':') {
-                    Some((t, l)) => (t, Some(l)),
+                let (t, class) = match rest.split_once(':') {
+                    Some((t, c)) => (t, Some(c)),
                     None => (rest, None),
                 };
                 let motor: usize = m.trim().parse().map_err(|_| bad())?;
                 let time_s: f64 = t.trim().parse().map_err(|_| bad())?;
-                let effectiveness: f64 = match l {
-                    Some(l) => l.trim().parse().map_err(|_| bad())?,
-                    None => 0.0,
+                let failure = match class {
+                    Some(c) => c
+                        .parse::<MotorFailure>()
+                        .map_err(|e| format!("bad failure '{item}': {e}"))?,
+                    None => MotorFailure::Stop,
                 };
                 if !(1..=MOTORS).contains(&motor) {
                     return Err(format!("bad failure '{item}': motor {motor} is not 1..8"));
@@ -71,10 +84,11 @@ pub fn parse_failures(text: &str, config: &Config) -> Result<Vec<FailureSpec>, S
                 if !time_s.is_finite() || time_s < 0.0 {
                     return Err(format!("bad failure '{item}': time must be a number >= 0"));
                 }
-                if !(0.0..1.0).contains(&effectiveness) {
-                    return Err(format!("bad failure '{item}': effectiveness must be in [0, 1)"));
-                }
-                Ok(FailureSpec { motor, time_s, effectiveness })
+                Ok(FailureSpec {
+                    motor,
+                    time_s,
+                    failure,
+                })
             })
             .collect(),
     }
@@ -87,6 +101,8 @@ pub struct FlightSpec {
     pub strategy: StrategyKind,
     pub seed: u64,
     pub fdi: FdiMode,
+    /// The simulated world (`paper`: the plant is the controller's model).
+    pub world: World,
     pub failures: Vec<FailureSpec>,
     /// Keep a trace sample every this many control steps (0: no trace).
     pub trace_every: usize,
@@ -200,7 +216,7 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
         .map(|f| ScheduledFault {
             motor: f.motor,
             injected_at_s: f.time_s,
-            effectiveness: f.effectiveness,
+            effectiveness: f.effectiveness(),
         })
         .collect();
     let mut controller = FlightController::new(config, spec.strategy, spec.fdi, schedule);
