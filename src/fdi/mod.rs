@@ -149,15 +149,58 @@ pub enum DetectionKind {
     CurrentSensorFault,
 }
 
+/// What the FDI concluded happened, from the signals that agree (the `class` of a decision in
+/// `--json` output).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultClass {
+    /// Thrust lost with the rotor not turning as commanded (stop, brake, seize, desync).
+    #[default]
+    RotorStopped,
+    /// Thrust lost with the rotor turning as commanded: the propeller is gone.
+    PropLoss,
+    /// Part of the thrust lost (damaged propeller).
+    Partial,
+    /// The current reading is wrong while the rotor and the body behave as commanded.
+    CurrentSensorFault,
+    /// The speed reading is wrong while the current and the body behave as commanded.
+    RpmSensorFault,
+    /// The ESC sends no telemetry.
+    TelemetryLost,
+}
+
+/// Which residuals crossed their thresholds for a decision, and their values at that moment.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Evidence {
+    /// Measured current well below what the command should draw.
+    pub current_low: bool,
+    /// Measured speed well off the commanded (modelled) speed.
+    pub speed_off: bool,
+    /// The body's angular acceleration misses this motor's share of the allocated torque.
+    pub torque_missing: bool,
+    /// Measured / expected current.
+    pub current_ratio: f64,
+    /// Measured / modelled speed.
+    pub speed_ratio: f64,
+    /// Share of this motor's expected torque that the body's motion does not show (0 as
+    /// expected, 1 all missing).
+    pub torque_missing_ratio: f64,
+}
+
 /// One FDI decision.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Detection {
     /// Motor number, 1..=8.
     pub motor: usize,
     pub time_s: f64,
+    /// What the stack does about it.
     pub kind: DetectionKind,
+    /// What the FDI believes happened.
+    pub class: FaultClass,
     /// Effectiveness declared with the decision (0 for a failure).
     pub effectiveness: f64,
+    /// The residuals behind the decision.
+    pub evidence: Evidence,
 }
 
 /// What the FDI currently believes of each motor.
@@ -288,7 +331,9 @@ impl CurrentFdi {
                             motor: i + 1,
                             time_s: t,
                             kind: DetectionKind::CurrentSensorFault,
+                            class: FaultClass::CurrentSensorFault,
                             effectiveness: self.status.effectiveness[i],
+                            evidence: Evidence::default(),
                         });
                     }
                 } else {
@@ -299,7 +344,9 @@ impl CurrentFdi {
                         motor: i + 1,
                         time_s: t,
                         kind: DetectionKind::Failed,
+                        class: FaultClass::RotorStopped,
                         effectiveness: 0.0,
+                        evidence: Evidence::default(),
                     });
                 }
                 continue;
@@ -319,7 +366,9 @@ impl CurrentFdi {
                             motor: i + 1,
                             time_s: t,
                             kind: DetectionKind::Partial,
+                            class: FaultClass::Partial,
                             effectiveness: declared,
+                            evidence: Evidence::default(),
                         });
                     }
                 }
@@ -393,17 +442,19 @@ impl PaperFdi {
             let l = f.effectiveness.clamp(0.0, 1.0);
             self.status.effectiveness[i] = l;
             self.status.estimate[i] = l;
-            let kind = if l <= 0.0 {
+            let (kind, class) = if l <= 0.0 {
                 self.status.failed[i] = true;
-                DetectionKind::Failed
+                (DetectionKind::Failed, FaultClass::RotorStopped)
             } else {
-                DetectionKind::Partial
+                (DetectionKind::Partial, FaultClass::Partial)
             };
             out.push(Detection {
                 motor: f.motor,
                 time_s: t,
                 kind,
+                class,
                 effectiveness: l,
+                evidence: Evidence::default(),
             });
         }
         record(&mut self.status, &mut self.detections, &out);

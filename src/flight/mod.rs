@@ -8,6 +8,6 @@ pub mod simulate;
 pub use controller::{FlightController, Measurements, StepOutput};
 pub use metrics::{AxisErrors, ErrorWindow};
 pub use simulate::{
-    fly, fly_for, parse_failures, DetectionReport, FailureSpec, Flight, FlightError, FlightReport,
-    FlightSpec, TraceSample,
+    fly, fly_for, parse_failures, DetectionReport, FailureSpec, Flight, FlightError, FlightOutcome,
+    FlightReport, FlightSpec, TraceSample,
 };

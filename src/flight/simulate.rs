@@ -5,12 +5,12 @@
 use super::controller::{FlightController, Measurements};
 use super::metrics::{AxisErrors, ErrorWindow};
 use crate::config::Config;
-use crate::fdi::{DetectionKind, FdiMode, ScheduledFault};
+use crate::fdi::{DetectionKind, Evidence, FaultClass, FdiMode, ScheduledFault};
 use crate::ftc::{HealthDecision, HealthStatus, StrategyKind};
 use octoftc_hal::{EscTelemetry, Imu, ImuSample, MotorOutputs, PositionSource, MOTORS};
 use octoftc_mission::{MissionFollower, MissionPlan, Scenario};
 use octoftc_sim::{FailureEvent, Fault, MotorFailure, Simulator, World};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// One motor fault to inject.
@@ -116,7 +116,27 @@ pub struct DetectionReport {
     pub detected_at_s: f64,
     pub latency_s: Option<f64>,
     pub kind: DetectionKind,
+    /// What the FDI believed happened.
+    pub class: FaultClass,
     pub effectiveness: f64,
+    /// The residuals behind the decision.
+    pub evidence: Evidence,
+}
+
+/// How a flight ended, as a user would tell it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlightOutcome {
+    /// Flew the scenario to its end within the error bound.
+    Survived,
+    /// The stack gave up the scenario (health said land) and landed under control.
+    Landed,
+    /// The stack gave up the scenario and came down in an emergency descent, not crashed.
+    Descended,
+    /// Hit the ground too fast or tilted past the crash limit.
+    Crashed,
+    /// Strayed more than the error bound from the reference without crashing (yet).
+    Lost,
 }
 
 /// One trace sample (for CSV output and plots).
@@ -155,10 +175,13 @@ pub struct FlightReport {
     pub detections: Vec<DetectionReport>,
     /// Control steps in which some motor was at a limit.
     pub saturated_steps: u64,
+    /// Time with some motor at a limit while active, s (`saturated_steps` times the period).
+    pub saturated_time_s: f64,
     pub control_steps: u64,
     pub health: Option<HealthStatus>,
     pub health_decision: Option<HealthDecision>,
     pub crashed: bool,
+    pub outcome: FlightOutcome,
     /// Wall-clock time the controller spent inside the metrics window, s (not deterministic).
     #[serde(skip)]
     pub controller_cpu_s: f64,
@@ -316,7 +339,9 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
                 detected_at_s: d.time_s,
                 latency_s: injected.map(|i| d.time_s - i),
                 kind: d.kind,
+                class: d.class,
                 effectiveness: d.effectiveness,
+                evidence: d.evidence,
             }
         })
         .collect();
@@ -336,10 +361,18 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
         max_tilt_deg: max_tilt,
         detections,
         saturated_steps: saturated,
+        saturated_time_s: saturated as f64 * dt,
         control_steps: steps + 1,
         health_decision: health.map(|h| h.decision()),
         health,
         crashed,
+        outcome: if crashed {
+            FlightOutcome::Crashed
+        } else if lost || min_alt <= 0.3 {
+            FlightOutcome::Lost
+        } else {
+            FlightOutcome::Survived
+        },
         controller_cpu_s: cpu,
         controller_step_s: step_times,
     };
