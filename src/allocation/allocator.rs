@@ -8,6 +8,11 @@ use super::effectiveness::{effectiveness_matrix, Matrix4x8, Matrix8x4, Vector4, 
 use super::pinv::WeightedLeastNorm;
 use octoftc_hal::{Airframe, MOTORS};
 
+/// Weight of a yaw error, relative to its authority, against thrust, roll and pitch errors
+/// relative to theirs, where a demand cannot be met: yaw is given up first (as PX4 does), ten
+/// times more readily than the other axes.
+const YAW_PRIORITY: f64 = 0.1;
+
 /// Effectiveness below which a motor is treated as dead (its column is dropped).
 pub const DEAD_EFFECTIVENESS: f64 = 0.05;
 
@@ -49,7 +54,7 @@ pub struct Allocation {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PreparedSolve {
     effectiveness: Vector8,
-    /// `B L` for that effectiveness.
+    /// `Q B L` for that effectiveness (the allocator's row scaling).
     b: Matrix4x8,
     solve: WeightedLeastNorm,
 }
@@ -64,9 +69,19 @@ struct Redistribution {
 }
 
 /// Weighted pseudo-inverse allocator with anti-saturation and motor limits.
+///
+/// Internally every solve is on `Q B` with the demand `Q v`, `Q = diag(1 / authority)` of each
+/// axis (the weight for thrust, the largest roll/pitch and yaw torques; yaw weighed down by
+/// [`YAW_PRIORITY`]). Where the demand can be
+/// met this changes nothing (the minimum-cost `F` of `B F = v` does not depend on `Q`); where it
+/// cannot, the least-squares step trades *relative* errors of the axes instead of newtons of
+/// thrust against newton-metres of torque, which gave up thrust first (a 1 N m roll error, half
+/// the roll authority, weighed as much as 1 N, 6 % of the weight).
 #[derive(Debug, Clone)]
 pub struct Allocator {
     b: Matrix4x8,
+    /// `Q` of the type documentation, per axis, 1/N and 1/(N m).
+    row_scale: Vector4,
     f_max: f64,
     f_min: f64,
     alpha: f64,
@@ -76,8 +91,15 @@ pub struct Allocator {
 impl Allocator {
     pub fn new(airframe: &Airframe, anti: AntiSaturation) -> Self {
         let idle_force = airframe.thrust_coeff * airframe.motor_idle_speed_rad_s.powi(2);
+        let row_scale = Vector4::new(
+            1.0 / airframe.weight_n(),
+            1.0 / airframe.max_roll_pitch_torque_nm,
+            1.0 / airframe.max_roll_pitch_torque_nm,
+            YAW_PRIORITY / airframe.max_yaw_torque_nm,
+        );
         Self {
             b: effectiveness_matrix(airframe),
+            row_scale,
             f_max: airframe.max_motor_force_n,
             f_min: idle_force,
             alpha: airframe.coaxial_efficiency,
@@ -111,6 +133,19 @@ impl Allocator {
         b
     }
 
+    /// `Q B` for effectiveness `l`: the matrix every internal solve uses.
+    fn scaled_b(&self, effectiveness: &Vector8) -> Matrix4x8 {
+        self.scale_rows(&self.effective_b(effectiveness))
+    }
+
+    fn scale_rows(&self, b: &Matrix4x8) -> Matrix4x8 {
+        let mut q = *b;
+        for row in 0..4 {
+            q.row_mut(row).scale_mut(self.row_scale[row]);
+        }
+        q
+    }
+
     /// Inverse cost weights from effectiveness: the paper's weight `1/l_i` (so `W^-1 = l_i`),
     /// 0 for a dead motor.
     pub fn weights_from_effectiveness(effectiveness: &Vector8) -> Vector8 {
@@ -126,14 +161,20 @@ impl Allocator {
     /// Weighted pseudo-inverse of `B L` (the offline matrices of multiplexing use this); damped
     /// where the remaining motors do not span the four axes.
     pub fn pinv(&self, effectiveness: &Vector8, w_inv: &Vector8) -> Option<Matrix8x4> {
-        let b = self.effective_b(effectiveness);
-        WeightedLeastNorm::damped(&b, &self.used(effectiveness, w_inv)).map(|s| s.matrix(&b))
+        let bq = self.scaled_b(effectiveness);
+        WeightedLeastNorm::damped(&bq, &self.used(effectiveness, w_inv)).map(|s| {
+            let mut p = s.matrix(&bq);
+            for k in 0..4 {
+                p.column_mut(k).scale_mut(self.row_scale[k]);
+            }
+            p
+        })
     }
 
     /// The solve of `B L F = v` for these motors and weights, to prepare once and pass to
     /// [`allocate`](Self::allocate).
     pub fn prepare(&self, effectiveness: &Vector8, w_inv: &Vector8) -> Option<PreparedSolve> {
-        let b = self.effective_b(effectiveness);
+        let b = self.scaled_b(effectiveness);
         Some(PreparedSolve {
             effectiveness: *effectiveness,
             solve: WeightedLeastNorm::damped(&b, &self.used(effectiveness, w_inv))?,
@@ -165,10 +206,13 @@ impl Allocator {
         let mut w_inv = self.used(effectiveness, w_inv);
         // A solve prepared for other motors is of no use.
         let prepared = prepared.filter(|p| p.effectiveness == *effectiveness);
+        // From here on in scaled units (`Q B`, `Q v`); `finish` reports in physical ones.
         let b = match prepared {
             Some(p) => p.b,
-            None => self.effective_b(effectiveness),
+            None => self.scaled_b(effectiveness),
         };
+        let physical = demand;
+        let demand = &demand.component_mul(&self.row_scale);
         let start = match prepared {
             Some(p) => {
                 let mut s = p.solve;
@@ -177,12 +221,12 @@ impl Allocator {
             None => WeightedLeastNorm::damped(&b, &w_inv),
         };
         let Some(mut base) = start else {
-            return self.finish(&b, demand, Vector8::zeros());
+            return self.finish(&b, physical, Vector8::zeros());
         };
         let mut forces = base.forces(&b, demand);
         let limit = self.anti.eta2 * self.f_max;
         if forces.iter().all(|f| *f <= limit && *f >= self.f_min) {
-            return self.finish(&b, demand, forces);
+            return self.finish(&b, physical, forces);
         }
         // With four motors left the allocation is unique: no weighting can move it.
         let alive = w_inv.iter().filter(|w| **w > 0.0).count();
@@ -211,16 +255,18 @@ impl Allocator {
         // first (as PX4 does). Thrust, roll and pitch are served, then as much of the yaw as
         // the motors left free can take without disturbing them.
         let whole = self.redistribute(&b, demand, &base, forces, yaw != 0.0);
-        let first = self.finish(&b, demand, whole.forces);
-        if first.unallocated.norm() <= tol || yaw == 0.0 {
+        let first = self.finish(&b, physical, whole.forces);
+        // Errors compared in scaled units too: relative to each axis's authority.
+        let scaled = |a: &Allocation| a.unallocated.component_mul(&self.row_scale);
+        if scaled(&first).norm() <= tol || yaw == 0.0 {
             return first;
         }
         let first = (!whole.gave_up).then_some(first);
-        let err = |a: &Allocation| a.unallocated.fixed_rows::<3>(0).norm();
+        let err = |a: &Allocation| scaled(a).fixed_rows::<3>(0).norm();
         let mut reduced = *demand;
         reduced[3] = 0.0;
         let part = self.redistribute(&b, &reduced, &base, base.forces(&b, &reduced), false);
-        let without = self.finish(&b, demand, part.forces);
+        let without = self.finish(&b, physical, part.forces);
         // Where even thrust, roll and pitch do not fit, whichever comes closer to them.
         let best = match first {
             Some(first) if err(&first) + 1e-12 < err(&without) => first,
@@ -230,7 +276,7 @@ impl Allocator {
             return best;
         }
         let Some(free) = part.free else { return best };
-        let with = self.finish(&b, demand, self.add_yaw(&b, yaw, part.forces, free));
+        let with = self.finish(&b, physical, self.add_yaw(&b, yaw, part.forces, free));
         if err(&with) < tol {
             with
         } else {
@@ -348,6 +394,7 @@ impl Allocator {
         }
     }
 
+    /// The allocation of `forces` on the scaled `b` against the physical `demand`.
     fn finish(&self, b: &Matrix4x8, demand: &Vector4, forces: Vector8) -> Allocation {
         let mut saturated = false;
         let mut out = Vector8::zeros();
@@ -364,7 +411,7 @@ impl Allocator {
             }
             out[i] = f.clamp(lo, self.f_max);
         }
-        let achieved = b * out;
+        let achieved = (b * out).component_div(&self.row_scale);
         Allocation {
             forces: out,
             achieved,
@@ -507,6 +554,37 @@ mod tests {
                 out.achieved[3] >= 0.8 * most,
                 "failed {failed:?}: yaw {} of {most}",
                 out.achieved[3]
+            );
+        }
+    }
+
+    #[test]
+    fn an_out_of_reach_roll_demand_is_not_paid_for_in_thrust_first() {
+        // After top-motor failures a large roll demand cannot be met at hover thrust. The
+        // least-squares step must weigh the axes by their authority: before, it traded 1 N of
+        // thrust (6 % of the weight) against 1 N m of roll (half the roll authority) and yaw
+        // (N m, tiny) took the rest.
+        let (a, al) = paper();
+        for failed in [&[6][..], &[6, 2][..], &[6, 2, 4][..]] {
+            let mut eff = Vector8::repeat(1.0);
+            for m in failed {
+                eff[m - 1] = 0.0;
+            }
+            let w = Allocator::weights_from_effectiveness(&eff);
+            let v = Vector4::new(a.weight_n(), 1.5, 0.0, 0.0);
+            let out = al.allocate(&v, &eff, &w, None);
+            assert!(
+                out.saturated,
+                "failed {failed:?}: the demand should not fit"
+            );
+            let thrust = out.unallocated[0].abs() / a.weight_n();
+            let roll = out.unallocated[1].abs() / a.max_roll_pitch_torque_nm;
+            assert!(roll > 0.0, "failed {failed:?}: {:?}", out.unallocated);
+            // Motors fixed at their limits by redistribution keep it from the exact weighted
+            // optimum (equal shares); within a factor of two of it.
+            assert!(
+                thrust <= 2.0 * roll,
+                "failed {failed:?}: thrust {thrust:.3} vs roll {roll:.3} of authority"
             );
         }
     }
