@@ -85,8 +85,32 @@ pub struct Airframe {
     /// Kf = 3e-5 N s^2 is a 12-inch propeller (C_T ~ 0.11): ~20 g, `m D^2 / 12` = 1.55e-4,
     /// plus ~2.5e-5 for the bell of its motor.
     pub rotor_inertia_kg_m2: f64,
+    /// Inertia of the motor's bell (the rotating part of an outrunner) alone, kg m^2: what the
+    /// motor still turns after losing its propeller. Not given; ~2.5e-5 for the ~25 g bell of a
+    /// 22xx-size outrunner (a thin ring of radius ~14 mm: `m r^2` = 0.025 * 0.014^2 = 4.9e-6, plus
+    /// the magnets and shaft; we take the larger round figure, which errs towards a slower bell).
+    pub rotor_bell_inertia_kg_m2: f64,
+    /// Friction torque of an unpowered (freewheeling) rotor's bearings, N m: the only torque an
+    /// unpowered rotor puts on the body (its aerodynamic drag acts between the propeller and
+    /// the air, not on the airframe). Not measured; 5e-4 N m is a tenth of the no-load loss
+    /// torque `motor_torque_constant_nm_per_a * motor_no_load_current_a` = 5.2e-3 N m (which
+    /// lumps bearing friction with iron and windage losses), under 1 % of the hover drag torque.
+    pub rotor_bearing_friction_nm: f64,
     /// Motor torque constant, N m/A (= 60 / (2 pi kV)); 0.0104 for a 920 kV motor.
     pub motor_torque_constant_nm_per_a: f64,
+    /// Largest current the ESC drives through a motor, A: the braking current of `brake`
+    /// (BLHeli_32 / AM32 active braking reverses the drive at the current limit), the stall
+    /// current of a seized rotor and the spike of a desync. 50 A is the burst (10 s) rating of
+    /// the 40 A-continuous ESC class that drives 920 kV motors on 12-inch propellers; it is well
+    /// below the winding's own stall current at 4S (about 15 V / 0.1 ohm = 150 A). With
+    /// `motor_torque_constant_nm_per_a` it gives a braking torque of 0.52 N m, which stops a
+    /// hovering rotor (277 rad/s, `rotor_inertia_kg_m2`) in about 90 ms.
+    pub esc_current_limit_a: f64,
+    /// How long the ESC keeps pushing its current limit into a stalled or desynchronised motor
+    /// before its stall protection cuts the drive, s. Not given by the ESC makers in numbers;
+    /// 0.1 s (tens of commutation attempts at the restart rate of BLHeli_S / AM32) is our
+    /// estimate.
+    pub esc_stall_protection_s: f64,
     /// No-load current of one motor, A (a typical 920 kV datasheet value).
     pub motor_no_load_current_a: f64,
     /// Lowest commanded speed of a running motor (idle), rad/s.
@@ -140,7 +164,11 @@ impl Airframe {
             shape_factor: 1.0,
             motor_time_constant_s: 0.03,
             rotor_inertia_kg_m2: 1.8e-4,
+            rotor_bell_inertia_kg_m2: 2.5e-5,
+            rotor_bearing_friction_nm: 5e-4,
             motor_torque_constant_nm_per_a: 0.0104,
+            esc_current_limit_a: 50.0,
+            esc_stall_protection_s: 0.1,
             motor_no_load_current_a: 0.5,
             motor_idle_speed_rad_s: 0.0,
             // Arms at 45 degrees (X frame): pair (1,2) front-right, (3,4) rear-right,
@@ -173,6 +201,8 @@ impl Airframe {
             ("shape_factor", self.shape_factor),
             ("motor_time_constant_s", self.motor_time_constant_s),
             ("rotor_inertia_kg_m2", self.rotor_inertia_kg_m2),
+            ("rotor_bell_inertia_kg_m2", self.rotor_bell_inertia_kg_m2),
+            ("esc_current_limit_a", self.esc_current_limit_a),
             (
                 "motor_torque_constant_nm_per_a",
                 self.motor_torque_constant_nm_per_a,
@@ -200,6 +230,8 @@ impl Airframe {
         for (name, v) in [
             ("motor_no_load_current_a", self.motor_no_load_current_a),
             ("motor_idle_speed_rad_s", self.motor_idle_speed_rad_s),
+            ("rotor_bearing_friction_nm", self.rotor_bearing_friction_nm),
+            ("esc_stall_protection_s", self.esc_stall_protection_s),
         ] {
             if !v.is_finite() || v < 0.0 {
                 return Err(invalid(
@@ -207,6 +239,12 @@ impl Airframe {
                     format!("must be a finite number >= 0, got {v}"),
                 ));
             }
+        }
+        if self.rotor_bell_inertia_kg_m2 > self.rotor_inertia_kg_m2 {
+            return Err(invalid(
+                "rotor_bell_inertia_kg_m2",
+                "must not exceed rotor_inertia_kg_m2 (the bell is part of the rotor)",
+            ));
         }
         if self.motor_idle_speed_rad_s >= self.max_motor_speed_rad_s() {
             return Err(invalid(
@@ -266,7 +304,10 @@ impl Airframe {
     }
 
     /// Steady current drawn by a motor turning at `speed` with effectiveness `l`: the motor
-    /// torque balances the propeller's drag torque `l Kt w^2`.
+    /// torque balances the propeller's drag torque `l Kt w^2`. This is the nominal model (the
+    /// FDI's); the simulator computes its current from the motor's actual shaft torque, which
+    /// agrees with this for a healthy motor at a steady speed (for a partial loss the plant keeps
+    /// the whole no-load current, `I0 + l Kt w^2 / Km`, where this scales it by `l` too).
     pub fn motor_current_a(&self, speed_rad_s: f64, effectiveness: f64) -> f64 {
         let w = speed_rad_s.max(0.0);
         if w == 0.0 {

@@ -38,10 +38,11 @@ fn bench(c: &mut Criterion) {
     let mut body = RigidBody::default();
     let w = [270.0; MOTORS];
     let l = [1.0; MOTORS];
+    let q = rotor.steady_torques(&w, &l);
     c.bench_function("rk4_rigid_body_and_rotors_only", |b| {
         b.iter(|| {
             body.rk4_step(1e-3, &mp, |_, s| {
-                let r = rotor.wrench(black_box(&w), &l);
+                let r = rotor.wrench(black_box(&w), &l, &q);
                 octoftc_sim::Wrench {
                     force_earth: s.attitude * nalgebra::Vector3::new(0.0, 0.0, r.thrust_n)
                         - nalgebra::Vector3::new(0.0, 0.0, a.mass_kg * a.gravity_m_s2),

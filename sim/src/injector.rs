@@ -15,18 +15,29 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields, tag = "class", rename_all = "snake_case")]
 pub enum MotorFailure {
     /// The paper's stop command: the drive is switched off and the intact propeller freewheels
-    /// down under its own drag.
+    /// down under its drag and bearing friction (`I w' = -(Kt w^2 + Q_f)`, about a second);
+    /// no current; only the bearing friction acts on the body.
     Stop,
-    /// ESC active braking: the rotor is driven to zero speed within tens of milliseconds.
+    /// ESC active braking (BLHeli_32 / AM32 brake): the ESC drives its current limit
+    /// (`Airframe::esc_current_limit_a`) against the rotation, a torque `Km I_lim` (0.52 N m)
+    /// that stops a hovering rotor in about 90 ms and whose reaction acts on the body; the
+    /// rotor is then held at zero with no current.
     Brake,
-    /// The rotor stops at once (bearing or winding seizure, a propeller strike).
+    /// The rotor stops within one physics step (bearing or winding seizure, a propeller strike):
+    /// its angular momentum goes into the body. The ESC pushes its current limit into the locked
+    /// rotor until its stall protection (`Airframe::esc_stall_protection_s`) cuts the drive.
     Seize,
     /// The propeller is lost: thrust and drag gone; the motor's speed loop still follows the
-    /// command and its current falls to the no-load current.
+    /// command, turning the bell alone (`Airframe::rotor_bell_inertia_kg_m2`, time constant
+    /// scaled by the inertia ratio), and its current falls to the no-load current.
     PropLoss,
-    /// The ESC loses commutation sync: speed collapses, current spikes then drops.
+    /// The ESC loses commutation sync: the current jumps to the ESC's limit while the mistimed
+    /// commutation brakes the rotor (modelled as half the braking torque: the field is at
+    /// random angles to the rotor, an assumption, not a measurement), so the speed collapses;
+    /// after the stall protection time the drive is cut (no current) and the rotor freewheels.
     Desync,
-    /// A damaged propeller giving `effectiveness` (0 < l < 1) of its thrust and drag.
+    /// A damaged propeller giving `effectiveness` (0 < l < 1) of its thrust and drag; the speed
+    /// still follows the command; the current is `I0 + (I w' + l Kt w^2) / Km`.
     Partial { effectiveness: f64 },
 }
 
@@ -115,14 +126,6 @@ impl std::str::FromStr for MotorFailure {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
 pub enum Fault {
-    /// Loss of effectiveness of a motor: 0 = dead (ignores commands, spins down, draws no
-    /// current), 0 < l < 1 = partial (thrust, drag torque and current scaled by l; the speed
-    /// still follows the command), 1 = healthy.
-    Motor { motor: usize, effectiveness: f64 },
-    /// The motor's drive stops (the paper's failure injection: a stop command to its ESC). The
-    /// propeller is intact: it freewheels down under its own drag (`I w' = -Kt w^2`), giving
-    /// thrust and drag torque while it turns, and the motor draws no current.
-    MotorStop { motor: usize },
     /// A motor fails in one of the physical [`MotorFailure`] classes.
     MotorFailure { motor: usize, failure: MotorFailure },
     /// Motor back to full health (driven, effectiveness 1).
@@ -165,7 +168,7 @@ pub struct FailureEvent {
 pub enum FaultError {
     #[error("motor {motor} does not exist (motors are numbered 1..={MOTORS})")]
     NoSuchMotor { motor: usize },
-    #[error("effectiveness must be in [0, 1], got {value}")]
+    #[error("a partial loss must leave an effectiveness in (0, 1), got {value}")]
     Effectiveness { value: f64 },
     #[error("duration_s must be a finite number >= 0, got {value}")]
     Duration { value: f64 },
@@ -195,24 +198,11 @@ impl Fault {
     /// Checks the fault's fields.
     pub fn validate(&self) -> Result<(), FaultError> {
         match *self {
-            Fault::Motor {
-                motor,
-                effectiveness,
-            } => {
-                check_motor(motor)?;
-                if !(0.0..=1.0).contains(&effectiveness) {
-                    return Err(FaultError::Effectiveness {
-                        value: effectiveness,
-                    });
-                }
-                Ok(())
-            }
             Fault::MotorFailure { motor, failure } => {
                 check_motor(motor)?;
                 failure.validate()
             }
             Fault::MotorRestore { motor }
-            | Fault::MotorStop { motor }
             | Fault::CurrentSensorZero { motor }
             | Fault::CurrentSensorRestore { motor }
             | Fault::CurrentSensorStuck { motor }
@@ -351,9 +341,9 @@ mod tests {
     fn ev(time_s: f64, motor: usize) -> FailureEvent {
         FailureEvent {
             time_s,
-            fault: Fault::Motor {
+            fault: Fault::MotorFailure {
                 motor,
-                effectiveness: 0.0,
+                failure: MotorFailure::Stop,
             },
         }
     }
@@ -362,9 +352,9 @@ mod tests {
     fn invalid_faults_are_refused_with_a_typed_error() {
         let mut inj = FailureInjector::new();
         assert_eq!(
-            inj.inject(Fault::Motor {
+            inj.inject(Fault::MotorFailure {
                 motor: 0,
-                effectiveness: 0.0
+                failure: MotorFailure::Seize
             }),
             Err(FaultError::NoSuchMotor { motor: 0 })
         );
@@ -373,16 +363,18 @@ mod tests {
             Err(FaultError::NoSuchMotor { motor: 9 })
         );
         assert!(matches!(
-            inj.inject(Fault::Motor {
+            inj.inject(Fault::MotorFailure {
                 motor: 3,
-                effectiveness: 1.5
+                failure: MotorFailure::Partial { effectiveness: 1.5 }
             }),
             Err(FaultError::Effectiveness { .. })
         ));
         assert!(matches!(
-            inj.inject(Fault::Motor {
+            inj.inject(Fault::MotorFailure {
                 motor: 3,
-                effectiveness: f64::NAN
+                failure: MotorFailure::Partial {
+                    effectiveness: f64::NAN
+                }
             }),
             Err(FaultError::Effectiveness { .. })
         ));
@@ -424,7 +416,7 @@ mod tests {
         assert!(inj.pop_due(1.0).is_some());
         assert_eq!(inj.pop_due(1.5), None);
         let mut motors = vec![];
-        while let Some(Fault::Motor { motor, .. }) = inj.pop_due(10.0) {
+        while let Some(Fault::MotorFailure { motor, .. }) = inj.pop_due(10.0) {
             motors.push(motor);
         }
         assert_eq!(motors, [2, 3, 4]);

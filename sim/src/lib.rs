@@ -6,8 +6,9 @@
 //!   bad field as `sim.<section>.<field>`.
 //! - [`rigid_body`]: full nonlinear rigid body (quaternion attitude, body rates, z-up earth
 //!   frame), classical RK4.
-//! - [`motors`]: first-order motor speed response (exact per step), thrust `l Kf w^2` with the
-//!   coaxial interference of eq. (5), roll/pitch/yaw torques from the [`octoftc_hal::Airframe`].
+//! - [`motors`]: each motor's speed and shaft torque in every fault class (exact per step),
+//!   thrust `l Kf w^2` with the coaxial interference of eq. (5), roll/pitch from the thrusts,
+//!   yaw from the reaction of each motor's shaft torque, the rotors' angular momentum.
 //! - [`wind`]: mean wind plus a first-order (Dryden-like) gust, acting through linear drag.
 //! - [`sensors`]: motion capture, AHRS and ESC telemetry: rates, noise, latency buffers, the
 //!   current sensor's first-order response; one random stream per sensor.
@@ -26,13 +27,13 @@
 //!
 //! ```
 //! use octoftc_hal::{Airframe, EscTelemetry, Imu, MotorCommand, MotorOutputs, PositionSource};
-//! use octoftc_sim::{FailureEvent, Fault, SimConfig, Simulator};
+//! use octoftc_sim::{FailureEvent, Fault, MotorFailure, SimConfig, Simulator};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let mut sim = Simulator::new_hovering(Airframe::paper(), SimConfig::default(), 7, [0.0, 0.0, 1.0])?;
 //! sim.injector_mut().schedule(FailureEvent {
 //!     time_s: 0.5,
-//!     fault: Fault::Motor { motor: 6, effectiveness: 0.0 },
+//!     fault: Fault::MotorFailure { motor: 6, failure: MotorFailure::Brake },
 //! })?;
 //! let period_s = 0.01; // 100 Hz control loop
 //! for k in 1..=100u32 {
@@ -65,6 +66,6 @@ pub use config::{
     AeroConfig, EscConfig, GroundConfig, ImuConfig, MocapConfig, SimConfig, SimConfigError, World,
 };
 pub use injector::{FailureEvent, FailureInjector, Fault, FaultError, MotorFailure};
-pub use motors::{MotorBank, RotorModel, RotorWrench};
+pub use motors::{MotorBank, MotorMode, RotorModel, RotorWrench, StageSpeeds};
 pub use rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 pub use simulator::{SimError, Simulator, TruthState};

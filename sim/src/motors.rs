@@ -1,25 +1,39 @@
-//! Motors and rotors: first-order speed response, thrust with coaxial interference, and the
-//! torques they put on the body. All geometry and coefficients come from the [`Airframe`].
+//! Motors and rotors: each motor's speed and shaft torque in every fault class, thrust with
+//! coaxial interference, and the torques the rotors put on the body. Geometry and coefficients
+//! come from the [`Airframe`] (the plant's own copy, perturbed by the plant uncertainty).
+//!
+//! # Torques on the body
+//! The motor's stator is fixed to the airframe, so the body feels the reaction of the motor's
+//! torque on its rotor, `Q_m`, not the air's drag on the propeller. From the rotor's equation
+//! `I_r w' = Q_m - l Kt w^2`, `Q_m = I_r w' + l Kt w^2`: the drag torque of a driven rotor
+//! (what the controller's model has) plus the reaction of its acceleration. A freewheeling
+//! rotor has `Q_m` = its bearing friction only, so its drag no longer yaws the body; a braked
+//! or seized rotor's large negative `Q_m` puts its angular momentum into the body. With the
+//! rotors' angular momentum `h = sum s_i I_r w_i` along body z (s_i = +1 counter-clockwise) the
+//! body also feels the gyroscopic torque `-omega x h` (added by the simulator, which knows the
+//! body rates).
 
 use nalgebra::Vector3;
-use octoftc_hal::{Airframe, MOTORS};
+use octoftc_hal::{Airframe, Level, MOTORS};
 
 /// Per-motor constants read once from the [`Airframe`] (no trigonometry per step).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RotorModel {
-    /// Motor positions in the body frame, m (x forward, y left), from `Airframe::motor_position`.
+    /// Motor positions relative to the centre of mass, body frame, m (x forward, y left):
+    /// `Airframe::motor_position` less the plant's centre-of-gravity offset.
     pub x: [f64; MOTORS],
     pub y: [f64; MOTORS],
     /// Sign of each motor's reaction torque about body +z (`Spin::yaw_sign`).
     pub yaw_sign: [f64; MOTORS],
     /// Index (0-based) of each motor's coaxial partner (`Airframe::pair_of`).
     pub pair: [usize; MOTORS],
-    /// Thrust coefficient Kf, N s^2/rad^2.
-    pub kf: f64,
-    /// Drag-torque coefficient Kt, N m s^2/rad^2.
-    pub kt: f64,
-    /// Coaxial efficiency alpha of a pair with both motors equal.
-    pub alpha: f64,
+    /// Thrust coefficient Kf of each motor's propeller, N s^2/rad^2.
+    pub kf: [f64; MOTORS],
+    /// Drag-torque coefficient Kt of each motor's propeller, N m s^2/rad^2.
+    pub kt: [f64; MOTORS],
+    /// Coaxial efficiency of each motor's rotor with its partner turning equally: alpha on both
+    /// in the paper's model; a plant may give the lower rotor less than the upper.
+    pub alpha: [f64; MOTORS],
     /// Shape factor S.
     pub shape: f64,
 }
@@ -29,13 +43,14 @@ pub struct RotorModel {
 pub struct RotorWrench {
     /// Total thrust, N, along body +z.
     pub thrust_n: f64,
-    /// Torque [roll, pitch, yaw], N m, body frame.
+    /// Torque [roll, pitch, yaw], N m, body frame (without the gyroscopic term).
     pub torque_nm: Vector3<f64>,
     /// Each motor's share of the thrust after coaxial interference, N.
     pub motor_thrust_n: [f64; MOTORS],
 }
 
 impl RotorModel {
+    /// The nominal rotors of `airframe` (alpha on both rotors of a pair, no offset).
     pub fn new(airframe: &Airframe) -> Self {
         let mut x = [0.0; MOTORS];
         let mut y = [0.0; MOTORS];
@@ -51,41 +66,58 @@ impl RotorModel {
             y,
             yaw_sign,
             pair,
-            kf: airframe.thrust_coeff,
-            kt: airframe.drag_coeff,
-            alpha: airframe.coaxial_efficiency,
+            kf: [airframe.thrust_coeff; MOTORS],
+            kt: [airframe.drag_coeff; MOTORS],
+            alpha: [airframe.coaxial_efficiency; MOTORS],
             shape: airframe.shape_factor,
         }
     }
 
-    /// Coaxial efficiency of a pair whose motors give free-air thrusts `fi` and `fj`:
-    /// `1 - (1 - alpha) * 2 min(fi, fj) / (fi + fj)`; alpha when both are equal, 1 when one
-    /// is stopped (no wake interaction).
-    pub fn pair_efficiency(&self, fi: f64, fj: f64) -> f64 {
+    /// Gives the upper and lower rotors of every pair the efficiencies `upper` and `lower`.
+    pub fn set_coaxial(&mut self, airframe: &Airframe, upper: f64, lower: f64) {
+        for i in 0..MOTORS {
+            self.alpha[i] = match airframe.motors[i].level {
+                Level::Top => upper,
+                Level::Bottom => lower,
+            };
+        }
+    }
+
+    /// Coaxial efficiency of a rotor of coaxial efficiency `alpha` giving free-air thrust `fi`
+    /// next to its partner's `fj`: `1 - (1 - alpha) * 2 min(fi, fj) / (fi + fj)`; alpha when
+    /// both are equal, 1 when one is stopped (no wake interaction).
+    pub fn pair_efficiency_with(alpha: f64, fi: f64, fj: f64) -> f64 {
         let sum = fi + fj;
         if sum <= 0.0 {
             return 1.0;
         }
-        1.0 - (1.0 - self.alpha) * 2.0 * fi.min(fj) / sum
+        1.0 - (1.0 - alpha) * 2.0 * fi.min(fj) / sum
     }
 
-    /// Thrust and torques for rotor speeds `w` (rad/s) and effectiveness `l`.
-    /// Per motor `F_i = l_i Kf w_i^2`; the pair (i, j) delivers `alpha_eff (F_i + F_j) S`, shared
-    /// in proportion (`F_i' = alpha_eff S F_i`); roll = sum y_i F_i', pitch = sum -x_i F_i',
-    /// yaw = sum yaw_sign_i l_i Kt w_i^2.
-    pub fn wrench(&self, w: &[f64; MOTORS], l: &[f64; MOTORS]) -> RotorWrench {
+    /// [`RotorModel::pair_efficiency_with`] for motor 1's alpha (the nominal pair's).
+    pub fn pair_efficiency(&self, fi: f64, fj: f64) -> f64 {
+        Self::pair_efficiency_with(self.alpha[0], fi, fj)
+    }
+
+    /// Thrust and torques for rotor speeds `w` (rad/s), effectiveness `l` and motor shaft
+    /// torques `q_motor` (N m, positive in the rotor's direction of turning).
+    /// Per motor `F_i = l_i Kf_i w_i^2`; the pair (i, j) interferes through
+    /// [`RotorModel::pair_efficiency_with`] (`F_i' = alpha_eff,i S F_i`); roll = sum y_i F_i',
+    /// pitch = sum -x_i F_i', yaw = sum yaw_sign_i Q_m,i (the reaction of each motor's torque).
+    pub fn wrench(
+        &self,
+        w: &[f64; MOTORS],
+        l: &[f64; MOTORS],
+        q_motor: &[f64; MOTORS],
+    ) -> RotorWrench {
         let mut f = [0.0; MOTORS];
         for i in 0..MOTORS {
-            f[i] = l[i] * self.kf * w[i] * w[i];
+            f[i] = l[i] * self.kf[i] * w[i] * w[i];
         }
         let mut fp = [0.0; MOTORS];
         for i in 0..MOTORS {
             let j = self.pair[i];
-            if i < j {
-                let k = self.pair_efficiency(f[i], f[j]) * self.shape;
-                fp[i] = k * f[i];
-                fp[j] = k * f[j];
-            }
+            fp[i] = Self::pair_efficiency_with(self.alpha[i], f[i], f[j]) * self.shape * f[i];
         }
         let mut thrust = 0.0;
         let mut roll = 0.0;
@@ -95,9 +127,8 @@ impl RotorModel {
             thrust += fp[i];
             roll += self.y[i] * fp[i];
             pitch -= self.x[i] * fp[i];
-            yaw += self.yaw_sign[i] * l[i] * w[i] * w[i];
+            yaw += self.yaw_sign[i] * q_motor[i];
         }
-        yaw *= self.kt;
         RotorWrench {
             thrust_n: thrust,
             torque_nm: Vector3::new(roll, pitch, yaw),
@@ -105,53 +136,160 @@ impl RotorModel {
         }
     }
 
+    /// Shaft torques of motors turning steadily at `w` with effectiveness `l`: `l Kt w^2`.
+    pub fn steady_torques(&self, w: &[f64; MOTORS], l: &[f64; MOTORS]) -> [f64; MOTORS] {
+        std::array::from_fn(|i| l[i] * self.kt[i] * w[i] * w[i])
+    }
+
     /// Speed of every motor that holds `weight_n` with all eight motors healthy and equal:
-    /// `8 alpha S Kf w^2 = weight`.
+    /// `sum alpha_i S Kf_i w^2 = weight`.
     pub fn hover_speed_rad_s(&self, weight_n: f64) -> f64 {
-        (weight_n / (MOTORS as f64 * self.alpha * self.shape * self.kf)).sqrt()
+        let k: f64 = (0..MOTORS).map(|i| self.alpha[i] * self.kf[i]).sum();
+        (weight_n / (k * self.shape)).sqrt()
     }
 }
 
-/// The eight motors' speeds and health, with the first-order speed response
-/// `w' = (w_target - w) / tau`, solved exactly over each physics step.
+/// What drives a motor's rotor (the physical state behind each [`crate::MotorFailure`] class).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MotorMode {
+    /// The ESC's speed loop follows the command (healthy, or a partial loss: effectiveness < 1).
+    #[default]
+    Driven,
+    /// No drive (`stop`, and a desync or a seizure once the ESC's stall protection has cut
+    /// the drive): the rotor slows under its drag and bearing friction; no current.
+    Freewheel,
+    /// ESC active braking (`brake`): the current limit against the rotation until it stops,
+    /// then held at zero.
+    Braking,
+    /// The rotor is stopped at once (`seize`) and stays stopped.
+    Seized,
+    /// The propeller is gone (`prop_loss`): the speed loop turns the bell alone.
+    PropLost,
+    /// The ESC has lost commutation sync (`desync`): current at its limit, the torque of
+    /// mistimed commutation brakes the rotor, until the stall protection cuts the drive.
+    Desync,
+}
+
+/// The eight motors' speeds and health. A driven motor follows its command with the
+/// first-order response `w' = (w_target - w) / tau`, solved exactly over each physics step; an
+/// undriven or braked one decelerates under `I w' = -(Q + Kt w^2)` (Q: bearing friction or the
+/// braking torque), also solved exactly.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MotorBank {
     /// Rotor speeds, rad/s.
     pub speed: [f64; MOTORS],
-    /// Effectiveness l_i of the propeller: 1 healthy, 0 gone.
+    /// Effectiveness l_i of the propeller (thrust and drag factor): 1 healthy, 0 gone.
     pub effectiveness: [f64; MOTORS],
-    /// Whether the ESC drives the motor (false after a stop: it freewheels).
-    pub driven: [bool; MOTORS],
+    /// What drives each rotor.
+    pub mode: [MotorMode; MOTORS],
+    /// Physics steps left with the ESC pushing its current limit (stall, desync).
+    pub spike_steps: [u32; MOTORS],
+    /// Speed a seized rotor had when it seized, rad/s: stopped over the coming step.
+    seize_from: [f64; MOTORS],
     max_speed: f64,
-    /// exp(-dt / (2 tau)) and exp(-dt / tau).
-    decay_half: f64,
-    decay_full: f64,
-    /// `Kt / I_rotor`: spin-down rate of an unpowered rotor, 1/rad.
-    drag_over_inertia: f64,
+    /// Speed-loop time constant of each motor with its propeller, s, and exp(-dt/(2 tau)),
+    /// exp(-dt/tau).
+    tau: [f64; MOTORS],
+    decay_half: [f64; MOTORS],
+    decay_full: [f64; MOTORS],
+    /// The same for the bell alone (a motor that lost its propeller): tau scaled by the
+    /// inertia ratio, the mechanical time constant being proportional to the inertia.
+    bell_decay_half: [f64; MOTORS],
+    bell_decay_full: [f64; MOTORS],
+    bell_tau: [f64; MOTORS],
+    kt: [f64; MOTORS],
+    rotor_inertia: f64,
+    bell_inertia: f64,
+    friction: f64,
+    brake_torque: f64,
+    /// Torque constant Km, N m/A, no-load current I0, A, and the ESC's current limit, A.
+    km: f64,
+    no_load_a: f64,
+    limit_a: f64,
+    stall_steps: u32,
     dt: f64,
 }
 
-/// Rotor speeds at the three RK4 stage times of one step.
+/// Rotor speeds and motor shaft torques at the three RK4 stage times of one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StageSpeeds {
     pub start: [f64; MOTORS],
     pub mid: [f64; MOTORS],
     pub end: [f64; MOTORS],
+    /// Motor shaft torque `Q_m = I w' + l Kt w^2` at each stage, N m.
+    pub q_start: [f64; MOTORS],
+    pub q_mid: [f64; MOTORS],
+    pub q_end: [f64; MOTORS],
+}
+
+/// Speed after `t` of a rotor of inertia `inertia` decelerating under `I w' = -(q + k w^2)`
+/// from `w0 > 0`, stopping at 0: `w = a tan(atan(w0 / a) - t sqrt(q k) / I)`, `a = sqrt(q / k)`.
+fn decelerate(w0: f64, q: f64, k: f64, inertia: f64, t: f64) -> f64 {
+    if w0 <= 0.0 {
+        return 0.0;
+    }
+    if q <= 0.0 {
+        return w0 / (1.0 + w0 * t * k / inertia);
+    }
+    if k <= 0.0 {
+        return (w0 - q * t / inertia).max(0.0);
+    }
+    let a = (q / k).sqrt();
+    let phase = (w0 / a).atan() - t * (q * k).sqrt() / inertia;
+    if phase <= 0.0 {
+        0.0
+    } else {
+        a * phase.tan()
+    }
 }
 
 impl MotorBank {
+    /// The nominal motors of `airframe`.
     pub fn new(airframe: &Airframe, dt: f64) -> Self {
-        let tau = airframe.motor_time_constant_s;
-        MotorBank {
+        let mut m = MotorBank {
             speed: [0.0; MOTORS],
             effectiveness: [1.0; MOTORS],
-            driven: [true; MOTORS],
+            mode: [MotorMode::Driven; MOTORS],
+            spike_steps: [0; MOTORS],
+            seize_from: [0.0; MOTORS],
             max_speed: airframe.max_motor_speed_rad_s(),
-            decay_half: (-0.5 * dt / tau).exp(),
-            decay_full: (-dt / tau).exp(),
-            drag_over_inertia: airframe.drag_coeff / airframe.rotor_inertia_kg_m2,
+            tau: [0.0; MOTORS],
+            decay_half: [0.0; MOTORS],
+            decay_full: [0.0; MOTORS],
+            bell_decay_half: [0.0; MOTORS],
+            bell_decay_full: [0.0; MOTORS],
+            bell_tau: [0.0; MOTORS],
+            kt: [airframe.drag_coeff; MOTORS],
+            rotor_inertia: airframe.rotor_inertia_kg_m2,
+            bell_inertia: airframe.rotor_bell_inertia_kg_m2,
+            friction: airframe.rotor_bearing_friction_nm,
+            brake_torque: airframe.motor_torque_constant_nm_per_a * airframe.esc_current_limit_a,
+            km: airframe.motor_torque_constant_nm_per_a,
+            no_load_a: airframe.motor_no_load_current_a,
+            limit_a: airframe.esc_current_limit_a,
+            stall_steps: (airframe.esc_stall_protection_s / dt).round() as u32,
             dt,
+        };
+        m.set_time_constants(&[airframe.motor_time_constant_s; MOTORS]);
+        m
+    }
+
+    /// Sets each motor's speed-loop time constant, s (with its propeller).
+    pub fn set_time_constants(&mut self, tau: &[f64; MOTORS]) {
+        let ratio = self.bell_inertia / self.rotor_inertia;
+        for i in 0..MOTORS {
+            self.tau[i] = tau[i];
+            self.decay_half[i] = (-0.5 * self.dt / tau[i]).exp();
+            self.decay_full[i] = (-self.dt / tau[i]).exp();
+            self.bell_tau[i] = tau[i] * ratio;
+            self.bell_decay_half[i] = (-0.5 * self.dt / self.bell_tau[i]).exp();
+            self.bell_decay_full[i] = (-self.dt / self.bell_tau[i]).exp();
         }
+    }
+
+    /// Sets each propeller's drag-torque coefficient Kt, N m s^2/rad^2 (the plant's).
+    pub fn set_drag_coeffs(&mut self, kt: &[f64; MOTORS]) {
+        self.kt = *kt;
     }
 
     /// Largest rotor speed, rad/s.
@@ -159,40 +297,192 @@ impl MotorBank {
         self.max_speed
     }
 
+    /// Whether the ESC's speed loop follows the command (healthy, partial, propeller lost).
+    pub fn follows_command(&self, i: usize) -> bool {
+        matches!(self.mode[i], MotorMode::Driven | MotorMode::PropLost)
+    }
+
     /// Speed a motor is heading for under `command` (rad/s): the command clamped to
-    /// [0, max speed]; a dead motor (l = 0) has no drive torque and heads for 0.
+    /// [0, max speed] for a motor that follows its command, else 0.
     pub fn target(&self, i: usize, command: f64) -> f64 {
-        if self.effectiveness[i] <= 0.0 || !self.driven[i] {
-            0.0
-        } else {
+        if self.follows_command(i) {
             command.clamp(0.0, self.max_speed)
+        } else {
+            0.0
         }
     }
 
-    /// Speeds at the start, middle and end of the coming step under `command`, from the exact
-    /// solution `w(t) = target + (w0 - target) exp(-t / tau)` for a driven motor. A dead motor
-    /// has no drive torque: it freewheels down under its own drag, `I w' = -Kt w^2`, exactly
-    /// `w(t) = w0 / (1 + w0 t Kt / I)` (about a second for a 12-inch propeller, not the
-    /// driven motor's 30 ms).
+    /// Rotor inertia of motor `i`, kg m^2 (the bell alone once its propeller is lost).
+    pub fn inertia(&self, i: usize) -> f64 {
+        if self.mode[i] == MotorMode::PropLost {
+            self.bell_inertia
+        } else {
+            self.rotor_inertia
+        }
+    }
+
+    /// Puts motor `i` into `mode` (with the effectiveness it implies for `PropLost`).
+    pub fn set_mode(&mut self, i: usize, mode: MotorMode) {
+        self.mode[i] = mode;
+        self.spike_steps[i] = 0;
+        match mode {
+            MotorMode::Seized => {
+                self.seize_from[i] = self.speed[i];
+                self.spike_steps[i] = self.stall_steps;
+            }
+            MotorMode::Desync => self.spike_steps[i] = self.stall_steps,
+            MotorMode::PropLost => self.effectiveness[i] = 0.0,
+            _ => {}
+        }
+    }
+
+    /// Healthy again: driven, effectiveness 1.
+    pub fn restore(&mut self, i: usize) {
+        self.set_mode(i, MotorMode::Driven);
+        self.effectiveness[i] = 1.0;
+        self.seize_from[i] = 0.0;
+    }
+
+    fn shaft_torque(&self, i: usize, w: f64, w_dot: f64) -> f64 {
+        self.inertia(i) * w_dot + self.effectiveness[i] * self.kt[i] * w * w
+    }
+
+    /// Speeds and shaft torques at the start, middle and end of the coming step under
+    /// `command`. A motor that follows its command: `w(t) = target + (w0 - target) exp(-t/tau)`.
+    /// `stop`: freewheels down under its drag and bearing friction (about a second for a
+    /// 12-inch propeller, not the driven motor's 30 ms). `brake` and `desync`: the braking
+    /// torque of the current limit (half of it for mistimed commutation) adds to the drag.
+    /// `seize`: from its speed to 0 over this one step.
     pub fn stage_speeds(&self, command: &[f64; MOTORS]) -> StageSpeeds {
         let mut s = StageSpeeds {
             start: self.speed,
             mid: [0.0; MOTORS],
             end: [0.0; MOTORS],
+            q_start: [0.0; MOTORS],
+            q_mid: [0.0; MOTORS],
+            q_end: [0.0; MOTORS],
         };
+        let h = 0.5 * self.dt;
         for (i, &c) in command.iter().enumerate() {
-            if self.effectiveness[i] <= 0.0 || !self.driven[i] {
-                let w = self.speed[i].max(0.0);
-                s.mid[i] = w / (1.0 + w * 0.5 * self.dt * self.drag_over_inertia);
-                s.end[i] = w / (1.0 + w * self.dt * self.drag_over_inertia);
-                continue;
+            let w0 = self.speed[i].max(0.0);
+            match self.mode[i] {
+                MotorMode::Driven | MotorMode::PropLost => {
+                    let target = self.target(i, c);
+                    let (half, full, tau) = if self.mode[i] == MotorMode::PropLost {
+                        (
+                            self.bell_decay_half[i],
+                            self.bell_decay_full[i],
+                            self.bell_tau[i],
+                        )
+                    } else {
+                        (self.decay_half[i], self.decay_full[i], self.tau[i])
+                    };
+                    let d = self.speed[i] - target;
+                    s.mid[i] = target + d * half;
+                    s.end[i] = target + d * full;
+                    for (w, q) in [
+                        (s.start[i], &mut s.q_start[i]),
+                        (s.mid[i], &mut s.q_mid[i]),
+                        (s.end[i], &mut s.q_end[i]),
+                    ] {
+                        *q = self.shaft_torque(i, w, (target - w) / tau);
+                    }
+                }
+                MotorMode::Seized => {
+                    let w_from = self.seize_from[i];
+                    if w_from > 0.0 {
+                        s.start[i] = w_from;
+                        s.mid[i] = 0.5 * w_from;
+                        s.end[i] = 0.0;
+                        let w_dot = -w_from / self.dt;
+                        s.q_start[i] = self.shaft_torque(i, w_from, w_dot);
+                        s.q_mid[i] = self.shaft_torque(i, 0.5 * w_from, w_dot);
+                        s.q_end[i] = self.shaft_torque(i, 0.0, w_dot);
+                    } else {
+                        s.start[i] = 0.0;
+                    }
+                }
+                MotorMode::Freewheel | MotorMode::Braking | MotorMode::Desync => {
+                    let q = match self.mode[i] {
+                        MotorMode::Braking => self.brake_torque,
+                        MotorMode::Desync => 0.5 * self.brake_torque,
+                        _ => self.friction,
+                    };
+                    let k = self.effectiveness[i] * self.kt[i];
+                    let ir = self.inertia(i);
+                    s.mid[i] = decelerate(w0, q, k, ir, h);
+                    s.end[i] = decelerate(w0, q, k, ir, self.dt);
+                    // Q_m = I w' + k w^2 = -q while turning, 0 once stopped.
+                    for (w, qm) in [
+                        (w0, &mut s.q_start[i]),
+                        (s.mid[i], &mut s.q_mid[i]),
+                        (s.end[i], &mut s.q_end[i]),
+                    ] {
+                        *qm = if w > 0.0 { -q } else { 0.0 };
+                    }
+                }
             }
-            let target = self.target(i, c);
-            let d = self.speed[i] - target;
-            s.mid[i] = target + d * self.decay_half;
-            s.end[i] = target + d * self.decay_full;
         }
         s
+    }
+
+    /// Ends a step: takes the end speeds and advances the ESC's stall-protection timers.
+    pub fn finish_step(&mut self, stages: &StageSpeeds) {
+        self.speed = stages.end;
+        for i in 0..MOTORS {
+            if self.mode[i] == MotorMode::Seized {
+                self.seize_from[i] = 0.0;
+            }
+            if self.spike_steps[i] > 0 {
+                self.spike_steps[i] -= 1;
+                if self.spike_steps[i] == 0 && self.mode[i] == MotorMode::Desync {
+                    self.mode[i] = MotorMode::Freewheel;
+                }
+            }
+        }
+    }
+
+    /// Angular momentum of the rotors along body +z, N m s: `sum s_i I_i w_i` with s_i = +1 for
+    /// a counter-clockwise rotor (`-yaw_sign`).
+    pub fn angular_momentum(&self, yaw_sign: &[f64; MOTORS], w: &[f64; MOTORS]) -> f64 {
+        (0..MOTORS)
+            .map(|i| -yaw_sign[i] * self.inertia(i) * w[i])
+            .sum()
+    }
+
+    /// Current of each motor, A, from its shaft torque `q` (N m) at speed `w`:
+    /// - following its command: `I0 + Q_m / Km` while turning (the nominal
+    ///   `Airframe::motor_current_a` for a healthy motor at a steady speed; only the no-load
+    ///   current once its propeller is gone; more while it accelerates);
+    /// - braking: the current limit while the rotor turns, 0 once it is held stopped;
+    /// - seized or desynchronised: the current limit until the stall protection cuts the drive,
+    ///   then 0;
+    /// - freewheeling: 0 (no drive).
+    pub fn currents(&self, w: &[f64; MOTORS], q: &[f64; MOTORS]) -> [f64; MOTORS] {
+        std::array::from_fn(|i| match self.mode[i] {
+            MotorMode::Driven | MotorMode::PropLost => {
+                if w[i] > 0.0 {
+                    self.no_load_a + q[i] / self.km
+                } else {
+                    0.0
+                }
+            }
+            MotorMode::Braking => {
+                if w[i] > 0.0 {
+                    self.limit_a
+                } else {
+                    0.0
+                }
+            }
+            MotorMode::Seized | MotorMode::Desync => {
+                if self.spike_steps[i] > 0 {
+                    self.limit_a
+                } else {
+                    0.0
+                }
+            }
+            MotorMode::Freewheel => 0.0,
+        })
     }
 }
 
@@ -203,12 +493,13 @@ mod tests {
     #[test]
     fn pair_efficiency_is_alpha_for_equal_motors_and_one_for_a_stopped_partner() {
         let r = RotorModel::new(&Airframe::paper());
-        assert!((r.pair_efficiency(2.0, 2.0) - r.alpha).abs() < 1e-15);
+        let alpha = r.alpha[0];
+        assert!((r.pair_efficiency(2.0, 2.0) - alpha).abs() < 1e-15);
         assert_eq!(r.pair_efficiency(2.0, 0.0), 1.0);
         assert_eq!(r.pair_efficiency(0.0, 2.0), 1.0);
         assert_eq!(r.pair_efficiency(0.0, 0.0), 1.0);
         let mid = r.pair_efficiency(2.0, 1.0);
-        assert!(mid > r.alpha && mid < 1.0);
+        assert!(mid > alpha && mid < 1.0);
     }
 
     #[test]
@@ -216,7 +507,8 @@ mod tests {
         let a = Airframe::paper();
         let r = RotorModel::new(&a);
         let w = [300.0; MOTORS];
-        let out = r.wrench(&w, &[1.0; MOTORS]);
+        let l = [1.0; MOTORS];
+        let out = r.wrench(&w, &l, &r.steady_torques(&w, &l));
         let expected = 8.0 * a.coaxial_efficiency * a.shape_factor * a.thrust_coeff * 300.0 * 300.0;
         assert!((out.thrust_n - expected).abs() < 1e-12);
         assert!(out.torque_nm.norm() < 1e-12, "{:?}", out.torque_nm);
@@ -230,7 +522,8 @@ mod tests {
         let cmd = [200.0; MOTORS];
         let steps = (a.motor_time_constant_s / dt).round() as usize;
         for _ in 0..steps {
-            m.speed = m.stage_speeds(&cmd).end;
+            let s = m.stage_speeds(&cmd);
+            m.finish_step(&s);
         }
         let ratio = m.speed[0] / 200.0;
         assert!((ratio - (1.0 - (-1f64).exp())).abs() < 1e-9, "{ratio}");
@@ -242,5 +535,18 @@ mod tests {
         let m = MotorBank::new(&a, 1e-3);
         assert_eq!(m.target(0, 1e6), a.max_motor_speed_rad_s());
         assert_eq!(m.target(0, -5.0), 0.0);
+    }
+
+    #[test]
+    fn the_closed_form_deceleration_matches_a_fine_euler_integration() {
+        let (w0, q, k, i) = (280.0, 0.3, 7e-7, 1.8e-4);
+        let mut w = w0;
+        let h = 1e-7;
+        for _ in 0..(0.02 / h) as usize {
+            w -= h * (q + k * w * w) / i;
+        }
+        let exact = decelerate(w0, q, k, i, 0.02);
+        assert!((w - exact).abs() < 1e-3, "{w} vs {exact}");
+        assert_eq!(decelerate(w0, q, k, i, 1.0), 0.0);
     }
 }

@@ -233,7 +233,8 @@ impl ImuSensor {
     }
 }
 
-/// Per-motor current sensors (first-order response) and speed telemetry.
+/// Per-motor current sensors (first-order response) and speed telemetry, with the telemetry
+/// faults of the injector.
 #[derive(Debug, Clone)]
 pub(crate) struct EscSensor {
     clock: SampleClock,
@@ -247,6 +248,16 @@ pub(crate) struct EscSensor {
     pub(crate) filtered_a: [f64; MOTORS],
     /// Current sensors that read 0.
     pub(crate) zeroed: [bool; MOTORS],
+    /// Current sensors that repeat their last reading.
+    pub(crate) current_stuck: [bool; MOTORS],
+    /// Speed telemetry that repeats its last reading.
+    pub(crate) rpm_stuck: [bool; MOTORS],
+    /// ESCs that send nothing: reads keep their last sample with its old time stamp.
+    pub(crate) lost: [bool; MOTORS],
+    /// The last sample of each motor that was sent.
+    last: [EscSample; MOTORS],
+    /// Whether `last` holds a real sample yet.
+    have_last: bool,
 }
 
 impl EscSensor {
@@ -260,7 +271,20 @@ impl EscSensor {
             gain: 1.0 - (-1.0 / (physics_rate_hz * c.current_time_constant_s)).exp(),
             filtered_a: [0.0; MOTORS],
             zeroed: [false; MOTORS],
+            current_stuck: [false; MOTORS],
+            rpm_stuck: [false; MOTORS],
+            lost: [false; MOTORS],
+            last: [EscSample::default(); MOTORS],
+            have_last: false,
         }
+    }
+
+    /// Clears every telemetry fault of motor `i` (0-based).
+    pub(crate) fn restore(&mut self, i: usize) {
+        self.zeroed[i] = false;
+        self.current_stuck[i] = false;
+        self.rpm_stuck[i] = false;
+        self.lost[i] = false;
     }
 
     /// Advances the current sensors' response by one physics step towards the true currents.
@@ -276,12 +300,29 @@ impl EscSensor {
         }
         let mut s = [EscSample::default(); MOTORS];
         for (i, si) in s.iter_mut().enumerate() {
+            // Noise is drawn whatever the fault state, so faults do not shift later samples.
             let current = self.filtered_a[i] + normal(&mut self.rng, self.current_std);
             let speed = truth.motor_speed_rad_s[i] + normal(&mut self.rng, self.speed_std);
-            si.current_a = if self.zeroed[i] { 0.0 } else { current };
-            si.speed_rad_s = speed.max(0.0);
+            if self.lost[i] && self.have_last {
+                *si = self.last[i];
+                continue;
+            }
+            si.current_a = if self.zeroed[i] {
+                0.0
+            } else if self.current_stuck[i] && self.have_last {
+                self.last[i].current_a
+            } else {
+                current
+            };
+            si.speed_rad_s = if self.rpm_stuck[i] && self.have_last {
+                self.last[i].speed_rad_s
+            } else {
+                speed.max(0.0)
+            };
             si.time_s = truth.time_s;
         }
+        self.last = s;
+        self.have_last = true;
         self.buf.push(step, s);
     }
 

@@ -9,7 +9,7 @@ use octoftc_hal::{
 
 use crate::config::{SimConfig, SimConfigError};
 use crate::injector::{FailureInjector, Fault, FaultError, MotorFailure};
-use crate::motors::{MotorBank, RotorModel};
+use crate::motors::{MotorBank, MotorMode, RotorModel, StageSpeeds};
 use crate::rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 use crate::sensors::{
     stream_rng, EscSensor, ImuSensor, Mocap, STREAM_ESC, STREAM_IMU, STREAM_MOCAP, STREAM_WIND,
@@ -31,10 +31,21 @@ pub struct TruthState {
     pub body_rates_rad_s: [f64; 3],
     /// Rotor speeds, rad/s (index 0 = motor 1).
     pub motor_speed_rad_s: [f64; MOTORS],
-    /// True motor currents, A (`Airframe::motor_current_a`).
+    /// True motor currents, A: from each motor's shaft torque (see
+    /// [`MotorBank::currents`]); `Airframe::motor_current_a` for a healthy motor at a steady
+    /// speed.
     pub motor_current_a: [f64; MOTORS],
-    /// Effectiveness of each motor: 1 healthy, 0 dead.
+    /// Effectiveness of each motor: the fraction of its thrust the command still gets (1
+    /// healthy, l for a partial loss, 0 for every complete loss).
     pub effectiveness: [f64; MOTORS],
+    /// Thrust of each rotor after coaxial interference, N (along body +z).
+    pub motor_thrust_n: [f64; MOTORS],
+    /// Shaft torque of each motor on its rotor, N m, positive in the rotor's direction of
+    /// turning (`Q_m = I_r w' + l Kt w^2`; its reaction acts on the body).
+    pub motor_torque_nm: [f64; MOTORS],
+    /// Torque of all rotors on the body [roll, pitch, yaw], N m, body frame: thrust moments,
+    /// motor reactions and the rotors' gyroscopic torque.
+    pub rotor_torque_nm: [f64; 3],
     /// Wind velocity at the vehicle, m/s, earth frame.
     pub wind_m_s: [f64; 3],
     /// Whether the vehicle rests on the ground.
@@ -120,7 +131,7 @@ impl Simulator {
             airframe,
             config,
         };
-        sim.refresh_truth();
+        sim.refresh_truth_now();
         sim.esc.filtered_a = sim.truth.motor_current_a;
         sim.sample_sensors();
         Ok(sim)
@@ -150,7 +161,7 @@ impl Simulator {
             sim.body.position.z = 0.0;
         }
         sim.on_ground = sim.body.position.z <= 0.0;
-        sim.refresh_truth();
+        sim.refresh_truth_now();
         sim.esc.filtered_a = sim.truth.motor_current_a;
         // Replace the start-up samples taken by `new` with ones of the hovering state.
         sim.mocap = Mocap::new(
@@ -213,6 +224,13 @@ impl Simulator {
         &self.body
     }
 
+    /// Sets the body rates [p, q, r], rad/s (an initial condition, e.g. for tests); the truth
+    /// reflects it at once.
+    pub fn set_body_rates(&mut self, rates_rad_s: [f64; 3]) {
+        self.body.rates = Vector3::from(rates_rad_s);
+        self.refresh_truth_now();
+    }
+
     /// The command in force.
     pub fn command(&self) -> &MotorCommand {
         &self.command
@@ -233,7 +251,7 @@ impl Simulator {
         fault.validate()?;
         let t = self.time_s();
         self.apply_fault(t, fault);
-        self.refresh_truth();
+        self.refresh_truth_now();
         Ok(())
     }
 
@@ -297,19 +315,23 @@ impl Simulator {
         let gravity = Vector3::new(0.0, 0.0, -self.airframe.weight_n());
         let c_drag = self.config.aero.drag_coeff_n_s_m;
         // The rotors depend on the speeds only, which are known at the three stage times.
-        let r_start = self.rotor.wrench(&stages.start, &l);
-        let r_mid = self.rotor.wrench(&stages.mid, &l);
-        let r_end = self.rotor.wrench(&stages.end, &l);
+        let r_start = self.rotor.wrench(&stages.start, &l, &stages.q_start);
+        let r_mid = self.rotor.wrench(&stages.mid, &l, &stages.q_mid);
+        let r_end = self.rotor.wrench(&stages.end, &l, &stages.q_end);
+        let ys = &self.rotor.yaw_sign;
+        let h_start = self.motors.angular_momentum(ys, &stages.start);
+        let h_mid = self.motors.angular_momentum(ys, &stages.mid);
+        let h_end = self.motors.angular_momentum(ys, &stages.end);
         let wrench = |stage: Stage, b: &RigidBody| {
-            let r = match stage {
-                Stage::Start => &r_start,
-                Stage::Mid => &r_mid,
-                Stage::End => &r_end,
+            let (r, h) = match stage {
+                Stage::Start => (&r_start, h_start),
+                Stage::Mid => (&r_mid, h_mid),
+                Stage::End => (&r_end, h_end),
             };
             let thrust = b.attitude * Vector3::new(0.0, 0.0, r.thrust_n);
             Wrench {
                 force_earth: thrust + gravity - (b.velocity - wind) * c_drag,
-                torque_body: r.torque_nm,
+                torque_body: r.torque_nm + gyroscopic(&b.rates, h),
             }
         };
 
@@ -323,10 +345,10 @@ impl Simulator {
             }
         }
 
-        self.motors.speed = stages.end;
+        self.motors.finish_step(&stages);
         self.wind.advance();
         self.step += 1;
-        self.refresh_truth();
+        self.refresh_truth(&stages, &r_end.motor_thrust_n, &r_end.torque_nm, h_end);
         self.esc.filter(&self.truth.motor_current_a);
         if self.body.cos_tilt() < self.cos_crash_tilt {
             self.crashed = true;
@@ -350,22 +372,21 @@ impl Simulator {
 
     fn apply_fault(&mut self, t: f64, fault: Fault) {
         match fault {
-            Fault::Motor {
-                motor,
-                effectiveness,
-            } => self.motors.effectiveness[motor - 1] = effectiveness,
-            Fault::MotorStop { motor } => self.motors.driven[motor - 1] = false,
-            // Interim mapping until each class has its own physical model.
-            Fault::MotorFailure { motor, failure } => match failure {
-                MotorFailure::Partial { effectiveness } => {
-                    self.motors.effectiveness[motor - 1] = effectiveness
+            Fault::MotorFailure { motor, failure } => {
+                let i = motor - 1;
+                match failure {
+                    MotorFailure::Partial { effectiveness } => {
+                        self.motors.set_mode(i, MotorMode::Driven);
+                        self.motors.effectiveness[i] = effectiveness;
+                    }
+                    MotorFailure::Stop => self.motors.set_mode(i, MotorMode::Freewheel),
+                    MotorFailure::Brake => self.motors.set_mode(i, MotorMode::Braking),
+                    MotorFailure::Seize => self.motors.set_mode(i, MotorMode::Seized),
+                    MotorFailure::PropLoss => self.motors.set_mode(i, MotorMode::PropLost),
+                    MotorFailure::Desync => self.motors.set_mode(i, MotorMode::Desync),
                 }
-                _ => self.motors.driven[motor - 1] = false,
-            },
-            Fault::MotorRestore { motor } => {
-                self.motors.effectiveness[motor - 1] = 1.0;
-                self.motors.driven[motor - 1] = true;
             }
+            Fault::MotorRestore { motor } => self.motors.restore(motor - 1),
             Fault::PositionDropout { duration_s } => {
                 self.mocap.dropout_until_s = self.mocap.dropout_until_s.max(t + duration_s);
             }
@@ -375,27 +396,45 @@ impl Simulator {
                 self.imu.stuck_until_s = self.imu.stuck_until_s.max(t + duration_s);
             }
             Fault::CurrentSensorZero { motor } => self.esc.zeroed[motor - 1] = true,
-            Fault::CurrentSensorRestore { motor } => self.esc.zeroed[motor - 1] = false,
-            // Interim: telemetry faults are recorded only until the ESC model carries them.
-            Fault::CurrentSensorStuck { .. }
-            | Fault::RpmSensorStuck { .. }
-            | Fault::EscTelemetryLost { .. }
-            | Fault::EscTelemetryRestore { .. } => {}
+            Fault::CurrentSensorRestore { motor } => {
+                self.esc.zeroed[motor - 1] = false;
+                self.esc.current_stuck[motor - 1] = false;
+            }
+            Fault::CurrentSensorStuck { motor } => self.esc.current_stuck[motor - 1] = true,
+            Fault::RpmSensorStuck { motor } => self.esc.rpm_stuck[motor - 1] = true,
+            Fault::EscTelemetryLost { motor } => self.esc.lost[motor - 1] = true,
+            Fault::EscTelemetryRestore { motor } => self.esc.restore(motor - 1),
         }
         self.injector.record(t, fault);
     }
 
-    fn refresh_truth(&mut self) {
+    /// The truth of the state as it is now, between steps (after construction or an immediate
+    /// fault): the stage-start values of the coming step.
+    fn refresh_truth_now(&mut self) {
+        let stages = self.motors.stage_speeds(&self.command.speed_rad_s);
+        let r = self
+            .rotor
+            .wrench(&stages.start, &self.motors.effectiveness, &stages.q_start);
+        let h = self
+            .motors
+            .angular_momentum(&self.rotor.yaw_sign, &stages.start);
+        let stages = StageSpeeds {
+            end: self.motors.speed,
+            q_end: stages.q_start,
+            ..stages
+        };
+        self.refresh_truth(&stages, &r.motor_thrust_n, &r.torque_nm, h);
+    }
+
+    fn refresh_truth(
+        &mut self,
+        stages: &StageSpeeds,
+        motor_thrust_n: &[f64; MOTORS],
+        rotor_torque_nm: &Vector3<f64>,
+        rotor_momentum: f64,
+    ) {
         let b = &self.body;
-        let mut current = [0.0; MOTORS];
-        for (i, c) in current.iter_mut().enumerate() {
-            *c = if self.motors.driven[i] {
-                self.airframe
-                    .motor_current_a(self.motors.speed[i], self.motors.effectiveness[i])
-            } else {
-                0.0
-            };
-        }
+        let torque = rotor_torque_nm + gyroscopic(&b.rates, rotor_momentum);
         self.truth = TruthState {
             time_s: self.time_s(),
             position_m: b.position.into(),
@@ -403,14 +442,17 @@ impl Simulator {
             attitude_rad: b.euler(),
             body_rates_rad_s: b.rates.into(),
             motor_speed_rad_s: self.motors.speed,
-            motor_current_a: current,
+            motor_current_a: self.motors.currents(&stages.end, &stages.q_end),
             effectiveness: std::array::from_fn(|i| {
-                if self.motors.driven[i] {
+                if self.motors.mode[i] == MotorMode::Driven {
                     self.motors.effectiveness[i]
                 } else {
                     0.0
                 }
             }),
+            motor_thrust_n: *motor_thrust_n,
+            motor_torque_nm: stages.q_end,
+            rotor_torque_nm: torque.into(),
             wind_m_s: self.wind.velocity().into(),
             on_ground: self.on_ground,
         };
@@ -437,6 +479,12 @@ impl Simulator {
     pub fn esc_sample(&self) -> Option<[EscSample; MOTORS]> {
         self.esc.read(self.step)
     }
+}
+
+/// Gyroscopic torque on the body of rotors with angular momentum `h` (N m s) along body +z
+/// turning with the body at `rates`: `-omega x (0, 0, h)`.
+fn gyroscopic(rates: &Vector3<f64>, h: f64) -> Vector3<f64> {
+    Vector3::new(-rates.y * h, rates.x * h, 0.0)
 }
 
 impl ErrorType for Simulator {

@@ -161,18 +161,18 @@ fn motor_command_is_held_between_steps() {
 
 #[test]
 fn failure_events_read_from_toml_and_refuse_unknown_fields() {
-    use octoftc_sim::{FailureEvent, Fault};
+    use octoftc_sim::{FailureEvent, Fault, MotorFailure};
     let e: FailureEvent = toml::from_str(
-        "time_s = 18.28\nfault = { kind = \"motor\", motor = 6, effectiveness = 0.0 }\n",
+        "time_s = 18.28\nfault = { kind = \"motor_failure\", motor = 6, failure = { class = \"seize\" } }\n",
     )
     .unwrap();
     assert_eq!(
         e,
         FailureEvent {
             time_s: 18.28,
-            fault: Fault::Motor {
+            fault: Fault::MotorFailure {
                 motor: 6,
-                effectiveness: 0.0
+                failure: MotorFailure::Seize
             }
         }
     );
@@ -181,7 +181,7 @@ fn failure_events_read_from_toml_and_refuse_unknown_fields() {
             .unwrap();
     assert_eq!(e.fault, Fault::PositionDropout { duration_s: 0.5 });
     let bad = toml::from_str::<FailureEvent>(
-        "time_s = 1.0\nfault = { kind = \"motor\", motor = 6, effectivness = 0.0 }\n",
+        "time_s = 1.0\nfault = { kind = \"motor_failure\", motor = 6, failure = { class = \"partial\", effectivness = 0.5 } }\n",
     );
     assert!(bad.is_err());
     let bad = toml::from_str::<FailureEvent>(

@@ -4,30 +4,32 @@ mod common;
 
 use common::hovering_at;
 use octoftc_hal::{Airframe, EscTelemetry, Imu, PositionSource, MOTORS};
-use octoftc_sim::{FailureEvent, Fault, SimConfig, Simulator};
+use octoftc_sim::{FailureEvent, Fault, MotorFailure, SimConfig, Simulator};
 
 fn measured_current(sim: &mut Simulator, motor: usize) -> f64 {
     sim.read_esc().unwrap()[motor - 1].current_a
 }
 
-/// Speed of an unpowered rotor `t` seconds after it lost its drive at `w0`: `I w' = -Kt w^2`.
+/// Speed of an unpowered rotor `t` seconds after it lost its drive at `w0`, slowed by its
+/// aerodynamic drag and bearing friction: `I w' = -(Kt w^2 + Q_f)`, integrated finely.
 fn freewheel_speed(w0: f64, t: f64) -> f64 {
     let a = Airframe::paper();
-    w0 / (1.0 + w0 * t * a.drag_coeff / a.rotor_inertia_kg_m2)
+    let h = 1e-5;
+    let mut w = w0;
+    for _ in 0..(t / h).round() as usize {
+        w -= h * (a.drag_coeff * w * w + a.rotor_bearing_friction_nm) / a.rotor_inertia_kg_m2;
+    }
+    w.max(0.0)
+}
+
+fn fail(motor: usize, failure: MotorFailure) -> Fault {
+    Fault::MotorFailure { motor, failure }
 }
 
 #[test]
-fn dead_motor_measured_current_is_down_80_percent_after_half_a_second_and_near_zero_at_one() {
+fn a_stopped_motors_measured_current_is_down_80_percent_after_half_a_second_and_near_zero_at_one() {
     for motor in 1..=MOTORS {
-        for fault in [
-            Fault::Motor {
-                motor,
-                effectiveness: 0.0,
-            },
-            Fault::MotorStop { motor },
-        ] {
-            dead_motor_current_follows_fig_3(motor, fault);
-        }
+        dead_motor_current_follows_fig_3(motor, fail(motor, MotorFailure::Stop));
     }
 }
 
@@ -72,13 +74,9 @@ fn dead_motor_current_follows_fig_3(motor: usize, fault: Fault) {
 }
 
 #[test]
-fn dead_motor_ignores_commands_and_restore_brings_it_back() {
+fn a_stopped_motor_ignores_commands_and_restore_brings_it_back() {
     let mut sim = hovering_at(100.0);
-    sim.inject_now(Fault::Motor {
-        motor: 6,
-        effectiveness: 0.0,
-    })
-    .unwrap();
+    sim.inject_now(fail(6, MotorFailure::Stop)).unwrap();
     assert_eq!(sim.truth().effectiveness[5], 0.0);
     assert_eq!(sim.truth().motor_current_a[5], 0.0);
     let mut cmd = *sim.command();
@@ -99,17 +97,19 @@ fn dead_motor_ignores_commands_and_restore_brings_it_back() {
 }
 
 #[test]
-fn half_effectiveness_halves_the_measured_steady_current_while_the_speed_follows_the_command() {
+fn half_effectiveness_halves_the_drag_current_while_the_speed_follows_the_command() {
+    // The motor still draws its whole no-load current; the drag torque's share is halved.
     let mut sim = hovering_at(100.0);
     let before = measured_current(&mut sim, 3);
-    sim.inject_now(Fault::Motor {
-        motor: 3,
-        effectiveness: 0.5,
-    })
-    .unwrap();
+    sim.inject_now(fail(3, MotorFailure::Partial { effectiveness: 0.5 }))
+        .unwrap();
     sim.step_to(5.0);
     let after = measured_current(&mut sim, 3);
-    assert!((after / before - 0.5).abs() < 1e-4, "{after} / {before}");
+    let i0 = Airframe::paper().motor_no_load_current_a;
+    assert!(
+        ((after - i0) / (before - i0) - 0.5).abs() < 1e-4,
+        "{after} / {before}"
+    );
     assert!((sim.truth().motor_speed_rad_s[2] - sim.hover_speed_rad_s()).abs() < 1e-9);
     assert_eq!(sim.truth().effectiveness[2], 0.5);
 }
@@ -120,11 +120,7 @@ fn losing_a_motor_disturbs_the_body_opposite_to_its_sign_pattern() {
     let a = Airframe::paper();
     for i in 0..MOTORS {
         let mut sim = hovering_at(100.0);
-        sim.inject_now(Fault::Motor {
-            motor: i + 1,
-            effectiveness: 0.0,
-        })
-        .unwrap();
+        sim.inject_now(fail(i + 1, MotorFailure::PropLoss)).unwrap();
         sim.step_to(0.05);
         let rates = sim.truth().body_rates_rad_s;
         let s = a.sign_pattern(i);
@@ -148,7 +144,7 @@ fn a_partial_loss_scales_that_motors_thrust() {
     let w = [250.0; MOTORS];
     let mut l = [1.0; MOTORS];
     l[0] = 0.6;
-    let out = r.wrench(&w, &l);
+    let out = r.wrench(&w, &l, &r.steady_torques(&w, &l));
     let f = a.thrust_coeff * 250.0 * 250.0;
     let eff = r.pair_efficiency(0.6 * f, f);
     assert!((out.motor_thrust_n[0] - eff * 0.6 * f).abs() < 1e-12);
@@ -162,10 +158,7 @@ fn scheduled_faults_are_applied_on_the_first_step_at_or_after_their_time_and_rec
     let events = [
         FailureEvent {
             time_s: 0.3004,
-            fault: Fault::Motor {
-                motor: 2,
-                effectiveness: 0.0,
-            },
+            fault: fail(2, MotorFailure::Stop),
         },
         FailureEvent {
             time_s: 0.1,
@@ -281,12 +274,7 @@ fn a_stuck_imu_repeats_its_values_while_the_time_stamps_advance() {
 #[test]
 fn invalid_faults_are_refused_by_the_simulator_too() {
     let mut sim = hovering_at(1.0);
-    assert!(sim
-        .inject_now(Fault::Motor {
-            motor: 9,
-            effectiveness: 0.0
-        })
-        .is_err());
+    assert!(sim.inject_now(fail(9, MotorFailure::Stop)).is_err());
     assert!(sim
         .inject_now(Fault::PositionDropout { duration_s: -0.1 })
         .is_err());

@@ -1,7 +1,7 @@
 //! One physics step allocates nothing on the heap (this test binary counts every allocation).
 
 use octoftc_hal::{Airframe, EscTelemetry, Imu, PositionSource};
-use octoftc_sim::{FailureEvent, Fault, SimConfig, Simulator};
+use octoftc_sim::{FailureEvent, Fault, MotorFailure, SimConfig, Simulator};
 use stats_alloc::{Region, StatsAlloc, INSTRUMENTED_SYSTEM};
 use std::alloc::System;
 
@@ -16,9 +16,9 @@ fn stepping_and_reading_sensors_do_not_allocate() {
     sim.injector_mut()
         .schedule(FailureEvent {
             time_s: 10.0,
-            fault: Fault::Motor {
+            fault: Fault::MotorFailure {
                 motor: 6,
-                effectiveness: 0.0,
+                failure: MotorFailure::Brake,
             },
         })
         .unwrap();

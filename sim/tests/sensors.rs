@@ -7,7 +7,7 @@ use octoftc_hal::{
     Airframe, Error, ErrorKind, EscTelemetry, Imu, MotorCommand, MotorOutputs, PositionSource,
     MOTORS,
 };
-use octoftc_sim::{FailureEvent, Fault, SimConfig, Simulator, TruthState};
+use octoftc_sim::{FailureEvent, Fault, MotorFailure, SimConfig, Simulator, TruthState};
 
 #[test]
 fn position_is_none_before_the_first_fix_then_arrives_with_its_latency() {
@@ -114,9 +114,9 @@ fn flight(seed: u64, read_every: u64) -> (Vec<TruthState>, Vec<String>) {
     sim.injector_mut()
         .schedule(FailureEvent {
             time_s: 0.3,
-            fault: Fault::Motor {
+            fault: Fault::MotorFailure {
                 motor: 6,
-                effectiveness: 0.0,
+                failure: MotorFailure::Brake,
             },
         })
         .unwrap();

@@ -4,7 +4,7 @@
 //! loop cannot tell which it has.
 
 use octoftc_hal::{EscTelemetry, Imu, MotorOutputs, PositionSource, MOTORS};
-use octoftc_sim::{Fault, Simulator, TruthState};
+use octoftc_sim::{Fault, MotorFailure, Simulator, TruthState};
 
 /// Which HAL `octoftc sitl --hal` builds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,14 +74,12 @@ impl FlightHal for Simulator {
             return Err(InjectError::Effectiveness(effectiveness));
         }
         // The same mapping as the lockstep flights (`FailureSpec::fault`).
-        let fault = if effectiveness <= 0.0 {
-            Fault::MotorStop { motor }
+        let failure = if effectiveness <= 0.0 {
+            MotorFailure::Stop
         } else {
-            Fault::Motor {
-                motor,
-                effectiveness,
-            }
+            MotorFailure::Partial { effectiveness }
         };
+        let fault = Fault::MotorFailure { motor, failure };
         self.inject_now(fault)
             .map_err(|_| InjectError::NoSuchMotor(motor))
     }
