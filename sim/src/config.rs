@@ -5,10 +5,13 @@
 //! (Hamadi et al. 2020). None of them is tuned to make any controller look good.
 //!
 //! In a configuration file these settings live in a `[sim]` table with sub-tables
-//! `[sim.mocap]`, `[sim.imu]`, `[sim.esc]`, `[sim.aero]` and `[sim.ground]`; error messages name
+//! `[sim.mocap]`, `[sim.imu]`, `[sim.esc]`, `[sim.aero]`, `[sim.ground]` and `[sim.plant]`
+//! (the plant uncertainty, [`PlantUncertainty`]); error messages name
 //! fields with that path (`sim.imu.rate_hz`).
 
 use serde::{Deserialize, Serialize};
+
+use crate::plant::PlantUncertainty;
 
 /// Errors of a simulator configuration (or of the airframe handed to the simulator).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -122,6 +125,9 @@ pub struct SimConfig {
     pub aero: AeroConfig,
     /// Ground contact and the crash criterion.
     pub ground: GroundConfig,
+    /// How the simulated vehicle differs from the controller's model, drawn per flight
+    /// (`[sim.plant]`). Default: no difference (the paper's world).
+    pub plant: PlantUncertainty,
 }
 
 impl Default for SimConfig {
@@ -133,6 +139,7 @@ impl Default for SimConfig {
             esc: EscConfig::default(),
             aero: AeroConfig::default(),
             ground: GroundConfig::default(),
+            plant: PlantUncertainty::default(),
         }
     }
 }
@@ -286,6 +293,34 @@ impl Default for GroundConfig {
 }
 
 impl SimConfig {
+    /// The simulator settings of a world.
+    /// - [`World::Paper`]: the defaults, no plant uncertainty (the plant is the controller's
+    ///   model, as in the paper's simulations), indoor air.
+    /// - [`World::Realistic`]: [`PlantUncertainty::realistic`], plus
+    ///   - ESC telemetry latency 0.010 s: the KISS / BLHeli_32 serial frame (10 bytes at
+    ///     115200 baud, 0.87 ms) is requested from the eight ESCs in turn, so a sample waits up
+    ///     to one polling round (8 x 0.87 = 7 ms) plus the frame's own transfer;
+    ///   - gusts of 0.65 m/s standard deviation per axis, correlation time 2 s: MIL-F-8785C
+    ///     light turbulence at low altitude, `sigma_w = 0.1 W20` with W20 = 3.3 m/s (the top of
+    ///     a light breeze, `sim.plant.wind_speed_max_m_s`) and the horizontal intensity
+    ///     `sigma_u = sigma_w / (0.177 + 0.000823 h)^0.4` at h ~ 3 ft (about twice sigma_w),
+    ///     applied on every axis.
+    pub fn for_world(world: World) -> Self {
+        match world {
+            World::Paper => SimConfig::default(),
+            World::Realistic => {
+                let mut c = SimConfig {
+                    plant: PlantUncertainty::realistic(),
+                    ..SimConfig::default()
+                };
+                c.esc.latency_s = 0.010;
+                c.aero.gust_std_m_s = 0.65;
+                c.aero.gust_time_constant_s = 2.0;
+                c
+            }
+        }
+    }
+
     /// The defaults with every random input off (sensor noise and gusts zero); latencies, rates
     /// and the current-sensor response stay. Useful for tests.
     pub fn noiseless() -> Self {
@@ -341,6 +376,8 @@ impl SimConfig {
         }
         finite_non_negative("aero.gust_std_m_s", a.gust_std_m_s)?;
         finite_positive("aero.gust_time_constant_s", a.gust_time_constant_s)?;
+
+        self.plant.validate()?;
 
         let g = &self.ground;
         finite_positive("ground.crash_impact_speed_m_s", g.crash_impact_speed_m_s)?;

@@ -4,6 +4,8 @@
 //! # Layout
 //! - [`config`]: [`SimConfig`], every default with its unit and source; `validate()` names the
 //!   bad field as `sim.<section>.<field>`.
+//! - [`plant`]: [`PlantUncertainty`] (`[sim.plant]`), the plant's differences from the
+//!   controller's model, and the [`Plant`] drawn from it per flight on its own random stream.
 //! - [`rigid_body`]: full nonlinear rigid body (quaternion attitude, body rates, z-up earth
 //!   frame), classical RK4.
 //! - [`motors`]: each motor's speed and shaft torque in every fault class (exact per step),
@@ -57,6 +59,7 @@
 pub mod config;
 pub mod injector;
 pub mod motors;
+pub mod plant;
 pub mod rigid_body;
 pub mod sensors;
 pub mod simulator;
@@ -67,5 +70,6 @@ pub use config::{
 };
 pub use injector::{FailureEvent, FailureInjector, Fault, FaultError, MotorFailure};
 pub use motors::{MotorBank, MotorMode, RotorModel, RotorWrench, StageSpeeds};
+pub use plant::{Plant, PlantUncertainty};
 pub use rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 pub use simulator::{SimError, Simulator, TruthState};

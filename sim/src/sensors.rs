@@ -20,6 +20,11 @@ pub(crate) const STREAM_MOCAP: u64 = 0;
 pub(crate) const STREAM_IMU: u64 = 1;
 pub(crate) const STREAM_ESC: u64 = 2;
 pub(crate) const STREAM_WIND: u64 = 3;
+/// The plant draw, the AHRS drift, the gyro's vibration noise and the ESC frame dropouts.
+pub(crate) const STREAM_PLANT: u64 = 4;
+pub(crate) const STREAM_AHRS_DRIFT: u64 = 5;
+pub(crate) const STREAM_VIBRATION: u64 = 6;
+pub(crate) const STREAM_ESC_DROPOUT: u64 = 7;
 
 /// The random generator of consumer `stream` for `seed`.
 pub(crate) fn stream_rng(seed: u64, stream: u64) -> ChaCha8Rng {
@@ -186,6 +191,56 @@ pub(crate) struct ImuSensor {
     /// Values are frozen before this time, s.
     pub(crate) stuck_until_s: f64,
     last: Option<ImuSample>,
+    /// Imperfections of the plant's AHRS (none by default).
+    pub(crate) imperfect: Option<ImuImperfections>,
+}
+
+/// The plant's AHRS imperfections: static biases, a Gauss-Markov attitude drift and vibration
+/// noise on the gyro, each random input on its own stream.
+#[derive(Debug, Clone)]
+pub(crate) struct ImuImperfections {
+    pub(crate) attitude_bias: Vector3<f64>,
+    pub(crate) gyro_bias: Vector3<f64>,
+    drift: Vector3<f64>,
+    drift_std: f64,
+    drift_decay: f64,
+    drift_drive: f64,
+    drift_rng: ChaCha8Rng,
+    vibration_std: f64,
+    vibration_rng: ChaCha8Rng,
+}
+
+impl ImuImperfections {
+    /// `drift_std` rad, `drift_tau_s` s, at the AHRS output rate `rate_hz`; the drift starts
+    /// drawn from its stationary distribution.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        attitude_bias: Vector3<f64>,
+        gyro_bias: Vector3<f64>,
+        drift_std: f64,
+        drift_tau_s: f64,
+        rate_hz: f64,
+        vibration_std: f64,
+        mut drift_rng: ChaCha8Rng,
+        vibration_rng: ChaCha8Rng,
+    ) -> Self {
+        let decay = (-1.0 / (rate_hz * drift_tau_s)).exp();
+        let mut drift = Vector3::zeros();
+        for k in 0..3 {
+            drift[k] = normal(&mut drift_rng, drift_std);
+        }
+        ImuImperfections {
+            attitude_bias,
+            gyro_bias,
+            drift,
+            drift_std,
+            drift_decay: decay,
+            drift_drive: drift_std * (1.0 - decay * decay).sqrt(),
+            drift_rng,
+            vibration_std,
+            vibration_rng,
+        }
+    }
 }
 
 impl ImuSensor {
@@ -199,6 +254,7 @@ impl ImuSensor {
             gyro_bias: Vector3::zeros(),
             stuck_until_s: f64::NEG_INFINITY,
             last: None,
+            imperfect: None,
         }
     }
 
@@ -217,6 +273,16 @@ impl ImuSensor {
         }
         for k in 0..3 {
             s.attitude_rad[k] = truth.attitude_rad[k] + normal(&mut self.rng, self.attitude_std);
+        }
+        if let Some(m) = &mut self.imperfect {
+            for k in 0..3 {
+                if m.drift_std > 0.0 {
+                    m.drift[k] =
+                        m.drift_decay * m.drift[k] + normal(&mut m.drift_rng, m.drift_drive);
+                }
+                s.attitude_rad[k] += m.attitude_bias[k] + m.drift[k];
+                s.gyro_rad_s[k] += m.gyro_bias[k] + normal(&mut m.vibration_rng, m.vibration_std);
+            }
         }
         s.attitude_rad[2] = wrap_pi(s.attitude_rad[2]);
         if time_s < self.stuck_until_s {
@@ -258,6 +324,28 @@ pub(crate) struct EscSensor {
     last: [EscSample; MOTORS],
     /// Whether `last` holds a real sample yet.
     have_last: bool,
+    /// Imperfections of the plant's ESC telemetry (none by default).
+    pub(crate) imperfect: Option<EscImperfections>,
+}
+
+/// The plant's ESC telemetry imperfections: current-sensor gain and offset, quantisation of
+/// current and speed, and lost frames (own random stream).
+#[derive(Debug, Clone)]
+pub(crate) struct EscImperfections {
+    pub(crate) gain: [f64; MOTORS],
+    pub(crate) offset_a: [f64; MOTORS],
+    pub(crate) current_quantum_a: f64,
+    pub(crate) speed_quantum_rad_s: f64,
+    pub(crate) dropout_probability: f64,
+    pub(crate) dropout_rng: ChaCha8Rng,
+}
+
+fn quantise(v: f64, q: f64) -> f64 {
+    if q > 0.0 {
+        (v / q).round() * q
+    } else {
+        v
+    }
 }
 
 impl EscSensor {
@@ -276,6 +364,7 @@ impl EscSensor {
             lost: [false; MOTORS],
             last: [EscSample::default(); MOTORS],
             have_last: false,
+            imperfect: None,
         }
     }
 
@@ -301,9 +390,17 @@ impl EscSensor {
         let mut s = [EscSample::default(); MOTORS];
         for (i, si) in s.iter_mut().enumerate() {
             // Noise is drawn whatever the fault state, so faults do not shift later samples.
-            let current = self.filtered_a[i] + normal(&mut self.rng, self.current_std);
-            let speed = truth.motor_speed_rad_s[i] + normal(&mut self.rng, self.speed_std);
-            if self.lost[i] && self.have_last {
+            let mut current = self.filtered_a[i] + normal(&mut self.rng, self.current_std);
+            let mut speed = truth.motor_speed_rad_s[i] + normal(&mut self.rng, self.speed_std);
+            let mut dropped = false;
+            if let Some(m) = &mut self.imperfect {
+                current = quantise(m.gain[i] * current + m.offset_a[i], m.current_quantum_a);
+                speed = quantise(speed, m.speed_quantum_rad_s);
+                if m.dropout_probability > 0.0 {
+                    dropped = m.dropout_rng.gen::<f64>() < m.dropout_probability;
+                }
+            }
+            if (self.lost[i] || dropped) && self.have_last {
                 *si = self.last[i];
                 continue;
             }

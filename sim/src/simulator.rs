@@ -10,9 +10,12 @@ use octoftc_hal::{
 use crate::config::{SimConfig, SimConfigError};
 use crate::injector::{FailureInjector, Fault, FaultError, MotorFailure};
 use crate::motors::{MotorBank, MotorMode, RotorModel, StageSpeeds};
+use crate::plant::Plant;
 use crate::rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 use crate::sensors::{
-    stream_rng, EscSensor, ImuSensor, Mocap, STREAM_ESC, STREAM_IMU, STREAM_MOCAP, STREAM_WIND,
+    stream_rng, EscImperfections, EscSensor, ImuImperfections, ImuSensor, Mocap, STREAM_AHRS_DRIFT,
+    STREAM_ESC, STREAM_ESC_DROPOUT, STREAM_IMU, STREAM_MOCAP, STREAM_PLANT, STREAM_VIBRATION,
+    STREAM_WIND,
 };
 use crate::wind::WindModel;
 
@@ -80,6 +83,9 @@ impl octoftc_hal::Error for SimError {
 pub struct Simulator {
     airframe: Airframe,
     config: SimConfig,
+    plant: Plant,
+    weight_n: f64,
+    seed: u64,
     rotor: RotorModel,
     mass: MassProperties,
     motors: MotorBank,
@@ -101,25 +107,47 @@ pub struct Simulator {
 
 impl Simulator {
     /// A vehicle resting on the ground at the origin, level, heading 0, motors stopped.
-    /// `seed` seeds every random stream (sensor noise, gusts).
+    /// `seed` seeds every random stream (sensor noise, gusts, and the plant drawn from
+    /// `config.plant`, see [`Simulator::plant`]).
     pub fn new(airframe: Airframe, config: SimConfig, seed: u64) -> Result<Self, SimConfigError> {
         airframe.validate()?;
         config.validate()?;
         let dt = config.dt_s();
-        let p = config.physics_rate_hz;
+        let plant = Plant::draw(
+            &airframe,
+            &config.plant,
+            &mut stream_rng(seed, STREAM_PLANT),
+        );
+        let mut rotor = RotorModel::new(&airframe);
+        rotor.kf = plant.thrust_coeff;
+        rotor.kt = plant.drag_coeff;
+        rotor.alpha = plant.coaxial_efficiency;
+        for i in 0..MOTORS {
+            rotor.x[i] -= plant.cg_offset_m[0];
+            rotor.y[i] -= plant.cg_offset_m[1];
+        }
+        let mut motors = MotorBank::new(&airframe, dt);
+        motors.set_time_constants(&plant.motor_time_constant_s);
+        motors.set_drag_coeffs(&plant.drag_coeff);
+        let mut aero = config.aero.clone();
+        for k in 0..3 {
+            aero.wind_mean_m_s[k] += plant.wind_mean_m_s[k];
+        }
+        let (mocap, imu, esc) = Self::sensors(&config, &plant, seed);
         let mut sim = Simulator {
-            rotor: RotorModel::new(&airframe),
+            rotor,
             mass: MassProperties {
-                mass_kg: airframe.mass_kg,
-                inertia: Vector3::from(airframe.inertia_kg_m2),
+                mass_kg: plant.mass_kg,
+                inertia: Vector3::from(plant.inertia_kg_m2),
             },
-            motors: MotorBank::new(&airframe, dt),
+            weight_n: plant.mass_kg * airframe.gravity_m_s2,
+            motors,
             body: RigidBody::default(),
             command: MotorCommand::default(),
-            wind: WindModel::new(&config.aero, dt, stream_rng(seed, STREAM_WIND)),
-            mocap: Mocap::new(&config.mocap, p, stream_rng(seed, STREAM_MOCAP)),
-            imu: ImuSensor::new(&config.imu, p, stream_rng(seed, STREAM_IMU)),
-            esc: EscSensor::new(&config.esc, p, stream_rng(seed, STREAM_ESC)),
+            wind: WindModel::new(&aero, dt, stream_rng(seed, STREAM_WIND)),
+            mocap,
+            imu,
+            esc,
             injector: FailureInjector::new(),
             truth: TruthState::default(),
             step: 0,
@@ -130,11 +158,43 @@ impl Simulator {
             cos_crash_tilt: config.ground.crash_tilt_deg.to_radians().cos(),
             airframe,
             config,
+            plant,
+            seed,
         };
         sim.refresh_truth_now();
         sim.esc.filtered_a = sim.truth.motor_current_a;
         sim.sample_sensors();
         Ok(sim)
+    }
+
+    /// Fresh sensors of the plant, each on its own streams of `seed`.
+    fn sensors(config: &SimConfig, plant: &Plant, seed: u64) -> (Mocap, ImuSensor, EscSensor) {
+        let p = config.physics_rate_hz;
+        let mocap = Mocap::new(&config.mocap, p, stream_rng(seed, STREAM_MOCAP));
+        let mut imu = ImuSensor::new(&config.imu, p, stream_rng(seed, STREAM_IMU));
+        let mut esc = EscSensor::new(&config.esc, p, stream_rng(seed, STREAM_ESC));
+        let u = &config.plant;
+        if !u.is_none() {
+            imu.imperfect = Some(ImuImperfections::new(
+                Vector3::from(plant.ahrs_bias_rad),
+                Vector3::from(plant.gyro_bias_rad_s),
+                u.ahrs_drift_std_deg.to_radians(),
+                u.ahrs_drift_time_constant_s,
+                config.imu.rate_hz,
+                u.gyro_vibration_std_rad_s,
+                stream_rng(seed, STREAM_AHRS_DRIFT),
+                stream_rng(seed, STREAM_VIBRATION),
+            ));
+            esc.imperfect = Some(EscImperfections {
+                gain: plant.current_gain,
+                offset_a: plant.current_offset_a,
+                current_quantum_a: u.esc_current_quantum_a,
+                speed_quantum_rad_s: u.esc_speed_quantum_rad_s,
+                dropout_probability: u.esc_dropout_probability,
+                dropout_rng: stream_rng(seed, STREAM_ESC_DROPOUT),
+            });
+        }
+        (mocap, imu, esc)
     }
 
     /// A vehicle hovering level at `position_m` (earth frame, heading 0): every motor at the
@@ -164,31 +224,23 @@ impl Simulator {
         sim.refresh_truth_now();
         sim.esc.filtered_a = sim.truth.motor_current_a;
         // Replace the start-up samples taken by `new` with ones of the hovering state.
-        sim.mocap = Mocap::new(
-            &sim.config.mocap,
-            sim.config.physics_rate_hz,
-            stream_rng(seed, STREAM_MOCAP),
-        );
-        sim.imu = ImuSensor::new(
-            &sim.config.imu,
-            sim.config.physics_rate_hz,
-            stream_rng(seed, STREAM_IMU),
-        );
         let filtered = sim.esc.filtered_a;
-        sim.esc = EscSensor::new(
-            &sim.config.esc,
-            sim.config.physics_rate_hz,
-            stream_rng(seed, STREAM_ESC),
-        );
+        (sim.mocap, sim.imu, sim.esc) = Self::sensors(&sim.config, &sim.plant, sim.seed);
         sim.esc.filtered_a = filtered;
         sim.sample_sensors();
         Ok(sim)
     }
 
-    /// Rotor speed at which eight equal healthy motors carry the weight:
-    /// `8 alpha S Kf w^2 = m g`, rad/s.
+    /// Rotor speed at which eight equal healthy motors carry the plant's weight:
+    /// `sum alpha_i S Kf_i w^2 = m g` with the plant's values (the nominal airframe's in the
+    /// paper's world), rad/s. This is the plant's truth: a controller should use its model.
     pub fn hover_speed_rad_s(&self) -> f64 {
-        self.rotor.hover_speed_rad_s(self.airframe.weight_n())
+        self.rotor.hover_speed_rad_s(self.weight_n)
+    }
+
+    /// The plant this flight flies (drawn from `config.plant` and the seed).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
     }
 
     /// Simulator time, s: the step counter times the physics period.
@@ -312,7 +364,7 @@ impl Simulator {
         let stages = self.motors.stage_speeds(&self.command.speed_rad_s);
         let l = self.motors.effectiveness;
         let wind = self.wind.velocity();
-        let gravity = Vector3::new(0.0, 0.0, -self.airframe.weight_n());
+        let gravity = Vector3::new(0.0, 0.0, -self.weight_n);
         let c_drag = self.config.aero.drag_coeff_n_s_m;
         // The rotors depend on the speeds only, which are known at the three stage times.
         let r_start = self.rotor.wrench(&stages.start, &l, &stages.q_start);
