@@ -9,10 +9,13 @@ use octoftc_hal::{
 
 use crate::config::{SimConfig, SimConfigError};
 use crate::injector::{FailureInjector, Fault, FaultError, MotorFailure};
-use crate::motors::{MotorBank, RotorModel};
+use crate::motors::{MotorBank, MotorMode, RotorModel, StageSpeeds};
+use crate::plant::Plant;
 use crate::rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 use crate::sensors::{
-    stream_rng, EscSensor, ImuSensor, Mocap, STREAM_ESC, STREAM_IMU, STREAM_MOCAP, STREAM_WIND,
+    stream_rng, EscImperfections, EscSensor, ImuImperfections, ImuSensor, Mocap, STREAM_AHRS_DRIFT,
+    STREAM_ESC, STREAM_ESC_DROPOUT, STREAM_IMU, STREAM_MOCAP, STREAM_PLANT, STREAM_VIBRATION,
+    STREAM_WIND,
 };
 use crate::wind::WindModel;
 
@@ -31,10 +34,21 @@ pub struct TruthState {
     pub body_rates_rad_s: [f64; 3],
     /// Rotor speeds, rad/s (index 0 = motor 1).
     pub motor_speed_rad_s: [f64; MOTORS],
-    /// True motor currents, A (`Airframe::motor_current_a`).
+    /// True motor currents, A: from each motor's shaft torque (see
+    /// [`MotorBank::currents`]); `Airframe::motor_current_a` for a healthy motor at a steady
+    /// speed.
     pub motor_current_a: [f64; MOTORS],
-    /// Effectiveness of each motor: 1 healthy, 0 dead.
+    /// Effectiveness of each motor: the fraction of its thrust the command still gets (1
+    /// healthy, l for a partial loss, 0 for every complete loss).
     pub effectiveness: [f64; MOTORS],
+    /// Thrust of each rotor after coaxial interference, N (along body +z).
+    pub motor_thrust_n: [f64; MOTORS],
+    /// Shaft torque of each motor on its rotor, N m, positive in the rotor's direction of
+    /// turning (`Q_m = I_r w' + l Kt w^2`; its reaction acts on the body).
+    pub motor_torque_nm: [f64; MOTORS],
+    /// Torque of all rotors on the body [roll, pitch, yaw], N m, body frame: thrust moments,
+    /// motor reactions and the rotors' gyroscopic torque.
+    pub rotor_torque_nm: [f64; 3],
     /// Wind velocity at the vehicle, m/s, earth frame.
     pub wind_m_s: [f64; 3],
     /// Whether the vehicle rests on the ground.
@@ -69,6 +83,9 @@ impl octoftc_hal::Error for SimError {
 pub struct Simulator {
     airframe: Airframe,
     config: SimConfig,
+    plant: Plant,
+    weight_n: f64,
+    seed: u64,
     rotor: RotorModel,
     mass: MassProperties,
     motors: MotorBank,
@@ -90,25 +107,47 @@ pub struct Simulator {
 
 impl Simulator {
     /// A vehicle resting on the ground at the origin, level, heading 0, motors stopped.
-    /// `seed` seeds every random stream (sensor noise, gusts).
+    /// `seed` seeds every random stream (sensor noise, gusts, and the plant drawn from
+    /// `config.plant`, see [`Simulator::plant`]).
     pub fn new(airframe: Airframe, config: SimConfig, seed: u64) -> Result<Self, SimConfigError> {
         airframe.validate()?;
         config.validate()?;
         let dt = config.dt_s();
-        let p = config.physics_rate_hz;
+        let plant = Plant::draw(
+            &airframe,
+            &config.plant,
+            &mut stream_rng(seed, STREAM_PLANT),
+        );
+        let mut rotor = RotorModel::new(&airframe);
+        rotor.kf = plant.thrust_coeff;
+        rotor.kt = plant.drag_coeff;
+        rotor.alpha = plant.coaxial_efficiency;
+        for i in 0..MOTORS {
+            rotor.x[i] -= plant.cg_offset_m[0];
+            rotor.y[i] -= plant.cg_offset_m[1];
+        }
+        let mut motors = MotorBank::new(&airframe, dt);
+        motors.set_time_constants(&plant.motor_time_constant_s);
+        motors.set_drag_coeffs(&plant.drag_coeff);
+        let mut aero = config.aero.clone();
+        for k in 0..3 {
+            aero.wind_mean_m_s[k] += plant.wind_mean_m_s[k];
+        }
+        let (mocap, imu, esc) = Self::sensors(&config, &plant, seed);
         let mut sim = Simulator {
-            rotor: RotorModel::new(&airframe),
+            rotor,
             mass: MassProperties {
-                mass_kg: airframe.mass_kg,
-                inertia: Vector3::from(airframe.inertia_kg_m2),
+                mass_kg: plant.mass_kg,
+                inertia: Vector3::from(plant.inertia_kg_m2),
             },
-            motors: MotorBank::new(&airframe, dt),
+            weight_n: plant.mass_kg * airframe.gravity_m_s2,
+            motors,
             body: RigidBody::default(),
             command: MotorCommand::default(),
-            wind: WindModel::new(&config.aero, dt, stream_rng(seed, STREAM_WIND)),
-            mocap: Mocap::new(&config.mocap, p, stream_rng(seed, STREAM_MOCAP)),
-            imu: ImuSensor::new(&config.imu, p, stream_rng(seed, STREAM_IMU)),
-            esc: EscSensor::new(&config.esc, p, stream_rng(seed, STREAM_ESC)),
+            wind: WindModel::new(&aero, dt, stream_rng(seed, STREAM_WIND)),
+            mocap,
+            imu,
+            esc,
             injector: FailureInjector::new(),
             truth: TruthState::default(),
             step: 0,
@@ -119,11 +158,43 @@ impl Simulator {
             cos_crash_tilt: config.ground.crash_tilt_deg.to_radians().cos(),
             airframe,
             config,
+            plant,
+            seed,
         };
-        sim.refresh_truth();
+        sim.refresh_truth_now();
         sim.esc.filtered_a = sim.truth.motor_current_a;
         sim.sample_sensors();
         Ok(sim)
+    }
+
+    /// Fresh sensors of the plant, each on its own streams of `seed`.
+    fn sensors(config: &SimConfig, plant: &Plant, seed: u64) -> (Mocap, ImuSensor, EscSensor) {
+        let p = config.physics_rate_hz;
+        let mocap = Mocap::new(&config.mocap, p, stream_rng(seed, STREAM_MOCAP));
+        let mut imu = ImuSensor::new(&config.imu, p, stream_rng(seed, STREAM_IMU));
+        let mut esc = EscSensor::new(&config.esc, p, stream_rng(seed, STREAM_ESC));
+        let u = &config.plant;
+        if !u.is_none() {
+            imu.imperfect = Some(ImuImperfections::new(
+                Vector3::from(plant.ahrs_bias_rad),
+                Vector3::from(plant.gyro_bias_rad_s),
+                u.ahrs_drift_std_deg.to_radians(),
+                u.ahrs_drift_time_constant_s,
+                config.imu.rate_hz,
+                u.gyro_vibration_std_rad_s,
+                stream_rng(seed, STREAM_AHRS_DRIFT),
+                stream_rng(seed, STREAM_VIBRATION),
+            ));
+            esc.imperfect = Some(EscImperfections {
+                gain: plant.current_gain,
+                offset_a: plant.current_offset_a,
+                current_quantum_a: u.esc_current_quantum_a,
+                speed_quantum_rad_s: u.esc_speed_quantum_rad_s,
+                dropout_probability: u.esc_dropout_probability,
+                dropout_rng: stream_rng(seed, STREAM_ESC_DROPOUT),
+            });
+        }
+        (mocap, imu, esc)
     }
 
     /// A vehicle hovering level at `position_m` (earth frame, heading 0): every motor at the
@@ -150,34 +221,26 @@ impl Simulator {
             sim.body.position.z = 0.0;
         }
         sim.on_ground = sim.body.position.z <= 0.0;
-        sim.refresh_truth();
+        sim.refresh_truth_now();
         sim.esc.filtered_a = sim.truth.motor_current_a;
         // Replace the start-up samples taken by `new` with ones of the hovering state.
-        sim.mocap = Mocap::new(
-            &sim.config.mocap,
-            sim.config.physics_rate_hz,
-            stream_rng(seed, STREAM_MOCAP),
-        );
-        sim.imu = ImuSensor::new(
-            &sim.config.imu,
-            sim.config.physics_rate_hz,
-            stream_rng(seed, STREAM_IMU),
-        );
         let filtered = sim.esc.filtered_a;
-        sim.esc = EscSensor::new(
-            &sim.config.esc,
-            sim.config.physics_rate_hz,
-            stream_rng(seed, STREAM_ESC),
-        );
+        (sim.mocap, sim.imu, sim.esc) = Self::sensors(&sim.config, &sim.plant, sim.seed);
         sim.esc.filtered_a = filtered;
         sim.sample_sensors();
         Ok(sim)
     }
 
-    /// Rotor speed at which eight equal healthy motors carry the weight:
-    /// `8 alpha S Kf w^2 = m g`, rad/s.
+    /// Rotor speed at which eight equal healthy motors carry the plant's weight:
+    /// `sum alpha_i S Kf_i w^2 = m g` with the plant's values (the nominal airframe's in the
+    /// paper's world), rad/s. This is the plant's truth: a controller should use its model.
     pub fn hover_speed_rad_s(&self) -> f64 {
-        self.rotor.hover_speed_rad_s(self.airframe.weight_n())
+        self.rotor.hover_speed_rad_s(self.weight_n)
+    }
+
+    /// The plant this flight flies (drawn from `config.plant` and the seed).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
     }
 
     /// Simulator time, s: the step counter times the physics period.
@@ -213,6 +276,13 @@ impl Simulator {
         &self.body
     }
 
+    /// Sets the body rates [p, q, r], rad/s (an initial condition, e.g. for tests); the truth
+    /// reflects it at once.
+    pub fn set_body_rates(&mut self, rates_rad_s: [f64; 3]) {
+        self.body.rates = Vector3::from(rates_rad_s);
+        self.refresh_truth_now();
+    }
+
     /// The command in force.
     pub fn command(&self) -> &MotorCommand {
         &self.command
@@ -233,7 +303,7 @@ impl Simulator {
         fault.validate()?;
         let t = self.time_s();
         self.apply_fault(t, fault);
-        self.refresh_truth();
+        self.refresh_truth_now();
         Ok(())
     }
 
@@ -294,22 +364,26 @@ impl Simulator {
         let stages = self.motors.stage_speeds(&self.command.speed_rad_s);
         let l = self.motors.effectiveness;
         let wind = self.wind.velocity();
-        let gravity = Vector3::new(0.0, 0.0, -self.airframe.weight_n());
+        let gravity = Vector3::new(0.0, 0.0, -self.weight_n);
         let c_drag = self.config.aero.drag_coeff_n_s_m;
         // The rotors depend on the speeds only, which are known at the three stage times.
-        let r_start = self.rotor.wrench(&stages.start, &l);
-        let r_mid = self.rotor.wrench(&stages.mid, &l);
-        let r_end = self.rotor.wrench(&stages.end, &l);
+        let r_start = self.rotor.wrench(&stages.start, &l, &stages.q_start);
+        let r_mid = self.rotor.wrench(&stages.mid, &l, &stages.q_mid);
+        let r_end = self.rotor.wrench(&stages.end, &l, &stages.q_end);
+        let ys = &self.rotor.yaw_sign;
+        let h_start = self.motors.angular_momentum(ys, &stages.start);
+        let h_mid = self.motors.angular_momentum(ys, &stages.mid);
+        let h_end = self.motors.angular_momentum(ys, &stages.end);
         let wrench = |stage: Stage, b: &RigidBody| {
-            let r = match stage {
-                Stage::Start => &r_start,
-                Stage::Mid => &r_mid,
-                Stage::End => &r_end,
+            let (r, h) = match stage {
+                Stage::Start => (&r_start, h_start),
+                Stage::Mid => (&r_mid, h_mid),
+                Stage::End => (&r_end, h_end),
             };
             let thrust = b.attitude * Vector3::new(0.0, 0.0, r.thrust_n);
             Wrench {
                 force_earth: thrust + gravity - (b.velocity - wind) * c_drag,
-                torque_body: r.torque_nm,
+                torque_body: r.torque_nm + gyroscopic(&b.rates, h),
             }
         };
 
@@ -323,10 +397,10 @@ impl Simulator {
             }
         }
 
-        self.motors.speed = stages.end;
+        self.motors.finish_step(&stages);
         self.wind.advance();
         self.step += 1;
-        self.refresh_truth();
+        self.refresh_truth(&stages, &r_end.motor_thrust_n, &r_end.torque_nm, h_end);
         self.esc.filter(&self.truth.motor_current_a);
         if self.body.cos_tilt() < self.cos_crash_tilt {
             self.crashed = true;
@@ -350,22 +424,21 @@ impl Simulator {
 
     fn apply_fault(&mut self, t: f64, fault: Fault) {
         match fault {
-            Fault::Motor {
-                motor,
-                effectiveness,
-            } => self.motors.effectiveness[motor - 1] = effectiveness,
-            Fault::MotorStop { motor } => self.motors.driven[motor - 1] = false,
-            // Interim mapping until each class has its own physical model.
-            Fault::MotorFailure { motor, failure } => match failure {
-                MotorFailure::Partial { effectiveness } => {
-                    self.motors.effectiveness[motor - 1] = effectiveness
+            Fault::MotorFailure { motor, failure } => {
+                let i = motor - 1;
+                match failure {
+                    MotorFailure::Partial { effectiveness } => {
+                        self.motors.set_mode(i, MotorMode::Driven);
+                        self.motors.effectiveness[i] = effectiveness;
+                    }
+                    MotorFailure::Stop => self.motors.set_mode(i, MotorMode::Freewheel),
+                    MotorFailure::Brake => self.motors.set_mode(i, MotorMode::Braking),
+                    MotorFailure::Seize => self.motors.set_mode(i, MotorMode::Seized),
+                    MotorFailure::PropLoss => self.motors.set_mode(i, MotorMode::PropLost),
+                    MotorFailure::Desync => self.motors.set_mode(i, MotorMode::Desync),
                 }
-                _ => self.motors.driven[motor - 1] = false,
-            },
-            Fault::MotorRestore { motor } => {
-                self.motors.effectiveness[motor - 1] = 1.0;
-                self.motors.driven[motor - 1] = true;
             }
+            Fault::MotorRestore { motor } => self.motors.restore(motor - 1),
             Fault::PositionDropout { duration_s } => {
                 self.mocap.dropout_until_s = self.mocap.dropout_until_s.max(t + duration_s);
             }
@@ -375,27 +448,45 @@ impl Simulator {
                 self.imu.stuck_until_s = self.imu.stuck_until_s.max(t + duration_s);
             }
             Fault::CurrentSensorZero { motor } => self.esc.zeroed[motor - 1] = true,
-            Fault::CurrentSensorRestore { motor } => self.esc.zeroed[motor - 1] = false,
-            // Interim: telemetry faults are recorded only until the ESC model carries them.
-            Fault::CurrentSensorStuck { .. }
-            | Fault::RpmSensorStuck { .. }
-            | Fault::EscTelemetryLost { .. }
-            | Fault::EscTelemetryRestore { .. } => {}
+            Fault::CurrentSensorRestore { motor } => {
+                self.esc.zeroed[motor - 1] = false;
+                self.esc.current_stuck[motor - 1] = false;
+            }
+            Fault::CurrentSensorStuck { motor } => self.esc.current_stuck[motor - 1] = true,
+            Fault::RpmSensorStuck { motor } => self.esc.rpm_stuck[motor - 1] = true,
+            Fault::EscTelemetryLost { motor } => self.esc.lost[motor - 1] = true,
+            Fault::EscTelemetryRestore { motor } => self.esc.restore(motor - 1),
         }
         self.injector.record(t, fault);
     }
 
-    fn refresh_truth(&mut self) {
+    /// The truth of the state as it is now, between steps (after construction or an immediate
+    /// fault): the stage-start values of the coming step.
+    fn refresh_truth_now(&mut self) {
+        let stages = self.motors.stage_speeds(&self.command.speed_rad_s);
+        let r = self
+            .rotor
+            .wrench(&stages.start, &self.motors.effectiveness, &stages.q_start);
+        let h = self
+            .motors
+            .angular_momentum(&self.rotor.yaw_sign, &stages.start);
+        let stages = StageSpeeds {
+            end: self.motors.speed,
+            q_end: stages.q_start,
+            ..stages
+        };
+        self.refresh_truth(&stages, &r.motor_thrust_n, &r.torque_nm, h);
+    }
+
+    fn refresh_truth(
+        &mut self,
+        stages: &StageSpeeds,
+        motor_thrust_n: &[f64; MOTORS],
+        rotor_torque_nm: &Vector3<f64>,
+        rotor_momentum: f64,
+    ) {
         let b = &self.body;
-        let mut current = [0.0; MOTORS];
-        for (i, c) in current.iter_mut().enumerate() {
-            *c = if self.motors.driven[i] {
-                self.airframe
-                    .motor_current_a(self.motors.speed[i], self.motors.effectiveness[i])
-            } else {
-                0.0
-            };
-        }
+        let torque = rotor_torque_nm + gyroscopic(&b.rates, rotor_momentum);
         self.truth = TruthState {
             time_s: self.time_s(),
             position_m: b.position.into(),
@@ -403,14 +494,17 @@ impl Simulator {
             attitude_rad: b.euler(),
             body_rates_rad_s: b.rates.into(),
             motor_speed_rad_s: self.motors.speed,
-            motor_current_a: current,
+            motor_current_a: self.motors.currents(&stages.end, &stages.q_end),
             effectiveness: std::array::from_fn(|i| {
-                if self.motors.driven[i] {
+                if self.motors.mode[i] == MotorMode::Driven {
                     self.motors.effectiveness[i]
                 } else {
                     0.0
                 }
             }),
+            motor_thrust_n: *motor_thrust_n,
+            motor_torque_nm: stages.q_end,
+            rotor_torque_nm: torque.into(),
             wind_m_s: self.wind.velocity().into(),
             on_ground: self.on_ground,
         };
@@ -437,6 +531,12 @@ impl Simulator {
     pub fn esc_sample(&self) -> Option<[EscSample; MOTORS]> {
         self.esc.read(self.step)
     }
+}
+
+/// Gyroscopic torque on the body of rotors with angular momentum `h` (N m s) along body +z
+/// turning with the body at `rates`: `-omega x (0, 0, h)`.
+fn gyroscopic(rates: &Vector3<f64>, h: f64) -> Vector3<f64> {
+    Vector3::new(-rates.y * h, rates.x * h, 0.0)
 }
 
 impl ErrorType for Simulator {
