@@ -2,13 +2,27 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use octoftc_hal::{Airframe, MOTORS};
-use octoftc_sim::{RigidBody, RotorModel, SimConfig, Simulator};
+use octoftc_sim::{RigidBody, RotorModel, SimConfig, Simulator, World};
 
 fn bench(c: &mut Criterion) {
     let mut cfg = SimConfig::default();
     cfg.aero.gust_std_m_s = 0.5;
     let mut sim = Simulator::new_hovering(Airframe::paper(), cfg, 1, [0.0, 0.0, 1000.0]).unwrap();
     c.bench_function("simulator_step_with_sensors_and_gusts", |b| {
+        b.iter(|| {
+            sim.step();
+            black_box(sim.truth().position_m)
+        })
+    });
+
+    let mut sim = Simulator::new_hovering(
+        Airframe::paper(),
+        SimConfig::for_world(World::Realistic),
+        1,
+        [0.0, 0.0, 1000.0],
+    )
+    .unwrap();
+    c.bench_function("simulator_step_realistic_world", |b| {
         b.iter(|| {
             sim.step();
             black_box(sim.truth().position_m)

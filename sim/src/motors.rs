@@ -110,19 +110,27 @@ impl RotorModel {
         l: &[f64; MOTORS],
         q_motor: &[f64; MOTORS],
     ) -> RotorWrench {
-        let mut f = [0.0; MOTORS];
-        for i in 0..MOTORS {
-            f[i] = l[i] * self.kf[i] * w[i] * w[i];
-        }
         let mut fp = [0.0; MOTORS];
-        for i in 0..MOTORS {
-            let j = self.pair[i];
-            fp[i] = Self::pair_efficiency_with(self.alpha[i], f[i], f[j]) * self.shape * f[i];
-        }
         let mut thrust = 0.0;
         let mut roll = 0.0;
         let mut pitch = 0.0;
         let mut yaw = 0.0;
+        // Pairs are (0, 1), (2, 3), ... (`Airframe::pair_of` is `i ^ 1`).
+        for i in (0..MOTORS).step_by(2) {
+            let j = i + 1;
+            let fi = l[i] * self.kf[i] * w[i] * w[i];
+            let fj = l[j] * self.kf[j] * w[j] * w[j];
+            // The wake interaction of the pair: 1 at equal thrusts, 0 with a stopped partner
+            // (see `pair_efficiency_with`).
+            let sum = fi + fj;
+            let g = if sum > 0.0 {
+                2.0 * fi.min(fj) / sum
+            } else {
+                0.0
+            };
+            fp[i] = (1.0 - (1.0 - self.alpha[i]) * g) * self.shape * fi;
+            fp[j] = (1.0 - (1.0 - self.alpha[j]) * g) * self.shape * fj;
+        }
         for i in 0..MOTORS {
             thrust += fp[i];
             roll += self.y[i] * fp[i];
@@ -186,6 +194,8 @@ pub struct MotorBank {
     pub spike_steps: [u32; MOTORS],
     /// Speed a seized rotor had when it seized, rad/s: stopped over the coming step.
     seize_from: [f64; MOTORS],
+    /// Rotors that lost their propeller (the bell alone turns), whatever happens next.
+    bell_only: [bool; MOTORS],
     max_speed: f64,
     /// Speed-loop time constant of each motor with its propeller, s, and exp(-dt/(2 tau)),
     /// exp(-dt/tau).
@@ -252,6 +262,7 @@ impl MotorBank {
             mode: [MotorMode::Driven; MOTORS],
             spike_steps: [0; MOTORS],
             seize_from: [0.0; MOTORS],
+            bell_only: [false; MOTORS],
             max_speed: airframe.max_motor_speed_rad_s(),
             tau: [0.0; MOTORS],
             decay_half: [0.0; MOTORS],
@@ -314,7 +325,7 @@ impl MotorBank {
 
     /// Rotor inertia of motor `i`, kg m^2 (the bell alone once its propeller is lost).
     pub fn inertia(&self, i: usize) -> f64 {
-        if self.mode[i] == MotorMode::PropLost {
+        if self.bell_only[i] {
             self.bell_inertia
         } else {
             self.rotor_inertia
@@ -331,7 +342,10 @@ impl MotorBank {
                 self.spike_steps[i] = self.stall_steps;
             }
             MotorMode::Desync => self.spike_steps[i] = self.stall_steps,
-            MotorMode::PropLost => self.effectiveness[i] = 0.0,
+            MotorMode::PropLost => {
+                self.effectiveness[i] = 0.0;
+                self.bell_only[i] = true;
+            }
             _ => {}
         }
     }
@@ -341,6 +355,7 @@ impl MotorBank {
         self.set_mode(i, MotorMode::Driven);
         self.effectiveness[i] = 1.0;
         self.seize_from[i] = 0.0;
+        self.bell_only[i] = false;
     }
 
     fn shaft_torque(&self, i: usize, w: f64, w_dot: f64) -> f64 {
@@ -362,6 +377,21 @@ impl MotorBank {
             q_mid: [0.0; MOTORS],
             q_end: [0.0; MOTORS],
         };
+        if self.mode.iter().all(|m| *m == MotorMode::Driven) {
+            // Every motor follows its command (the common case): one branch-free pass.
+            for i in 0..MOTORS {
+                let target = command[i].clamp(0.0, self.max_speed);
+                let d = self.speed[i] - target;
+                s.mid[i] = target + d * self.decay_half[i];
+                s.end[i] = target + d * self.decay_full[i];
+                let i_over_tau = self.inertia(i) / self.tau[i];
+                let k = self.effectiveness[i] * self.kt[i];
+                s.q_start[i] = i_over_tau * (target - s.start[i]) + k * s.start[i] * s.start[i];
+                s.q_mid[i] = i_over_tau * (target - s.mid[i]) + k * s.mid[i] * s.mid[i];
+                s.q_end[i] = i_over_tau * (target - s.end[i]) + k * s.end[i] * s.end[i];
+            }
+            return s;
+        }
         let h = 0.5 * self.dt;
         for (i, &c) in command.iter().enumerate() {
             let w0 = self.speed[i].max(0.0);
@@ -380,13 +410,13 @@ impl MotorBank {
                     let d = self.speed[i] - target;
                     s.mid[i] = target + d * half;
                     s.end[i] = target + d * full;
-                    for (w, q) in [
-                        (s.start[i], &mut s.q_start[i]),
-                        (s.mid[i], &mut s.q_mid[i]),
-                        (s.end[i], &mut s.q_end[i]),
-                    ] {
-                        *q = self.shaft_torque(i, w, (target - w) / tau);
-                    }
+                    // Q_m = I (target - w) / tau + l Kt w^2 at each stage.
+                    let i_over_tau = self.inertia(i) / tau;
+                    let k = self.effectiveness[i] * self.kt[i];
+                    let q = |w: f64| i_over_tau * (target - w) + k * w * w;
+                    s.q_start[i] = q(s.start[i]);
+                    s.q_mid[i] = q(s.mid[i]);
+                    s.q_end[i] = q(s.end[i]);
                 }
                 MotorMode::Seized => {
                     let w_from = self.seize_from[i];
