@@ -73,7 +73,9 @@ pub struct Airframe {
     pub max_yaw_torque_nm: f64,
     /// Coaxial efficiency alpha of a pair with both motors running (eq. 5). Not given by the
     /// paper; 0.85 is the middle of the 0.8-0.9 range reported for coaxial rotors of this size
-    /// (the lower rotor works in the upper rotor's wake).
+    /// (the lower rotor works in the upper rotor's wake). The controller's model applies it to
+    /// both rotors of a pair; the simulator's realistic world splits it between the upper and
+    /// the lower rotor, the lower suffering most (see `octoftc_sim::motors`).
     pub coaxial_efficiency: f64,
     /// Propeller shape factor S (eq. 5). Not given; 1.0 (no correction).
     pub shape_factor: f64,

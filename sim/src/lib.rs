@@ -52,9 +52,17 @@
 //! # }
 //! ```
 //!
-//! Determinism: one seed gives the same flight bit for bit. Each sensor and the gust have their
-//! own ChaCha8 stream of the seed; noise is drawn when a sample is taken, never when it is read,
-//! so how often anything is read changes nothing.
+//! Determinism: one seed gives the same flight bit for bit. Each sensor, the gust, the plant
+//! draw, the AHRS drift, the vibration noise and the ESC frame dropouts have their own ChaCha8
+//! stream of the seed; noise is drawn when a sample is taken, never when it is read, so how
+//! often anything is read changes nothing, and turning the plant uncertainty on does not shift
+//! the sensor noise.
+//!
+//! # Worlds
+//! [`SimConfig::for_world`]: `paper` (the plant is the controller's model, as in the paper's
+//! simulations; the physics of reaction torques and fault classes still applies) and
+//! `realistic` (the robustness campaign's: [`PlantUncertainty::realistic`], gusts, ESC
+//! telemetry latency). [`Simulator::plant`] tells what a flight drew.
 
 pub mod config;
 pub mod injector;

@@ -12,6 +12,26 @@
 //! rotors' angular momentum `h = sum s_i I_r w_i` along body z (s_i = +1 counter-clockwise) the
 //! body also feels the gyroscopic torque `-omega x h` (added by the simulator, which knows the
 //! body rates).
+//!
+//! # Coaxial interference
+//! The lower rotor of a pair works in the upper rotor's contracted, accelerated wake and loses
+//! most; the upper rotor is nearly unaffected at usual spacings (Coleman 1997, NASA TP-3675, a
+//! survey of coaxial rotor aerodynamics; Leishman, *Principles of Helicopter Aerodynamics*,
+//! the momentum theory of a lower rotor in the upper's fully developed wake; coaxial thrust
+//! stands of small propellers, e.g. Tyto Robotics' coaxial study: "the upstream propeller is
+//! usually more efficient than the downstream propeller", with negative downstream thrust at
+//! large speed differences). Each rotor has its own efficiency `alpha_i` at equal thrusts:
+//! alpha on both in the paper's model (eq. 5, what the controller allocates with, so the pair's
+//! total equals the controller's), a lower `alpha_lower < alpha_upper` with the same mean in
+//! the realistic world (`sim.plant.coaxial_lower_ratio`). At unequal thrusts the interaction
+//! fades linearly with `2 min / sum` of the two free-air thrusts, to none when one rotor gives
+//! none.
+//!
+//! A windmilling (freewheeling) rotor gives `Kf w^2` at its own speed as it spins down, and
+//! interferes through that thrust. This is a simplification: a rotor windmilling in its
+//! partner's wake takes energy from that wake (a small download on the pair) and a stopped
+//! lower rotor blocks part of the upper's wake (a few percent of its thrust); neither is
+//! modelled, so a stopped partner leaves the other rotor its free-air thrust.
 
 use nalgebra::Vector3;
 use octoftc_hal::{Airframe, Level, MOTORS};

@@ -258,3 +258,104 @@ fn the_plant_table_loads_from_toml_and_bad_fields_are_named() {
         SimConfig::for_world(World::Realistic)
     );
 }
+
+/// A realistic vehicle resting on the ground (motors off, level): every attitude error the
+/// AHRS reports is its own.
+fn resting_realistic(seed: u64) -> Simulator {
+    Simulator::new(
+        Airframe::paper(),
+        SimConfig::for_world(World::Realistic),
+        seed,
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_realistic_ahrs_stays_within_the_datasheets_dynamic_accuracy_most_of_the_time() {
+    // 3DM-GX3-25: +-0.5 deg static, +-2 deg dynamic accuracy. Bias + drift (+ white noise).
+    let mut within = 0usize;
+    let mut n = 0usize;
+    let mut worst: f64 = 0.0;
+    let mut biased = 0;
+    for seed in 0..10 {
+        let mut sim = resting_realistic(seed);
+        let mut sum = [0.0; 2];
+        let mut m = 0.0;
+        for k in 1..=600u32 {
+            sim.step_to(f64::from(k) * 0.1);
+            let s = sim.read_imu().unwrap();
+            for axis in 0..2 {
+                let e = s.attitude_rad[axis].to_degrees().abs();
+                worst = worst.max(e);
+                within += usize::from(e <= 2.0);
+                n += 1;
+                sum[axis] += s.attitude_rad[axis].to_degrees();
+            }
+            m += 1.0;
+        }
+        if sum.iter().any(|s| (s / m).abs() > 0.1) {
+            biased += 1;
+        }
+    }
+    let fraction = within as f64 / n as f64;
+    assert!(fraction > 0.95, "{fraction} of samples within 2 deg");
+    assert!(worst < 4.0, "worst {worst} deg");
+    assert!(
+        biased >= 8,
+        "a per-flight bias shows in {biased} of 10 flights"
+    );
+}
+
+#[test]
+fn realistic_gyro_readings_carry_vibration_noise_and_a_per_flight_bias() {
+    let mut sim = resting_realistic(21);
+    let bias = sim.plant().gyro_bias_rad_s;
+    let (mut s1, mut s2, mut n) = ([0.0; 3], [0.0; 3], 0.0);
+    for k in 1..=5000u32 {
+        sim.step_to(f64::from(k) * 0.002);
+        let g = sim.read_imu().unwrap().gyro_rad_s;
+        for a in 0..3 {
+            s1[a] += g[a];
+            s2[a] += g[a] * g[a];
+        }
+        n += 1.0;
+    }
+    let u = PlantUncertainty::realistic();
+    let white = SimConfig::default().imu.gyro_noise_std_rad_s;
+    let expected = (white * white + u.gyro_vibration_std_rad_s.powi(2)).sqrt();
+    for a in 0..3 {
+        let mean = s1[a] / n;
+        let std = (s2[a] / n - mean * mean).sqrt();
+        assert!(
+            (mean - bias[a]).abs() < 0.002,
+            "axis {a}: mean {mean} vs bias {}",
+            bias[a]
+        );
+        assert!(
+            (std - expected).abs() < 0.1 * expected,
+            "axis {a}: std {std} vs {expected}"
+        );
+    }
+}
+
+#[test]
+fn realistic_esc_frames_are_sometimes_lost_and_reads_keep_the_previous_sample() {
+    let mut sim = realistic(8);
+    let mut stale = 0usize;
+    let mut n = 0usize;
+    for k in 1..=2000u32 {
+        let t = f64::from(k) * 0.01;
+        sim.step_to(t);
+        for s in sim.read_esc().unwrap() {
+            // Sampled at 100 Hz, arriving 10 ms later: a fresh sample is 10 ms old.
+            stale += usize::from(t - s.time_s > 0.0151);
+            n += 1;
+        }
+    }
+    let p = stale as f64 / n as f64;
+    let expected = PlantUncertainty::realistic().esc_dropout_probability;
+    assert!(
+        (p - expected).abs() < 0.5 * expected,
+        "{p} of the reads are stale"
+    );
+}
