@@ -321,6 +321,23 @@ impl Airframe {
     }
 }
 
+impl Airframe {
+    /// Current of a driven motor at speed `w` accelerating at `w_dot` (rad/s^2) with
+    /// effectiveness `l`, from its shaft torque: `I0 + (I_r w' + l Kt w^2) / Km` (negative
+    /// while it regenerates; an ESC's unsigned telemetry then reads 0). At a steady speed of a
+    /// healthy motor this is [`Airframe::motor_current_a`]. The nominal model of the plant's
+    /// current, for a detector that must not call a motor's deceleration a failure.
+    pub fn motor_current_dynamic_a(&self, speed_rad_s: f64, w_dot: f64, effectiveness: f64) -> f64 {
+        let w = speed_rad_s.max(0.0);
+        if w == 0.0 {
+            return 0.0;
+        }
+        self.motor_no_load_current_a
+            + (self.rotor_inertia_kg_m2 * w_dot + effectiveness * self.drag_coeff * w * w)
+                / self.motor_torque_constant_nm_per_a
+    }
+}
+
 fn sign_or_zero(v: f64) -> f64 {
     if v.abs() < 1e-12 {
         0.0
@@ -371,6 +388,17 @@ mod tests {
     fn negative_mass_is_refused_with_its_name() {
         let err = Airframe::from_toml_str("mass_kg = -1.0").unwrap_err();
         assert!(err.to_string().contains("mass_kg"), "{err}");
+    }
+
+    #[test]
+    fn the_dynamic_current_is_the_steady_one_at_a_steady_speed_and_more_when_accelerating() {
+        let a = Airframe::paper();
+        let w = 280.0;
+        let steady = a.motor_current_a(w, 1.0);
+        assert!((a.motor_current_dynamic_a(w, 0.0, 1.0) - steady).abs() < 1e-12);
+        let extra = a.motor_current_dynamic_a(w, 1000.0, 1.0) - steady;
+        let expected = a.rotor_inertia_kg_m2 * 1000.0 / a.motor_torque_constant_nm_per_a;
+        assert!((extra - expected).abs() < 1e-9, "{extra}");
     }
 
     #[test]

@@ -404,12 +404,14 @@ impl EscSensor {
                 *si = self.last[i];
                 continue;
             }
+            // The ESC reports an unsigned current (KISS / BLHeli_32 telemetry: an unsigned
+            // count of 10 mA), so a regenerating (actively decelerating) motor reads 0.
             si.current_a = if self.zeroed[i] {
                 0.0
             } else if self.current_stuck[i] && self.have_last {
                 self.last[i].current_a
             } else {
-                current
+                current.max(0.0)
             };
             si.speed_rad_s = if self.rpm_stuck[i] && self.have_last {
                 self.last[i].speed_rad_s

@@ -188,3 +188,20 @@ fn a_stuck_rpm_sensor_repeats_its_reading_while_the_current_updates() {
     sim.step_to(1.05);
     assert!(sim.read_esc().unwrap()[7].speed_rad_s < 0.9 * held);
 }
+
+#[test]
+fn a_healthy_motor_slowing_hard_regenerates_and_its_unsigned_telemetry_reads_zero() {
+    let a = Airframe::paper();
+    let mut sim = hovering_at(100.0);
+    let mut cmd: MotorCommand = *sim.command();
+    cmd.speed_rad_s[0] = 100.0;
+    sim.set_command(&cmd).unwrap();
+    sim.step_to(0.01);
+    let w = speed(&sim, 1);
+    let w_dot = (100.0 - w) / a.motor_time_constant_s;
+    let expected = a.motor_current_dynamic_a(w, w_dot, 1.0);
+    assert!(expected < 0.0, "regenerating: {expected} A");
+    assert!((current(&sim, 1) - expected).abs() < 1e-6 * expected.abs());
+    sim.step_to(0.1);
+    assert!(sim.read_esc().unwrap()[0].current_a >= 0.0);
+}
