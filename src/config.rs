@@ -2,6 +2,11 @@
 //! `reference/paper-setup.toml` (so that file loads as is) plus the choices the paper leaves
 //! open. Every table and field is optional; what is missing keeps the paper's value or our
 //! documented default. Unknown fields and bad values are refused with the field's name.
+//!
+//! Worlds: [`Config::for_world`] is the paper's setup in a simulated world (`paper`: the
+//! plant is the controller's model; `realistic`: the robustness campaign's uncertainty,
+//! sensors and gusts), and a file is applied on top of it ([`Config::load_in_world`]): a file
+//! that sets `[sim.imu] rate_hz` changes only that field of the world.
 
 use crate::allocation::AntiSaturation;
 use crate::control::estimator::EstimatorNoise;
@@ -10,7 +15,7 @@ use crate::fdi::FdiConfig;
 use crate::ftc::{AdaptiveConfig, FtcConfig, MultiplexingConfig, StsmcConfig};
 use octoftc_hal::Airframe;
 use octoftc_mission::TrajectoryLimits;
-use octoftc_sim::SimConfig;
+use octoftc_sim::{SimConfig, World};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -196,6 +201,10 @@ pub struct Config {
     pub experiment: ExperimentConfig,
     pub trajectory: TrajectoryLimits,
     pub sim: SimConfig,
+    /// The simulated world `sim` was built for (not a field of the file: chosen with
+    /// `--world`, default `paper`).
+    #[serde(skip)]
+    pub world: World,
 }
 
 /// A configuration that cannot be used.
@@ -227,6 +236,60 @@ impl Config {
     pub fn paper() -> Self {
         // The file ships with the binary and is covered by a test, so this cannot fail.
         Self::from_toml_str(PAPER_SETUP_TOML, "reference/paper-setup.toml").unwrap_or_default()
+    }
+
+    /// The paper's setup in `world`: `sim` is the world's simulator ([`sim_for_world`]).
+    pub fn for_world(world: World) -> Self {
+        Self::paper().in_world(world)
+    }
+
+    /// This configuration with `world`'s simulator in place of its `[sim]` table.
+    pub fn in_world(&self, world: World) -> Self {
+        let mut c = self.clone();
+        if c.world != world {
+            c.sim = sim_for_world(world);
+            c.world = world;
+        }
+        c
+    }
+
+    /// A file applied on top of [`Config::for_world`]: the file's fields replace the world's,
+    /// table by table and field by field; what the file leaves out keeps the world's value.
+    /// Unknown fields and bad values are refused with their path, as in [`Config::load`].
+    pub fn from_toml_str_in_world(
+        text: &str,
+        path: &str,
+        world: World,
+    ) -> Result<Self, ConfigError> {
+        let parse = |message: String| ConfigError::Parse {
+            path: path.to_string(),
+            message: message.trim().replace('\n', " "),
+        };
+        // Parsed on its own first, so that unknown fields and wrong types are reported with
+        // the file's own lines and field names.
+        toml::from_str::<Config>(text).map_err(|e| parse(e.to_string()))?;
+        let file: toml::Table = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        let base = Self::for_world(world);
+        let mut table = toml::Table::try_from(&base).map_err(|e| parse(e.to_string()))?;
+        merge_into(&mut table, file);
+        let mut c: Config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| parse(e.to_string()))?;
+        c.world = world;
+        c.validate().map_err(|message| ConfigError::Invalid {
+            path: path.to_string(),
+            message,
+        })?;
+        Ok(c)
+    }
+
+    /// [`Config::from_toml_str_in_world`] of a file.
+    pub fn load_in_world(path: &Path, world: World) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str_in_world(&text, &path.display().to_string(), world)
     }
 
     pub fn from_toml_str(text: &str, path: &str) -> Result<Self, ConfigError> {
@@ -363,6 +426,30 @@ impl Config {
     }
 }
 
+/// Puts `top`'s values into `base`: tables merge key by key, anything else replaces.
+fn merge_into(base: &mut toml::Table, top: toml::Table) {
+    for (key, value) in top {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(t)) => merge_into(b, t),
+            (_, v) => {
+                base.insert(key, v);
+            }
+        }
+    }
+}
+
+/// The simulator of a world.
+///
+/// FALLBACK, to be switched over: branch `plant` adds `SimConfig::for_world(World)`; until it is
+/// merged, both worlds get today's simulator (`SimConfig::default()`, the paper's world), so
+/// `--world realistic` flies the paper's world. Replace the body with
+/// `SimConfig::for_world(world)` once it exists.
+fn sim_for_world(world: World) -> SimConfig {
+    match world {
+        World::Paper | World::Realistic => SimConfig::default(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -394,6 +481,44 @@ mod tests {
     fn a_wrong_type_is_refused() {
         let err = Config::from_toml_str("[control]\nrate_hz = \"fast\"\n", "f.toml").unwrap_err();
         assert!(err.to_string().contains("rate_hz"), "{err}");
+    }
+
+    #[test]
+    fn a_world_round_trips_through_its_table() {
+        for world in World::ALL {
+            let c = Config::for_world(world);
+            let text = toml::to_string(&c).unwrap();
+            let back = Config::from_toml_str_in_world(&text, "f.toml", world).unwrap();
+            assert_eq!(back, c, "{world}");
+        }
+    }
+
+    #[test]
+    fn a_file_changes_only_its_fields_of_the_world() {
+        let world = World::Realistic;
+        let c = Config::from_toml_str_in_world("[sim.imu]\nrate_hz = 200.0\n", "f.toml", world)
+            .unwrap();
+        let mut expected = Config::for_world(world);
+        expected.sim.imu.rate_hz = 200.0;
+        assert_eq!(c, expected);
+        assert_eq!(c.world, world);
+        let c =
+            Config::from_toml_str_in_world("[airframe]\nmass_kg = 1.8\n", "f.toml", world).unwrap();
+        assert_eq!(c.sim, Config::for_world(world).sim);
+        assert_eq!(c.airframe.mass_kg, 1.8);
+    }
+
+    #[test]
+    fn on_top_of_a_world_unknown_fields_and_bad_values_are_still_named() {
+        let w = World::Realistic;
+        let err = Config::from_toml_str_in_world("[sim.imu]\nrate = 2.0\n", "f.toml", w)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("rate") && err.contains("f.toml"), "{err}");
+        let err = Config::from_toml_str_in_world("[gains]\nepsilon = -1.0\n", "f.toml", w)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("gains.epsilon"), "{err}");
     }
 
     #[test]

@@ -33,6 +33,8 @@ fn simulate_json_reports_the_documented_fields() {
     assert_eq!(v["scenario"], "square");
     assert_eq!(v["seed"], 3);
     assert_eq!(v["survived"], true);
+    assert_eq!(v["outcome"], "survived");
+    assert_eq!(v["world"], "paper");
     for axis in ["ex", "ey", "ez"] {
         assert!(v["rms"][axis].as_f64().unwrap() >= 0.0);
         assert!(v["max"][axis].as_f64().unwrap() >= v["rms"][axis].as_f64().unwrap());
@@ -43,6 +45,7 @@ fn simulate_json_reports_the_documented_fields() {
     assert_eq!(d.len(), 4);
     for (det, (m, t)) in d.iter().zip([(6, 18.28), (2, 25.8), (4, 32.8), (8, 40.8)]) {
         assert_eq!(det["motor"], m);
+        assert!(det["class"].is_string(), "{det}");
         assert_eq!(det["injected_at_s"].as_f64().unwrap(), t);
         let at = det["detected_at_s"].as_f64().unwrap();
         assert!(
@@ -93,6 +96,7 @@ fn bad_arguments_exit_2_with_a_clear_message() {
         (&["simulate", "--scenario", "circle"][..], "circle"),
         (&["simulate", "--fdi", "oracle"][..], "oracle"),
         (&["simulate", "--failures", "9@10"][..], "9@10"),
+        (&["simulate", "--world", "mars"][..], "mars"),
     ] {
         let out = octoftc(args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -113,4 +117,50 @@ fn the_papers_setup_file_is_a_valid_config() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+#[test]
+fn the_world_is_chosen_on_the_command_line_and_a_config_file_applies_on_top_of_it() {
+    let dir = std::env::temp_dir().join(format!("octoftc-cli-world-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("imu.toml");
+    std::fs::write(&path, "[sim.imu]\nrate_hz = 400.0\n").unwrap();
+    let out = octoftc(&[
+        "simulate",
+        "--world",
+        "realistic",
+        "--config",
+        path.to_str().unwrap(),
+        "--failures",
+        "none",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["world"], "realistic");
+    std::fs::write(&path, "[sim.imu]\nrate = 400.0\n").unwrap();
+    let out = octoftc(&[
+        "simulate",
+        "--world",
+        "realistic",
+        "--config",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("rate"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn an_arm_loss_is_reported_landed() {
+    let out = octoftc(&["simulate", "--failures", "2@20,1@20.5", "--json"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["outcome"], "landed");
+    assert_eq!(v["failsafe"], "land");
+    assert_eq!(v["survived"], false);
 }

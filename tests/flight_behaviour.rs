@@ -2,8 +2,9 @@
 
 use octoftc::config::Config;
 use octoftc::fdi::{DetectionKind, FdiMode};
-use octoftc::flight::{fly, parse_failures, FlightSpec};
+use octoftc::flight::{fly, parse_failures, FlightOutcome, FlightSpec};
 use octoftc::ftc::{HealthDecision, StrategyKind};
+use octoftc::runtime::Failsafe;
 use octoftc_mission::Scenario;
 
 fn flight(
@@ -193,4 +194,82 @@ fn a_bad_failure_list_is_refused_with_the_item() {
         let e = parse_failures(bad, &c).unwrap_err();
         assert!(e.contains(bad), "{bad}: {e}");
     }
+}
+
+#[test]
+fn losing_one_arm_which_health_sends_to_land_is_landed_not_flown_until_it_crashes() {
+    // Motors 2 and 1 are the two rotors of one arm: hover holds with a margin of 1.08 and no
+    // roll/pitch authority to spare, so health says land. The lockstep flight is the vehicle
+    // SITL flies: its supervisor lands (before the one loop, `experiment` flew on and crashed).
+    for s in [StrategyKind::Stsmc, StrategyKind::Multiplexing] {
+        let f = fly(
+            &Config::paper(),
+            &flight(s, Scenario::Hover, FdiMode::Current, "2@20,1@20.5", 1),
+        )
+        .unwrap();
+        let r = &f.report;
+        assert_eq!(r.health_decision, Some(HealthDecision::Land), "{s}");
+        assert_eq!(r.failsafe, Some(Failsafe::Land), "{s}");
+        assert_eq!(r.outcome, FlightOutcome::Landed, "{s}: {r:?}");
+        assert!(!r.crashed && !r.survived, "{s}");
+        let decided = r
+            .detections
+            .iter()
+            .map(|d| d.detected_at_s)
+            .fold(0.0, f64::max);
+        assert_eq!(r.failsafe_at_s, Some(decided), "{s}: lands at the decision");
+        let down = r.touchdown_at_s.expect("touched down");
+        assert!(down > decided && down < 50.0, "{s}: touched down at {down}");
+        let last = f.trace.last().unwrap();
+        assert!(
+            last.position[2].abs() < 0.05,
+            "{s}: on the ground {:?}",
+            last.position
+        );
+    }
+}
+
+#[test]
+fn a_set_that_cannot_hover_is_met_with_an_emergency_descent_that_touches_down() {
+    // Motors 1, 4, 5, 8: no motor forces within the limits hover (the paper's "no solution").
+    // Health says uncontrollable at the third decision; the supervisor gives up x/y and sinks
+    // at the fixed rate, as PX4's DESCEND does. With the multiplexing laws the remaining motors
+    // bring it down under the 1 m/s crash speed.
+    let f = fly(
+        &Config::paper(),
+        &flight(
+            StrategyKind::Multiplexing,
+            Scenario::Hover,
+            FdiMode::Current,
+            "1@20,4@21,5@22,8@23",
+            1,
+        ),
+    )
+    .unwrap();
+    let r = &f.report;
+    assert_eq!(r.health_decision, Some(HealthDecision::Uncontrollable));
+    assert_eq!(r.failsafe, Some(Failsafe::Descend));
+    let third = r.detections[2].detected_at_s;
+    assert_eq!(r.failsafe_at_s, Some(third), "descends at the decision");
+    assert_eq!(r.outcome, FlightOutcome::Descended, "{r:?}");
+    assert!(!r.crashed);
+    assert!(r.touchdown_at_s.is_some_and(|t| t > third));
+}
+
+#[test]
+fn a_flight_reports_its_world() {
+    let f = fly(
+        &Config::paper(),
+        &flight(
+            StrategyKind::Stsmc,
+            Scenario::Hover,
+            FdiMode::Current,
+            "none",
+            1,
+        ),
+    )
+    .unwrap();
+    assert_eq!(f.report.world, octoftc_sim::World::Paper);
+    assert_eq!(f.report.outcome, FlightOutcome::Survived);
+    assert!(f.report.survived && f.report.failsafe.is_none());
 }

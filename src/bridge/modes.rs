@@ -29,7 +29,8 @@ pub fn custom_mode(mode: FlightMode) -> u32 {
         FlightMode::Position => encode(MAIN_POSCTL, 0),
         FlightMode::Altitude => encode(MAIN_ALTCTL, 0),
         FlightMode::Takeoff => encode(MAIN_AUTO, SUB_AUTO_TAKEOFF),
-        FlightMode::Land => encode(MAIN_AUTO, SUB_AUTO_LAND),
+        // PX4 reports its DESCEND navigation state as AUTO.LAND too.
+        FlightMode::Land | FlightMode::Descend => encode(MAIN_AUTO, SUB_AUTO_LAND),
         FlightMode::ReturnToLaunch => encode(MAIN_AUTO, SUB_AUTO_RTL),
         FlightMode::Mission => encode(MAIN_AUTO, SUB_AUTO_MISSION),
         FlightMode::Offboard => encode(MAIN_OFFBOARD, 0),

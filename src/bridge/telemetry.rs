@@ -88,6 +88,7 @@ fn is_auto(mode: FlightMode) -> bool {
         FlightMode::Hold
             | FlightMode::Takeoff
             | FlightMode::Land
+            | FlightMode::Descend
             | FlightMode::ReturnToLaunch
             | FlightMode::Mission
     )

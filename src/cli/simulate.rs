@@ -1,11 +1,12 @@
 //! `octoftc simulate`: one lockstep simulated flight.
 
-use super::{load_config, parse_fdi, parse_scenario, parse_strategy, Usage};
+use super::{load_config_in_world, parse_fdi, parse_scenario, parse_strategy, parse_world, Usage};
 use anyhow::Context;
 use octoftc::fdi::FdiMode;
-use octoftc::flight::{fly, parse_failures, FlightReport, FlightSpec};
+use octoftc::flight::{fly, parse_failures, FlightOutcome, FlightReport, FlightSpec};
 use octoftc::ftc::StrategyKind;
 use octoftc_mission::Scenario;
+use octoftc_sim::World;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -22,10 +23,16 @@ pub struct SimulateArgs {
     /// current (model-based detection) or paper (fixed 0.5 s after each injection).
     #[arg(long, default_value = "current", value_parser = parse_fdi)]
     fdi: FdiMode,
-    /// paper, none, or MOTOR@TIME[:EFFECTIVENESS],... e.g. "6@18.28,2@25.8" or "3@20:0.5".
+    /// paper, none, or MOTOR@TIME[:CLASS],... with CLASS stop (default), brake, seize,
+    /// prop_loss, desync or an effectiveness in (0, 1), e.g. "6@18.28,2@25.8:brake" or "3@20:0.5".
     #[arg(long, default_value = "paper")]
     failures: String,
-    /// Configuration file (TOML; tables of reference/paper-setup.toml plus ours).
+    /// The simulated world: paper (the plant is the controller's model) or realistic (plant
+    /// uncertainty, realistic sensors, gusts).
+    #[arg(long, default_value = "paper", value_parser = parse_world)]
+    world: World,
+    /// Configuration file (TOML; tables of reference/paper-setup.toml plus ours), applied on top
+    /// of the world.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Print one JSON object instead of a summary.
@@ -34,14 +41,14 @@ pub struct SimulateArgs {
 }
 
 pub fn run(args: SimulateArgs) -> Result<Result<(), anyhow::Error>, Usage> {
-    let config = load_config(&args.config)?;
+    let config = load_config_in_world(&args.config, args.world)?;
     let failures = parse_failures(&args.failures, &config).map_err(Usage)?;
     let spec = FlightSpec {
         scenario: args.scenario,
         strategy: args.strategy,
         seed: args.seed,
         fdi: args.fdi,
-        world: octoftc_sim::World::Paper,
+        world: args.world,
         failures,
         trace_every: 0,
     };
@@ -57,13 +64,22 @@ pub fn run(args: SimulateArgs) -> Result<Result<(), anyhow::Error>, Usage> {
 }
 
 fn print_summary(r: &FlightReport) {
+    let outcome = match r.outcome {
+        FlightOutcome::Survived => "survived".to_string(),
+        FlightOutcome::Landed => format!(
+            "LANDED (health said land at {:.2} s)",
+            r.failsafe_at_s.unwrap_or(f64::NAN)
+        ),
+        FlightOutcome::Descended => format!(
+            "DESCENDED (health said hover is impossible at {:.2} s: emergency descent)",
+            r.failsafe_at_s.unwrap_or(f64::NAN)
+        ),
+        FlightOutcome::Crashed => "CRASHED".to_string(),
+        FlightOutcome::Lost => "LOST".to_string(),
+    };
     println!(
-        "{} / {} / seed {} / FDI {:?}: {}",
-        r.scenario,
-        r.strategy,
-        r.seed,
-        r.fdi,
-        if r.survived { "survived" } else { "LOST" }
+        "{} / {} / seed {} / FDI {:?} / world {}: {outcome}",
+        r.scenario, r.strategy, r.seed, r.fdi, r.world
     );
     println!(
         "errors over {:.0}-{:.0} s (m):  RMS ex {:.3} ey {:.3} ez {:.3}   max ex {:.3} ey {:.3} ez {:.3}",
@@ -76,8 +92,8 @@ fn print_summary(r: &FlightReport) {
     for d in &r.detections {
         match (d.injected_at_s, d.latency_s) {
             (Some(i), Some(l)) => println!(
-                "motor {} {:?} at {:.3} s (injected {:.2} s, latency {:.3} s)",
-                d.motor, d.kind, d.detected_at_s, i, l
+                "motor {} {:?} ({:?}) at {:.3} s (injected {:.2} s, latency {:.3} s)",
+                d.motor, d.kind, d.class, d.detected_at_s, i, l
             ),
             _ => println!(
                 "motor {} {:?} at {:.3} s (no injection: false alarm)",

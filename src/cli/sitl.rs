@@ -1,7 +1,7 @@
 //! `octoftc sitl` (and `octoftc` alone): the flight stack in real time on the simulated HAL,
 //! with the MAVLink bridge, like PX4 SITL.
 
-use super::{load_config, parse_strategy, Usage};
+use super::{load_config_in_world, parse_strategy, parse_world, Usage};
 use anyhow::Context;
 use octoftc::bridge::frames::GeoOrigin;
 use octoftc::bridge::link::{self, LinkAddress};
@@ -11,7 +11,7 @@ use octoftc::flight::FlightController;
 use octoftc::ftc::StrategyKind;
 use octoftc::params::ParamStore;
 use octoftc::runtime::{self, HalKind, PacedClock, Vehicle};
-use octoftc_sim::Simulator;
+use octoftc_sim::{Simulator, World};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -28,7 +28,12 @@ pub struct SitlArgs {
     /// FTC strategy: stsmc, multiplexing or adaptive (default: the FTC_MODE parameter, STSMC).
     #[arg(long, value_parser = parse_strategy)]
     strategy: Option<StrategyKind>,
-    /// Configuration file (TOML; tables of reference/paper-setup.toml plus ours).
+    /// The simulated world: paper (the plant is the controller's model) or realistic (plant
+    /// uncertainty, realistic sensors, gusts).
+    #[arg(long, default_value = "paper", value_parser = parse_world)]
+    world: World,
+    /// Configuration file (TOML; tables of reference/paper-setup.toml plus ours), applied on top
+    /// of the world.
     #[arg(long)]
     config: Option<PathBuf>,
     /// MAVLink link (repeatable): udpout:HOST:PORT, udpin:HOST:PORT, tcpin:HOST:PORT,
@@ -76,7 +81,7 @@ impl SitlArgs {
 }
 
 pub fn run(args: SitlArgs) -> Result<Result<(), anyhow::Error>, Usage> {
-    let config = load_config(&args.config)?;
+    let config = load_config_in_world(&args.config, args.world)?;
     let _hal: HalKind = args.hal.parse().map_err(Usage)?;
     if !(args.speed.is_finite() && args.speed > 0.0 && args.speed <= 1000.0) {
         return Err(Usage(format!(
@@ -205,7 +210,7 @@ fn serve(
             let csv = runtime::flightlog::spawn_writer(&cp, vlinks.log).with_context(|| format!("creating {}", cp.display()))?;
             (Some(t), Some(task), Some(csv), Some(tp), Some(cp))
         };
-        println!("octoftc SITL: coaxial octorotor on the simulated HAL, strategy {}, loop {:.0} Hz, speed x{}", model.strategy.paper_name(), 1.0 / period_s, args.speed);
+        println!("octoftc SITL: coaxial octorotor on the simulated HAL, world {}, strategy {}, loop {:.0} Hz, speed x{}", args.world, model.strategy.paper_name(), 1.0 / period_s, args.speed);
         for (a, local) in &opened {
             match local {
                 Some(l) => println!("  MAVLink link {a} (local {l})"),

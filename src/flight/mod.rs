@@ -1,5 +1,5 @@
-//! Flights: the control pipeline ([`controller`]), lockstep simulated flights ([`simulate`])
-//! and their metrics ([`metrics`]).
+//! Flights: the control pipeline ([`controller`]), lockstep simulated flights of the deployed
+//! vehicle step (`runtime::Vehicle`, [`simulate`]) and their metrics ([`metrics`]).
 
 pub mod controller;
 pub mod metrics;

@@ -1,17 +1,27 @@
-//! One simulated flight in lockstep: the simulator advances to each control instant, the
-//! controller reads the simulated devices through the HAL traits and commands the motors.
+//! One simulated flight in lockstep: the deployed vehicle step ([`Vehicle::step`]: supervisor,
+//! health failsafes, flight controller) flown on the simulator, one control period after
+//! another on vehicle time `k * period` (no wall clock, no threads). The scenario is flown as a
+//! user would fly it, through the vehicle's request channel with the commands the MAVLink
+//! bridge sends: upload the mission, arm, start the mission at the takeoff time. Failures are
+//! the world's: scheduled in the simulator's injector. The simulator's truth (position,
+//! attitude, crash) is read for the metrics only.
 //! Deterministic: the same configuration and seed give the same flight bit for bit.
 
-use super::controller::{FlightController, Measurements};
+use super::controller::FlightController;
 use super::metrics::{AxisErrors, ErrorWindow};
 use crate::config::Config;
 use crate::fdi::{DetectionKind, Evidence, FaultClass, FdiMode, ScheduledFault};
 use crate::ftc::{HealthDecision, HealthStatus, StrategyKind};
-use octoftc_hal::{EscTelemetry, Imu, ImuSample, MotorOutputs, PositionSource, MOTORS};
-use octoftc_mission::{MissionFollower, MissionPlan, Scenario};
+use crate::runtime::{
+    lockstep_channels, Command, Event, Failsafe, FlightMode, LockstepLinks, Reply, Request,
+    Vehicle, VehicleSettings,
+};
+use octoftc_hal::MOTORS;
+use octoftc_mission::scenario::TAKEOFF_TIME_S;
+use octoftc_mission::{MissionItem, MissionPlan, Scenario};
 use octoftc_sim::{FailureEvent, Fault, MotorFailure, Simulator, World};
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
+use tokio::sync::oneshot;
 
 /// One motor fault to inject.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -131,7 +141,8 @@ pub enum FlightOutcome {
     Survived,
     /// The stack gave up the scenario (health said land) and landed under control.
     Landed,
-    /// The stack gave up the scenario and came down in an emergency descent, not crashed.
+    /// The stack gave up the scenario (health said hover is impossible) and came down in an
+    /// emergency descent without crashing.
     Descended,
     /// Hit the ground too fast or tilted past the crash limit.
     Crashed,
@@ -160,6 +171,9 @@ pub struct FlightReport {
     pub scenario: Scenario,
     pub seed: u64,
     pub fdi: FdiMode,
+    /// The simulated world the flight was flown in.
+    pub world: World,
+    /// `outcome` is `Survived`.
     pub survived: bool,
     /// RMS of the position errors over the metrics window, m.
     pub rms: AxisErrors,
@@ -182,6 +196,14 @@ pub struct FlightReport {
     pub health_decision: Option<HealthDecision>,
     pub crashed: bool,
     pub outcome: FlightOutcome,
+    /// The supervisor's answer to the health decision, if it gave up the scenario (`land` or
+    /// `descend`), and when, s.
+    pub failsafe: Option<Failsafe>,
+    pub failsafe_at_s: Option<f64>,
+    /// When the vehicle touched down at the end of that land or descent, s.
+    pub touchdown_at_s: Option<f64>,
+    /// The flight mode at the end.
+    pub final_mode: FlightMode,
     /// Wall-clock time the controller spent inside the metrics window, s (not deterministic).
     #[serde(skip)]
     pub controller_cpu_s: f64,
@@ -203,25 +225,131 @@ pub enum FlightError {
     Config(String),
     #[error("invalid failure: {0}")]
     Failure(String),
+    /// The vehicle refused a command of the scenario's script (a bug of the script or of the
+    /// configuration, e.g. a mission the trajectory limits cannot fly).
+    #[error("the vehicle refused {command}: {reason}")]
+    Refused { command: String, reason: String },
 }
 
 /// Altitude of the climb's end, from which survival is judged, s.
 const JUDGE_FROM_S: f64 = 10.0;
 /// A flight that strays this far from its reference after the climb has not survived, m.
 const LOST_AT_ERROR_M: f64 = 1.0;
+/// Below this after the climb a flight that did not give up its scenario is lost, m.
+const LOST_BELOW_ALTITUDE_M: f64 = 0.3;
+/// The scenario's user arms at this time, s (the first position fix has long arrived; the
+/// takeoff starts at [`TAKEOFF_TIME_S`]).
+const ARM_AT_S: f64 = 0.5;
+/// A flight that gave up its scenario (land, descend) and is still in the air at the end of the
+/// scenario is flown on until it is down, at most this much longer, s.
+const FAILSAFE_GRACE_S: f64 = 30.0;
 
 /// Flies one scenario in lockstep simulation, for the scenario's duration.
 pub fn fly(config: &Config, spec: &FlightSpec) -> Result<Flight, FlightError> {
     fly_for(config, spec, spec.scenario.duration_s())
 }
 
-/// Flies one scenario for `duration_s` seconds (the plan holds its last point after its end).
+/// The scenario as its user flies it: the commands, when, through the request channel.
+struct ScenarioPilot {
+    /// (time, command), in order.
+    script: Vec<(f64, Command)>,
+    next: usize,
+    pending: Vec<(String, oneshot::Receiver<Reply>)>,
+}
+
+impl ScenarioPilot {
+    /// Upload at once, arm at [`ARM_AT_S`], start the mission at the scenario's takeoff time
+    /// (its leading `HoldUntil`, which the start command replaces).
+    fn new(scenario: Scenario, config: &Config) -> Result<Self, FlightError> {
+        let e = &config.experiment;
+        let mut items = scenario.items_for(e.hover_altitude_m, e.square_side_m);
+        let start_at = match items.first() {
+            Some(MissionItem::HoldUntil { time_s }) => {
+                let t = *time_s;
+                items.remove(0);
+                t
+            }
+            _ => TAKEOFF_TIME_S,
+        };
+        // The bridge validates an upload before it reaches the vehicle; so does this user.
+        MissionPlan::new(items.clone(), config.trajectory)
+            .map_err(|e| FlightError::Config(e.to_string()))?;
+        Ok(Self {
+            script: vec![
+                (0.0, Command::SetMission(items)),
+                (ARM_AT_S.min(start_at), Command::Arm { force: false }),
+                (start_at, Command::StartMission { first: Some(0) }),
+            ],
+            next: 0,
+            pending: Vec::with_capacity(3),
+        })
+    }
+
+    /// Sends the commands due by vehicle time `t` (taken by the next step).
+    fn send_due(&mut self, t: f64, links: &LockstepLinks, slack: f64) -> Result<(), FlightError> {
+        while let Some((at, _)) = self.script.get(self.next) {
+            if *at > t + slack {
+                break;
+            }
+            let (_, command) =
+                std::mem::replace(&mut self.script[self.next], (f64::INFINITY, Command::Land));
+            self.next += 1;
+            let name = format!("{command:?}");
+            let (request, reply) = Request::new(command);
+            links
+                .requests
+                .try_send(request)
+                .map_err(|_| FlightError::Refused {
+                    command: name.clone(),
+                    reason: "request channel full".into(),
+                })?;
+            self.pending.push((name, reply));
+        }
+        Ok(())
+    }
+
+    /// Checks the answers to the commands the last step took.
+    fn check_replies(&mut self) -> Result<(), FlightError> {
+        for (name, mut rx) in self.pending.drain(..) {
+            match rx.try_recv() {
+                Ok(Reply::Accepted) => {}
+                Ok(Reply::Denied(reason)) | Ok(Reply::TemporarilyRejected(reason)) => {
+                    return Err(FlightError::Refused {
+                        command: name,
+                        reason,
+                    })
+                }
+                Err(_) => {
+                    return Err(FlightError::Refused {
+                        command: name,
+                        reason: "no answer from the vehicle".into(),
+                    })
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Flies one scenario for `duration_s` seconds (the plan holds its last point after its end);
+/// a flight that gave up its scenario is flown on until it is down (at most
+/// [`FAILSAFE_GRACE_S`] more).
+///
+/// `config` is flown as given when it was built for `spec.world` ([`Config::world`]); a
+/// configuration of another world is flown with that world's `[sim]` table.
 pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Flight, FlightError> {
     if !duration_s.is_finite() || duration_s <= 0.0 || duration_s > 1e5 {
         return Err(FlightError::Config(format!(
             "flight duration must be in (0, 1e5] s, got {duration_s}"
         )));
     }
+    let in_world;
+    let config = if config.world == spec.world {
+        config
+    } else {
+        in_world = config.in_world(spec.world);
+        &in_world
+    };
     config.validate().map_err(FlightError::Config)?;
     let mut sim = Simulator::new(config.airframe.clone(), config.sim.clone(), spec.seed)
         .map_err(|e| FlightError::Config(e.to_string()))?;
@@ -242,55 +370,68 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
             effectiveness: f.effectiveness(),
         })
         .collect();
-    let mut controller = FlightController::new(config, spec.strategy, spec.fdi, schedule);
-    let e = &config.experiment;
-    let items = spec.scenario.items_for(e.hover_altitude_m, e.square_side_m);
-    let plan = MissionPlan::new(items, config.trajectory)
-        .map_err(|e| FlightError::Config(e.to_string()))?;
-    let mut follower = MissionFollower::new(plan, [0.0; 3]);
-
+    let controller = FlightController::new(config, spec.strategy, spec.fdi, schedule);
     let dt = controller.period_s();
+    let mut pilot = ScenarioPilot::new(spec.scenario, config)?;
+    let (channels, mut links) = lockstep_channels();
+    // The supervisor settings SITL starts with (`bridge::model_of`).
+    let settings = VehicleSettings {
+        trajectory: config.trajectory,
+        ..Default::default()
+    };
+    let mut vehicle = Vehicle::new(sim, controller, settings, channels, dt * 1e6);
+
+    let e = &config.experiment;
     let steps = (duration_s / dt).round() as u64;
+    let grace_steps = (FAILSAFE_GRACE_S / dt).round() as u64;
     let [w0, w1] = e.metrics_window_s;
     let mut window = ErrorWindow::new(w0, w1);
     let mut min_alt = f64::INFINITY;
+    let mut min_alt_flying = f64::INFINITY;
     let mut max_yaw: f64 = 0.0;
     let mut max_tilt: f64 = 0.0;
     let mut lost = false;
     let mut saturated = 0u64;
-    let mut trace = Vec::new();
+    let mut trace = Vec::with_capacity(
+        (steps as usize)
+            .checked_div(spec.trace_every)
+            .map_or(0, |n| n + 1),
+    );
     let mut cpu = 0.0;
-    let mut step_times = Vec::new();
-    let takeoff_at = octoftc_mission::scenario::TAKEOFF_TIME_S;
-    let mut last_imu = ImuSample::default();
-    for k in 0..=steps {
-        let t = k as f64 * dt;
-        sim.step_to(t);
-        let imu = sim.read_imu().unwrap_or(last_imu);
-        last_imu = imu;
-        let position = sim.read_position().unwrap_or(None);
-        let esc = sim.read_esc().unwrap_or_default();
-        let (p_est, v_est) = controller.estimate();
-        let reference = follower.update(t, p_est, v_est);
-        let active = t >= takeoff_at && !sim.crashed();
-        let m = Measurements { imu, position, esc };
+    let mut step_times = Vec::with_capacity(((w1 - w0).max(0.0) / dt) as usize + 2);
+    loop {
+        let k = vehicle.steps();
+        let t = vehicle.time_s();
+        if k > steps {
+            let sup = vehicle.supervisor();
+            let coming_down = sup.failsafe().is_some() && sup.touchdown_s().is_none();
+            if !coming_down || vehicle.hal().crashed() || k > steps + grace_steps {
+                break;
+            }
+        }
+        pilot.send_due(t, &links, 0.5 * dt)?;
         let in_window = t >= w0 && t <= w1;
-        let started = in_window.then(Instant::now);
-        let out = controller.step(t, &m, &reference, 0.0, active);
-        if let Some(s) = started {
-            let d = s.elapsed().as_secs_f64();
+        vehicle.time_controller(in_window);
+        vehicle.step();
+        pilot.check_replies()?;
+        while let Ok(ev) = links.events.try_recv() {
+            // Texts are for an operator; a lockstep flight has none. Drained so none is dropped.
+            let _: Event = ev;
+        }
+        if in_window {
+            let d = vehicle.controller_s();
             cpu += d;
             step_times.push(d);
         }
-        // A refused command keeps the previous one in force; the controller never sends NaN.
-        let _ = sim.set_speeds(&out.command);
-        if active && out.allocation.saturated {
+        let tel = vehicle.telemetry();
+        if tel.saturated {
             saturated += 1;
         }
-        let truth = *sim.truth();
-        let err = std::array::from_fn(|i| truth.position_m[i] - reference.position[i]);
+        let truth = vehicle.hal().truth();
+        let reference = tel.reference_m;
+        let err: [f64; 3] = std::array::from_fn(|i| truth.position_m[i] - reference[i]);
         window.push(t, err);
-        if t >= w0 && t <= w1 {
+        if in_window {
             let [phi, theta, psi] = truth.attitude_rad;
             max_yaw = max_yaw.max(crate::control::smc::wrap_angle(psi).abs().to_degrees());
             max_tilt = max_tilt.max(
@@ -302,6 +443,9 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
         }
         if t >= JUDGE_FROM_S {
             min_alt = min_alt.min(truth.position_m[2]);
+        }
+        if t >= JUDGE_FROM_S && vehicle.supervisor().failsafe().is_none() {
+            min_alt_flying = min_alt_flying.min(truth.position_m[2]);
             let n = (err[0] * err[0] + err[1] * err[1] + err[2] * err[2]).sqrt();
             if !n.is_finite() || n > LOST_AT_ERROR_M {
                 lost = true;
@@ -311,17 +455,18 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
             trace.push(TraceSample {
                 t,
                 position: truth.position_m,
-                reference: reference.position,
+                reference,
                 velocity: truth.velocity_m_s,
                 attitude: truth.attitude_rad,
-                command_rad_s: out.command.speed_rad_s,
+                command_rad_s: tel.motor_command_rad_s,
                 speed_rad_s: truth.motor_speed_rad_s,
-                current_a: esc.map(|e| e.current_a),
-                fdi_effectiveness: controller.fdi_status().effectiveness,
+                current_a: tel.esc.map(|e| e.current_a),
+                fdi_effectiveness: tel.fdi_effectiveness,
             });
         }
     }
-    let detections = controller
+    let detections = vehicle
+        .controller()
         .detections()
         .iter()
         .map(|d| {
@@ -345,14 +490,29 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
             }
         })
         .collect();
-    let crashed = sim.crashed();
-    let health = controller.health().copied();
+    let crashed = vehicle.hal().crashed();
+    let health = vehicle.controller().health().copied();
+    let sup = vehicle.supervisor();
+    let failsafe = sup.failsafe();
+    let touchdown = sup
+        .touchdown_s()
+        .filter(|td| failsafe.is_some_and(|(_, at)| *td >= at));
+    let outcome = match (crashed, failsafe, touchdown) {
+        (true, _, _) => FlightOutcome::Crashed,
+        (false, Some((Failsafe::Land, _)), Some(_)) => FlightOutcome::Landed,
+        (false, Some((Failsafe::Descend, _)), Some(_)) => FlightOutcome::Descended,
+        // Gave up the scenario and still not down after the grace time.
+        (false, Some(_), None) => FlightOutcome::Lost,
+        (false, None, _) if lost || min_alt_flying <= LOST_BELOW_ALTITUDE_M => FlightOutcome::Lost,
+        (false, None, _) => FlightOutcome::Survived,
+    };
     let report = FlightReport {
         strategy: spec.strategy,
         scenario: spec.scenario,
         seed: spec.seed,
         fdi: spec.fdi,
-        survived: !crashed && !lost && min_alt > 0.3,
+        world: spec.world,
+        survived: outcome == FlightOutcome::Survived,
         rms: window.rms(),
         max: window.max(),
         metrics_window_s: [w0, w1],
@@ -362,17 +522,15 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
         detections,
         saturated_steps: saturated,
         saturated_time_s: saturated as f64 * dt,
-        control_steps: steps + 1,
+        control_steps: vehicle.steps(),
         health_decision: health.map(|h| h.decision()),
         health,
         crashed,
-        outcome: if crashed {
-            FlightOutcome::Crashed
-        } else if lost || min_alt <= 0.3 {
-            FlightOutcome::Lost
-        } else {
-            FlightOutcome::Survived
-        },
+        outcome,
+        failsafe: failsafe.map(|f| f.0),
+        failsafe_at_s: failsafe.map(|f| f.1),
+        touchdown_at_s: touchdown,
+        final_mode: sup.mode(),
         controller_cpu_s: cpu,
         controller_step_s: step_times,
     };

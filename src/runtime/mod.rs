@@ -8,9 +8,11 @@
 //! - [`timing`]: wake-up jitter, compute time and overruns in fixed-size histograms.
 //! - [`hal`]: [`FlightHal`], the device traits plus what a loop needs (the simulator implements it).
 //! - [`supervisor`]: arming, flight modes, takeoff/land/RTL/mission/offboard guidance, landing
-//!   detection and what to do about the FTC's health decision (pure).
+//!   detection and what to do about the FTC's health decision: land, or an emergency descent
+//!   when hover is impossible (pure).
 //! - [`vehicle`]: [`Vehicle`], one control step (`step`) and the paced loop (`run`), publishing
-//!   [`Telemetry`] and [`Event`]s and taking [`Request`]s.
+//!   [`Telemetry`] and [`Event`]s and taking [`Request`]s. Lockstep flights
+//!   (`flight::fly`) drive the same `step` one period after another on [`lockstep_channels`].
 //!
 //! Frames: the stack's earth frame (x forward/north, y left, z up) throughout.
 
@@ -25,6 +27,7 @@ pub use clock::{Clock, LockstepClock, PacedClock};
 pub use hal::{FlightHal, HalKind, InjectError};
 pub use supervisor::{Supervisor, VehicleSettings};
 pub use timing::{LoopTiming, TimingSummary};
+pub use vehicle::{lockstep_channels, LockstepLinks};
 pub use vehicle::{LogSample, Vehicle, VehicleChannels, VehicleLinks};
 
 use crate::flight::FlightController;
@@ -52,6 +55,23 @@ pub enum FlightMode {
     Mission,
     /// Follow SET_POSITION_TARGET_LOCAL_NED setpoints (PX4 OFFBOARD).
     Offboard,
+    /// Emergency descent (PX4 DESCEND, reported as AUTO.LAND as PX4 does): level, x/y given up
+    /// (no position hold, the horizontal velocity is not fought), down at a fixed rate
+    /// ([`VehicleSettings::descend_speed_m_s`]); motors off on touchdown. Entered when health
+    /// says the remaining motors cannot hover.
+    Descend,
+}
+
+/// What the supervisor did about the FTC's health decision (PX4's failsafe actions).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Failsafe {
+    /// Health said land (little margin, or two axes tied together): a normal landing where it
+    /// is, x/y held (PX4 AUTO.LAND).
+    Land,
+    /// Health said hover is impossible: an emergency descent that spends what thrust is left on
+    /// attitude and a fixed sink rate, not on x/y ([`FlightMode::Descend`], PX4 DESCEND).
+    Descend,
 }
 
 /// Landed state (EXTENDED_SYS_STATE).
@@ -240,6 +260,8 @@ pub struct Telemetry {
     pub position_ok: bool,
     /// Commanded rotor speeds, rad/s.
     pub motor_command_rad_s: [f64; MOTORS],
+    /// Some motor was at a limit (0 or F_max) in this step's allocation.
+    pub saturated: bool,
     /// ESC telemetry (measured current and speed).
     pub esc: [EscSample; MOTORS],
     /// The FDI's declared effectiveness of each motor (1 healthy, 0 failed).

@@ -10,8 +10,18 @@
 //! not a takeoff; a RETURN_TO_LAUNCH item ends the mission (state complete) and switches to
 //! return-to-launch; a mission that ends elsewhere holds at its last position. Mission yaw is
 //! not flown: the heading stays where it is.
+//!
+//! Health failsafes, after PX4's: when the FTC's health says `Land` (hover holds, but with
+//! little margin or two axes tied together) the vehicle lands where it is, holding x/y (PX4's
+//! actuator-failure action "land"). When it says `Uncontrollable` (no motor forces within the
+//! limits hover), holding x/y would spend on tilting thrust that cannot even hold the weight, so
+//! the vehicle enters an emergency descent as PX4's DESCEND mode flies it without a position
+//! estimate: x/y given up (the horizontal velocity is not fought), attitude level, a fixed sink
+//! rate, motors off on touchdown. Whether it touches down slowly enough is the plant's answer.
 
-use super::{Command, Event, FlightMode, LandedState, MissionState, Reply, Setpoint, Severity};
+use super::{
+    Command, Event, Failsafe, FlightMode, LandedState, MissionState, Reply, Setpoint, Severity,
+};
 use crate::ftc::{HealthDecision, HealthStatus};
 use octoftc_mission::{
     MissionFollower, MissionItem, MissionPlan, Reference, TrajectoryLimits,
@@ -35,6 +45,9 @@ pub struct VehicleSettings {
     /// Trajectory generator limits of every motion [TRJ_MAX_ACC, TRJ_MAX_VEL]; default the
     /// paper's Algorithm 1 (0.2 m/s^2, 0.3 m/s, 0.01 s).
     pub trajectory: TrajectoryLimits,
+    /// Sink rate of an emergency descent, m/s. Default 0.7 m/s, PX4's MPC_LAND_SPEED default
+    /// (the speed PX4's DESCEND flies), under the simulator's 1 m/s crash touchdown speed.
+    pub descend_speed_m_s: f64,
 }
 
 impl Default for VehicleSettings {
@@ -46,6 +59,7 @@ impl Default for VehicleSettings {
             disarm_preflight_s: 10.0,
             offboard_timeout_s: 1.0,
             trajectory: TrajectoryLimits::default(),
+            descend_speed_m_s: 0.7,
         }
     }
 }
@@ -76,6 +90,8 @@ pub struct Guidance {
 const MAX_ARM_TILT_RAD: f64 = 0.35;
 /// Below this the vehicle counts as on the ground for the supervisor, m.
 const GROUND_ALTITUDE_M: f64 = LANDED_ALTITUDE_M;
+/// An emergency descent has touched down once on the ground and sinking slower than this, m/s.
+const DESCEND_LANDED_SPEED_M_S: f64 = 0.25;
 
 enum Guide {
     /// Hold this reference.
@@ -89,6 +105,13 @@ enum Guide {
         prefix: usize,
     },
     Offboard(Reference),
+    /// Emergency descent from altitude `z0` (m) started at `t0` (s); `reference` is this
+    /// step's.
+    Descend {
+        z0: f64,
+        t0: f64,
+        reference: Reference,
+    },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -122,6 +145,8 @@ pub struct Supervisor {
     position: [f64; 3],
     velocity: [f64; 3],
     events: Vec<Event>,
+    failsafe: Option<(Failsafe, f64)>,
+    touchdown_s: Option<f64>,
 }
 
 fn wp(position_m: [f64; 3]) -> MissionItem {
@@ -155,6 +180,8 @@ impl Supervisor {
             position: [0.0; 3],
             velocity: [0.0; 3],
             events: Vec::with_capacity(16),
+            failsafe: None,
+            touchdown_s: None,
         }
     }
 
@@ -183,6 +210,15 @@ impl Supervisor {
         self.mission_state
     }
 
+    /// The health failsafe taken in this flight (since arming) and when, s.
+    pub fn failsafe(&self) -> Option<(Failsafe, f64)> {
+        self.failsafe
+    }
+    /// When the vehicle last touched down at the end of a land or descent, s.
+    pub fn touchdown_s(&self) -> Option<f64> {
+        self.touchdown_s
+    }
+
     /// Events since the last call.
     pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
         self.events.drain(..)
@@ -199,6 +235,7 @@ impl Supervisor {
     fn current_reference(&self) -> Reference {
         match &self.guide {
             Guide::Hold(r) | Guide::Offboard(r) => *r,
+            Guide::Descend { reference, .. } => *reference,
             Guide::Follow { follower, .. } => follower.reference(),
         }
     }
@@ -283,6 +320,25 @@ impl Supervisor {
             }
             Err(e) => Reply::Denied(format!("land refused: {e}")),
         }
+    }
+
+    /// The emergency descent, from the estimated altitude (the vehicle may already be sinking).
+    fn start_descend(&mut self) -> Reply {
+        if !self.engaged {
+            return Reply::Denied("descend refused: not flying".into());
+        }
+        self.mode = FlightMode::Descend;
+        if self.mission_state == MissionState::Active {
+            self.mission_state = MissionState::Paused;
+        }
+        let z0 = self.position[2].max(0.0);
+        self.guide = Guide::Descend {
+            z0,
+            t0: self.t,
+            reference: Reference::hold([self.position[0], self.position[1], z0]),
+        };
+        self.landed_at = None;
+        Reply::Accepted
     }
 
     fn start_rtl(&mut self) -> Reply {
@@ -387,6 +443,8 @@ impl Supervisor {
         }
         self.armed = true;
         self.armed_at = self.t;
+        self.failsafe = None;
+        self.touchdown_s = None;
         self.took_off = false;
         self.landed_at = None;
         self.home = [self.position[0], self.position[1], 0.0];
@@ -533,6 +591,7 @@ impl Supervisor {
             }
             FlightMode::Takeoff => self.start_takeoff(self.settings.takeoff_altitude_m),
             FlightMode::Land => self.start_land(),
+            FlightMode::Descend => self.start_descend(),
             FlightMode::ReturnToLaunch => self.start_rtl(),
             FlightMode::Mission => {
                 let seq = if self.mission_state == MissionState::Complete {
@@ -570,23 +629,34 @@ impl Supervisor {
         }
     }
 
-    /// The FTC's health after an FDI decision: land when it says so.
+    /// The FTC's health after an FDI decision: land when it says land, descend when hover is
+    /// impossible (see the module documentation). A descent is never turned back into a land.
     pub fn on_health(&mut self, health: &HealthStatus) {
+        let descending = self.mode == FlightMode::Descend;
         match health.decision() {
             HealthDecision::Continue => {}
-            HealthDecision::Land if self.engaged && self.mode != FlightMode::Land => {
+            HealthDecision::Land
+                if self.engaged && self.mode != FlightMode::Land && !descending =>
+            {
                 self.text(
                     Severity::Critical,
                     "health: too little control authority left, landing now",
                 );
-                let _ = self.start_land();
+                if self.mission_state == MissionState::Active {
+                    self.mission_state = MissionState::Paused;
+                }
+                if self.start_land() == Reply::Accepted {
+                    self.failsafe = Some((Failsafe::Land, self.t));
+                }
             }
-            HealthDecision::Uncontrollable if self.engaged && self.mode != FlightMode::Land => {
+            HealthDecision::Uncontrollable if self.engaged && !descending => {
                 self.text(
                     Severity::Emergency,
-                    "health: hover impossible with the remaining motors, landing",
+                    "health: hover impossible with the remaining motors: emergency descent, position given up",
                 );
-                let _ = self.start_land();
+                if self.start_descend() == Reply::Accepted {
+                    self.failsafe = Some((Failsafe::Descend, self.t));
+                }
             }
             _ => {}
         }
@@ -648,8 +718,22 @@ impl Supervisor {
                 }
             }
         }
-        let mut finished = None;
         let mut landed = false;
+        if let Guide::Descend { z0, t0, reference } = &mut self.guide {
+            let rate = self.settings.descend_speed_m_s;
+            let z = (*z0 - rate * (t - *t0)).max(0.0);
+            // x/y given up: the reference is where the vehicle is, moving as it moves, so the
+            // position loop asks for no horizontal acceleration (a level attitude).
+            *reference = Reference {
+                position: [position[0], position[1], z],
+                velocity: [velocity[0], velocity[1], if z > 0.0 { -rate } else { 0.0 }],
+                acceleration: [0.0; 3],
+            };
+            // On the ground and no longer sinking (PX4's land detector looks at the same).
+            landed =
+                position[2] <= GROUND_ALTITUDE_M && velocity[2].abs() < DESCEND_LANDED_SPEED_M_S;
+        }
+        let mut finished = None;
         let mut new_reached = Vec::new();
         let mut current_seq = None;
         if let Guide::Follow {
@@ -694,6 +778,7 @@ impl Supervisor {
             // On the ground at the end of a land: motors off, disarm after the delay.
             self.engaged = false;
             self.landed_at = Some(t);
+            self.touchdown_s = Some(t);
             self.text(Severity::Info, "landed");
         }
         if let Some((purpose, end_seq)) = finished {
@@ -744,6 +829,7 @@ impl Supervisor {
             return LandedState::OnGround;
         }
         let descending = match &self.guide {
+            Guide::Descend { .. } => return LandedState::Landing,
             Guide::Follow { follower, .. } => {
                 let item = follower
                     .current_item()
@@ -893,25 +979,77 @@ mod tests {
         );
     }
 
-    #[test]
-    fn an_unhealthy_vehicle_lands() {
+    fn health_without(motors: &[usize]) -> HealthStatus {
         use crate::allocation::{Allocator, Vector8};
         use crate::ftc::HealthAssessor;
         let a = octoftc_hal::Airframe::paper();
         let assessor = HealthAssessor::new(&a, Allocator::new(&a, Default::default()));
         let mut e = Vector8::repeat(1.0);
-        for m in [1, 2, 3] {
+        for m in motors {
             e[m - 1] = 0.0;
         }
-        let h = assessor.assess(&e);
+        assessor.assess(&e)
+    }
+
+    fn hovering() -> (Supervisor, [f64; 3]) {
         let mut s = Supervisor::new(VehicleSettings::default());
         let mut pos = [0.0; 3];
         s.update(0.0, 0.01, pos, [0.0; 3]);
         s.handle(Command::Arm { force: false }, &ctx());
         s.handle(Command::Takeoff { altitude_m: None }, &ctx());
         fly(&mut s, 0.0, 12.0, &mut pos);
+        (s, pos)
+    }
+
+    #[test]
+    fn a_vehicle_with_little_margin_left_lands() {
+        // Motors 2, 4, 5, 7: hover holds but two axes are tied together (rank 3).
+        let h = health_without(&[2, 4, 5, 7]);
+        assert_eq!(h.decision(), HealthDecision::Land);
+        let (mut s, mut pos) = hovering();
         s.on_health(&h);
         assert_eq!(s.mode(), FlightMode::Land);
+        assert_eq!(s.failsafe().map(|f| f.0), Some(Failsafe::Land));
+        fly(&mut s, 12.0, 30.0, &mut pos);
+        assert!(!s.armed() && s.touchdown_s().is_some());
+    }
+
+    #[test]
+    fn a_vehicle_that_cannot_hover_descends_at_the_fixed_rate_giving_up_x_y() {
+        // Motors 1, 2, 3: the paper's Table 3 "no solution".
+        let h = health_without(&[1, 2, 3]);
+        assert_eq!(h.decision(), HealthDecision::Uncontrollable);
+        let (mut s, _) = hovering();
+        s.on_health(&h);
+        assert_eq!(s.mode(), FlightMode::Descend);
+        assert_eq!(s.failsafe().map(|f| f.0), Some(Failsafe::Descend));
+        assert_eq!(s.landed_state(), LandedState::Landing);
+        // Health saying land later does not turn the descent into a landing that holds x/y.
+        s.on_health(&health_without(&[2, 4, 5, 7]));
+        assert_eq!(s.mode(), FlightMode::Descend);
+        // A vehicle drifting sideways at 0.2 m/s: the reference follows it, never pulls it back.
+        let mut pos = [0.0, 0.0, 1.0];
+        let vel = [0.2, 0.0, -0.7];
+        let dt = 0.01;
+        let mut t = 12.0;
+        for _ in 0..400 {
+            t += dt;
+            let g = s.update(t, dt, pos, vel);
+            if g.active {
+                assert_eq!(&g.reference.position[..2], &pos[..2]);
+                assert_eq!(&g.reference.velocity[..2], &vel[..2]);
+                assert!(g.reference.velocity[2] == -0.7 || g.reference.position[2] == 0.0);
+                pos[0] += vel[0] * dt;
+                pos[2] = (pos[2] - 0.7 * dt).max(0.0);
+            }
+            if pos[2] <= 0.0 {
+                // Resting on the ground.
+                let g = s.update(t + dt, dt, pos, [0.0; 3]);
+                assert!(!g.active, "motors off on touchdown");
+                break;
+            }
+        }
+        assert!(s.touchdown_s().is_some());
     }
 
     #[test]

@@ -44,12 +44,13 @@ pub struct LogSample {
     pub truth: Option<TruthState>,
 }
 
-/// The loop's ends of the channels.
+/// The loop's ends of the channels. A lockstep flight ([`lockstep_channels`]) has no telemetry
+/// watch and no log: its driver reads [`Vehicle::telemetry`] after each step.
 pub struct VehicleChannels {
     pub requests: mpsc::Receiver<Request>,
-    pub telemetry: watch::Sender<Telemetry>,
+    pub telemetry: Option<watch::Sender<Telemetry>>,
     pub events: mpsc::Sender<Event>,
-    pub log: mpsc::Sender<LogSample>,
+    pub log: Option<mpsc::Sender<LogSample>>,
 }
 
 /// The other ends, for the bridge and the logger.
@@ -69,15 +70,40 @@ pub fn channels(initial: Telemetry) -> (VehicleChannels, VehicleLinks) {
     (
         VehicleChannels {
             requests: req_rx,
-            telemetry: tel_tx,
+            telemetry: Some(tel_tx),
             events: ev_tx,
-            log: log_tx,
+            log: Some(log_tx),
         },
         VehicleLinks {
             requests: req_tx,
             telemetry: tel_rx,
             events: ev_rx,
             log: log_rx,
+        },
+    )
+}
+
+/// The driver's ends of a lockstep vehicle's channels: requests in, events out.
+pub struct LockstepLinks {
+    pub requests: mpsc::Sender<Request>,
+    pub events: mpsc::Receiver<Event>,
+}
+
+/// Channels for a vehicle stepped in lockstep by its driver (no telemetry watch, no flight log:
+/// nothing costly per step).
+pub fn lockstep_channels() -> (VehicleChannels, LockstepLinks) {
+    let (req_tx, req_rx) = mpsc::channel(REQUEST_CAPACITY);
+    let (ev_tx, ev_rx) = mpsc::channel(EVENT_CAPACITY);
+    (
+        VehicleChannels {
+            requests: req_rx,
+            telemetry: None,
+            events: ev_tx,
+            log: None,
+        },
+        LockstepLinks {
+            requests: req_tx,
+            events: ev_rx,
         },
     )
 }
@@ -103,6 +129,8 @@ pub struct Vehicle<H: FlightHal> {
     dropped_logs: u64,
     log_every: u64,
     telemetry: Telemetry,
+    time_controller: bool,
+    controller_s: f64,
 }
 
 fn tilt(att: [f64; 3]) -> f64 {
@@ -119,7 +147,10 @@ impl<H: FlightHal> Vehicle<H> {
         wall_period_us: f64,
     ) -> Self {
         let dt = controller.period_s();
-        let telemetry = *channels.telemetry.borrow();
+        let telemetry = channels
+            .telemetry
+            .as_ref()
+            .map_or_else(|| Self::initial_telemetry(&controller), |t| *t.borrow());
         Self {
             hal,
             controller,
@@ -140,6 +171,8 @@ impl<H: FlightHal> Vehicle<H> {
             dropped_logs: 0,
             log_every: ((1.0 / LOG_RATE_HZ) / dt).round().max(1.0) as u64,
             telemetry,
+            time_controller: false,
+            controller_s: 0.0,
         }
     }
 
@@ -159,6 +192,7 @@ impl<H: FlightHal> Vehicle<H> {
             home_m: [0.0; 3],
             position_ok: false,
             motor_command_rad_s: [0.0; MOTORS],
+            saturated: false,
             esc: [EscSample::default(); MOTORS],
             fdi_effectiveness: [1.0; MOTORS],
             motor_failed: [false; MOTORS],
@@ -196,6 +230,22 @@ impl<H: FlightHal> Vehicle<H> {
 
     pub fn telemetry(&self) -> &Telemetry {
         &self.telemetry
+    }
+
+    /// Steps taken so far (the next step is step `k`).
+    pub fn steps(&self) -> u64 {
+        self.k
+    }
+
+    /// Measure the wall time of the flight controller in each step (for the campaign's
+    /// timing tables; off by default: it reads the clock twice per step).
+    pub fn time_controller(&mut self, on: bool) {
+        self.time_controller = on;
+    }
+
+    /// Wall time the flight controller took in the last step, s (0 unless timed).
+    pub fn controller_s(&self) -> f64 {
+        self.controller_s
     }
 
     /// Loop timing since the start.
@@ -325,6 +375,7 @@ impl<H: FlightHal> Vehicle<H> {
         let (p_est, v_est) = self.controller.estimate();
         let guidance = self.supervisor.update(t, dt, p_est, v_est);
         let m = Measurements { imu, position, esc };
+        let started = self.time_controller.then(Instant::now);
         let out = self.controller.step(
             t,
             &m,
@@ -332,6 +383,7 @@ impl<H: FlightHal> Vehicle<H> {
             guidance.yaw_rad,
             guidance.active,
         );
+        self.controller_s = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         if let Err(e) = self.hal.set_speeds(&out.command) {
             tracing::error!(error = ?e, "motor command refused by the HAL");
         }
@@ -364,6 +416,7 @@ impl<H: FlightHal> Vehicle<H> {
             home_m: self.supervisor.home(),
             position_ok: self.position_ok,
             motor_command_rad_s: out.command.speed_rad_s,
+            saturated: guidance.active && out.allocation.saturated,
             esc,
             fdi_effectiveness: fdi.effectiveness,
             motor_failed: fdi.failed,
@@ -380,7 +433,9 @@ impl<H: FlightHal> Vehicle<H> {
             timing_window: self.window,
             pending_requests: self.channels.requests.len(),
         };
-        self.channels.telemetry.send_replace(self.telemetry);
+        if let Some(tx) = &self.channels.telemetry {
+            tx.send_replace(self.telemetry);
+        }
         // Events after the telemetry they describe, so a reader never sees an older state.
         let events: Vec<Event> = self.supervisor.drain_events().collect();
         for e in events {
@@ -389,13 +444,15 @@ impl<H: FlightHal> Vehicle<H> {
         if !out.detections.is_empty() {
             self.on_detections(&out.detections);
         }
-        if self.k.is_multiple_of(self.log_every) {
-            let sample = LogSample {
-                telemetry: self.telemetry,
-                truth: self.hal.truth(),
-            };
-            if self.channels.log.try_send(sample).is_err() {
-                self.dropped_logs += 1;
+        if let Some(log) = &self.channels.log {
+            if self.k.is_multiple_of(self.log_every) {
+                let sample = LogSample {
+                    telemetry: self.telemetry,
+                    truth: self.hal.truth(),
+                };
+                if log.try_send(sample).is_err() {
+                    self.dropped_logs += 1;
+                }
             }
         }
         self.k += 1;
