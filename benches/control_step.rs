@@ -2,73 +2,53 @@
 //! allocation + FDI), healthy and after the paper's four failures, and of a whole 50 s flight
 //! in lockstep simulation. The physics step has its own bench in `sim/benches`.
 //!
-//! The control step is measured in closed loop: the simulator keeps flying the vehicle
-//! between steps (untimed), so the controller sees what it sees in flight.
+//! The control step is measured in closed loop inside the deployed vehicle step
+//! (`LockstepFlight`, the loop `fly` drives): the vehicle times its flight controller, the
+//! rest of the step (simulator, supervisor) runs untimed, so the controller sees what it sees
+//! in flight.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use octoftc::config::Config;
-use octoftc::fdi::{FdiMode, ScheduledFault};
-use octoftc::flight::{fly, parse_failures, FlightController, FlightSpec, Measurements};
+use octoftc::fdi::FdiMode;
+use octoftc::flight::{fly, parse_failures, FlightSpec, LockstepFlight};
 use octoftc::ftc::StrategyKind;
-use octoftc_hal::{EscTelemetry, Imu, MotorOutputs, PositionSource};
-use octoftc_mission::{MissionFollower, Scenario};
-use octoftc_sim::Simulator;
-use std::time::{Duration, Instant};
+use octoftc_mission::Scenario;
+use std::time::Duration;
 
-/// A hover flight in lockstep, steppable one control period at a time.
+/// A hover flight in lockstep (the deployed vehicle step), steppable one period at a time.
 struct ClosedLoop {
-    sim: Simulator,
-    ctl: FlightController,
-    follower: MissionFollower,
-    k: u64,
+    flight: LockstepFlight,
+    period_s: f64,
 }
 
 impl ClosedLoop {
     fn new(strategy: StrategyKind, failures: &str) -> Self {
         let config = Config::paper();
-        let failures = parse_failures(failures, &config).unwrap();
-        let mut sim = Simulator::new(config.airframe.clone(), config.sim.clone(), 1).unwrap();
-        let mut schedule = Vec::new();
-        for f in &failures {
-            sim.injector_mut()
-                .schedule(octoftc_sim::FailureEvent {
-                    time_s: f.time_s,
-                    fault: f.fault(),
-                })
-                .unwrap();
-            schedule.push(ScheduledFault {
-                motor: f.motor,
-                injected_at_s: f.time_s,
-                effectiveness: f.effectiveness(),
-            });
-        }
-        let ctl = FlightController::new(&config, strategy, FdiMode::Paper, schedule);
-        let follower = MissionFollower::new(Scenario::Hover.plan(config.trajectory), [0.0; 3]);
+        let spec = FlightSpec {
+            scenario: Scenario::Hover,
+            strategy,
+            seed: 1,
+            fdi: FdiMode::Paper,
+            world: octoftc_sim::World::Paper,
+            failures: parse_failures(failures, &config).unwrap(),
+            trace_every: 0,
+        };
+        let mut flight = LockstepFlight::new(&config, &spec).unwrap();
+        flight.vehicle_mut().time_controller(true);
         Self {
-            sim,
-            ctl,
-            follower,
-            k: 0,
+            period_s: flight.vehicle().controller().period_s(),
+            flight,
         }
     }
 
-    /// One period; returns the time spent in the controller alone.
+    fn time_s(&self) -> f64 {
+        self.flight.vehicle().time_s()
+    }
+
+    /// One period; returns the time spent in the flight controller alone.
     fn step(&mut self) -> Duration {
-        let t = self.k as f64 * self.ctl.period_s();
-        self.k += 1;
-        self.sim.step_to(t);
-        let m = Measurements {
-            imu: self.sim.read_imu().unwrap_or_default(),
-            position: self.sim.read_position().unwrap_or(None),
-            esc: self.sim.read_esc().unwrap_or_default(),
-        };
-        let (p, v) = self.ctl.estimate();
-        let r = self.follower.update(t, p, v);
-        let start = Instant::now();
-        let out = self.ctl.step(t, black_box(&m), &r, 0.0, t >= 1.0);
-        let spent = start.elapsed();
-        self.sim.set_speeds(&black_box(out.command)).unwrap();
-        spent
+        self.flight.step().unwrap();
+        Duration::from_secs_f64(black_box(self.flight.vehicle().controller_s()))
     }
 }
 
@@ -76,7 +56,7 @@ fn control_steps(c: &mut Criterion) {
     for strategy in StrategyKind::ALL {
         for (label, failures) in [("healthy", "none"), ("four_failures", "paper")] {
             let mut cl = ClosedLoop::new(strategy, failures);
-            while cl.k as f64 * cl.ctl.period_s() < 45.0 {
+            while cl.time_s() < 45.0 - 0.5 * cl.period_s {
                 cl.step();
             }
             c.bench_function(&format!("control_step/{strategy}/{label}"), |b| {

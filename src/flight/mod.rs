@@ -9,5 +9,5 @@ pub use controller::{FlightController, Measurements, StepOutput};
 pub use metrics::{AxisErrors, ErrorWindow};
 pub use simulate::{
     fly, fly_for, parse_failures, DetectionReport, FailureSpec, Flight, FlightError, FlightOutcome,
-    FlightReport, FlightSpec, TraceSample,
+    FlightReport, FlightSpec, LockstepFlight, TraceSample,
 };

@@ -13,8 +13,8 @@ use crate::config::Config;
 use crate::fdi::{DetectionKind, Evidence, FaultClass, FdiMode, ScheduledFault};
 use crate::ftc::{HealthDecision, HealthStatus, StrategyKind};
 use crate::runtime::{
-    lockstep_channels, Command, Event, Failsafe, FlightMode, LockstepLinks, Reply, Request,
-    Vehicle, VehicleSettings,
+    lockstep_channels, Command, Failsafe, FlightMode, LockstepLinks, Reply, Request, Vehicle,
+    VehicleSettings,
 };
 use octoftc_hal::MOTORS;
 use octoftc_mission::scenario::TAKEOFF_TIME_S;
@@ -331,56 +331,97 @@ impl ScenarioPilot {
     }
 }
 
+/// A scenario flown one control step at a time: the vehicle SITL flies (supervisor, health
+/// failsafes, flight controller) on the simulator, and the scenario's user sending its
+/// commands through the request channel. What [`fly`] drives; benches step it themselves.
+pub struct LockstepFlight {
+    vehicle: Vehicle<Simulator>,
+    pilot: ScenarioPilot,
+    links: LockstepLinks,
+    config: Config,
+}
+
+impl LockstepFlight {
+    /// `config` is flown as given when it was built for `spec.world` ([`Config::world`]); a
+    /// configuration of another world is flown with that world's `[sim]` table.
+    pub fn new(config: &Config, spec: &FlightSpec) -> Result<Self, FlightError> {
+        let config = config.in_world(spec.world);
+        config.validate().map_err(FlightError::Config)?;
+        let mut sim = Simulator::new(config.airframe.clone(), config.sim.clone(), spec.seed)
+            .map_err(|e| FlightError::Config(e.to_string()))?;
+        for f in &spec.failures {
+            sim.injector_mut()
+                .schedule(FailureEvent {
+                    time_s: f.time_s,
+                    fault: f.fault(),
+                })
+                .map_err(|e| FlightError::Failure(e.to_string()))?;
+        }
+        let schedule: Vec<ScheduledFault> = spec
+            .failures
+            .iter()
+            .map(|f| ScheduledFault {
+                motor: f.motor,
+                injected_at_s: f.time_s,
+                effectiveness: f.effectiveness(),
+            })
+            .collect();
+        let controller = FlightController::new(&config, spec.strategy, spec.fdi, schedule);
+        let dt = controller.period_s();
+        let pilot = ScenarioPilot::new(spec.scenario, &config)?;
+        let (channels, links) = lockstep_channels();
+        // The supervisor settings SITL starts with (`bridge::model_of`).
+        let settings = VehicleSettings {
+            trajectory: config.trajectory,
+            ..Default::default()
+        };
+        let vehicle = Vehicle::new(sim, controller, settings, channels, dt * 1e6);
+        Ok(Self {
+            vehicle,
+            pilot,
+            links,
+            config,
+        })
+    }
+
+    /// One control step at vehicle time `k * period`, with the user's commands due by then.
+    pub fn step(&mut self) -> Result<(), FlightError> {
+        let t = self.vehicle.time_s();
+        let half_period = 0.5 / self.config.control.rate_hz;
+        self.pilot.send_due(t, &self.links, half_period)?;
+        self.vehicle.step();
+        self.pilot.check_replies()?;
+        // Texts are for an operator; a lockstep flight has none. Drained so none is dropped.
+        while self.links.events.try_recv().is_ok() {}
+        Ok(())
+    }
+
+    pub fn vehicle(&self) -> &Vehicle<Simulator> {
+        &self.vehicle
+    }
+
+    pub fn vehicle_mut(&mut self) -> &mut Vehicle<Simulator> {
+        &mut self.vehicle
+    }
+
+    /// The configuration flown (in the spec's world).
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+}
+
 /// Flies one scenario for `duration_s` seconds (the plan holds its last point after its end);
 /// a flight that gave up its scenario is flown on until it is down (at most
-/// [`FAILSAFE_GRACE_S`] more).
-///
-/// `config` is flown as given when it was built for `spec.world` ([`Config::world`]); a
-/// configuration of another world is flown with that world's `[sim]` table.
+/// [`FAILSAFE_GRACE_S`] more). The world as in [`LockstepFlight::new`].
 pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Flight, FlightError> {
     if !duration_s.is_finite() || duration_s <= 0.0 || duration_s > 1e5 {
         return Err(FlightError::Config(format!(
             "flight duration must be in (0, 1e5] s, got {duration_s}"
         )));
     }
-    let in_world;
-    let config = if config.world == spec.world {
-        config
-    } else {
-        in_world = config.in_world(spec.world);
-        &in_world
-    };
-    config.validate().map_err(FlightError::Config)?;
-    let mut sim = Simulator::new(config.airframe.clone(), config.sim.clone(), spec.seed)
-        .map_err(|e| FlightError::Config(e.to_string()))?;
-    for f in &spec.failures {
-        sim.injector_mut()
-            .schedule(FailureEvent {
-                time_s: f.time_s,
-                fault: f.fault(),
-            })
-            .map_err(|e| FlightError::Failure(e.to_string()))?;
-    }
-    let schedule: Vec<ScheduledFault> = spec
-        .failures
-        .iter()
-        .map(|f| ScheduledFault {
-            motor: f.motor,
-            injected_at_s: f.time_s,
-            effectiveness: f.effectiveness(),
-        })
-        .collect();
-    let controller = FlightController::new(config, spec.strategy, spec.fdi, schedule);
-    let dt = controller.period_s();
-    let mut pilot = ScenarioPilot::new(spec.scenario, config)?;
-    let (channels, mut links) = lockstep_channels();
-    // The supervisor settings SITL starts with (`bridge::model_of`).
-    let settings = VehicleSettings {
-        trajectory: config.trajectory,
-        ..Default::default()
-    };
-    let mut vehicle = Vehicle::new(sim, controller, settings, channels, dt * 1e6);
-
+    let mut flight = LockstepFlight::new(config, spec)?;
+    let config = flight.config.clone();
+    let dt = flight.vehicle.controller().period_s();
     let e = &config.experiment;
     let steps = (duration_s / dt).round() as u64;
     let grace_steps = (FAILSAFE_GRACE_S / dt).round() as u64;
@@ -400,6 +441,7 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
     let mut cpu = 0.0;
     let mut step_times = Vec::with_capacity(((w1 - w0).max(0.0) / dt) as usize + 2);
     loop {
+        let vehicle = &flight.vehicle;
         let k = vehicle.steps();
         let t = vehicle.time_s();
         if k > steps {
@@ -409,15 +451,10 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
                 break;
             }
         }
-        pilot.send_due(t, &links, 0.5 * dt)?;
         let in_window = t >= w0 && t <= w1;
-        vehicle.time_controller(in_window);
-        vehicle.step();
-        pilot.check_replies()?;
-        while let Ok(ev) = links.events.try_recv() {
-            // Texts are for an operator; a lockstep flight has none. Drained so none is dropped.
-            let _: Event = ev;
-        }
+        flight.vehicle.time_controller(in_window);
+        flight.step()?;
+        let vehicle = &flight.vehicle;
         if in_window {
             let d = vehicle.controller_s();
             cpu += d;
@@ -465,6 +502,7 @@ pub fn fly_for(config: &Config, spec: &FlightSpec, duration_s: f64) -> Result<Fl
             });
         }
     }
+    let vehicle = &flight.vehicle;
     let detections = vehicle
         .controller()
         .detections()

@@ -4,7 +4,7 @@
 //! loop cannot tell which it has.
 
 use octoftc_hal::{EscTelemetry, Imu, MotorOutputs, PositionSource, MOTORS};
-use octoftc_sim::{Fault, Simulator, TruthState};
+use octoftc_sim::{Fault, MotorFailure, Simulator, TruthState};
 
 /// Which HAL `octoftc sitl --hal` builds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,15 +73,14 @@ impl FlightHal for Simulator {
         if !(0.0..1.0).contains(&effectiveness) {
             return Err(InjectError::Effectiveness(effectiveness));
         }
-        // The same mapping as the lockstep flights (`FailureSpec::fault`).
-        let fault = if effectiveness <= 0.0 {
-            Fault::MotorStop { motor }
+        // MAV_CMD_INJECT_FAILURE's two kinds: off (the paper's stop, the propeller freewheels
+        // down) and a partial loss.
+        let failure = if effectiveness <= 0.0 {
+            MotorFailure::Stop
         } else {
-            Fault::Motor {
-                motor,
-                effectiveness,
-            }
+            MotorFailure::Partial { effectiveness }
         };
+        let fault = Fault::MotorFailure { motor, failure };
         self.inject_now(fault)
             .map_err(|_| InjectError::NoSuchMotor(motor))
     }

@@ -27,6 +27,8 @@ pub const LOG_CAPACITY: usize = 1024;
 pub const LOG_RATE_HZ: f64 = 50.0;
 /// Arming is refused this long after a controller replacement (the estimator converges), s.
 pub const SETTLE_S: f64 = 1.0;
+/// The loop timing in the telemetry is refreshed every this many steps.
+pub const TIMING_REFRESH_STEPS: u64 = 50;
 /// Loop timing is logged every this many wall seconds.
 pub const TIMING_REPORT_S: f64 = 10.0;
 
@@ -123,6 +125,9 @@ pub struct Vehicle<H: FlightHal> {
     settle_until: f64,
     timing: LoopTiming,
     window: TimingSummary,
+    /// `timing.total()`, refreshed every [`TIMING_REFRESH_STEPS`] paced steps (its quantiles
+    /// scan the histograms: too costly for every step).
+    total: TimingSummary,
     battery_used_ah: f64,
     crashed_reported: bool,
     dropped_events: u64,
@@ -165,6 +170,7 @@ impl<H: FlightHal> Vehicle<H> {
             settle_until: 0.0,
             timing: LoopTiming::new(wall_period_us),
             window: TimingSummary::default(),
+            total: TimingSummary::default(),
             battery_used_ah: 0.0,
             crashed_reported: false,
             dropped_events: 0,
@@ -429,7 +435,7 @@ impl<H: FlightHal> Vehicle<H> {
             battery_a: current,
             battery_remaining: remaining,
             crashed: self.hal.crashed(),
-            timing: self.timing.total(),
+            timing: self.total,
             timing_window: self.window,
             pending_requests: self.channels.requests.len(),
         };
@@ -517,6 +523,9 @@ impl<H: FlightHal> Vehicle<H> {
             self.step();
             let compute_us = started.elapsed().as_secs_f64() * 1e6;
             self.timing.record(late_us, compute_us);
+            if self.k.is_multiple_of(TIMING_REFRESH_STEPS) {
+                self.total = self.timing.total();
+            }
             if last_report.elapsed() >= report_every {
                 last_report = Instant::now();
                 self.window = self.timing.take_window();
