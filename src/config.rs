@@ -238,7 +238,8 @@ impl Config {
         Self::from_toml_str(PAPER_SETUP_TOML, "reference/paper-setup.toml").unwrap_or_default()
     }
 
-    /// The paper's setup in `world`: `sim` is the world's simulator ([`sim_for_world`]).
+    /// The paper's setup in `world`: `sim` is the world's simulator (`SimConfig::for_world`:
+    /// `paper` today's with no plant uncertainty, `realistic` the robustness campaign's).
     pub fn for_world(world: World) -> Self {
         Self::paper().in_world(world)
     }
@@ -247,7 +248,7 @@ impl Config {
     pub fn in_world(&self, world: World) -> Self {
         let mut c = self.clone();
         if c.world != world {
-            c.sim = sim_for_world(world);
+            c.sim = SimConfig::for_world(world);
             c.world = world;
         }
         c
@@ -435,18 +436,6 @@ fn merge_into(base: &mut toml::Table, top: toml::Table) {
                 base.insert(key, v);
             }
         }
-    }
-}
-
-/// The simulator of a world.
-///
-/// FALLBACK, to be switched over: branch `plant` adds `SimConfig::for_world(World)`; until it is
-/// merged, both worlds get today's simulator (`SimConfig::default()`, the paper's world), so
-/// `--world realistic` flies the paper's world. Replace the body with
-/// `SimConfig::for_world(world)` once it exists.
-fn sim_for_world(world: World) -> SimConfig {
-    match world {
-        World::Paper | World::Realistic => SimConfig::default(),
     }
 }
 

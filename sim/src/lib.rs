@@ -4,10 +4,13 @@
 //! # Layout
 //! - [`config`]: [`SimConfig`], every default with its unit and source; `validate()` names the
 //!   bad field as `sim.<section>.<field>`.
+//! - [`plant`]: [`PlantUncertainty`] (`[sim.plant]`), the plant's differences from the
+//!   controller's model, and the [`Plant`] drawn from it per flight on its own random stream.
 //! - [`rigid_body`]: full nonlinear rigid body (quaternion attitude, body rates, z-up earth
 //!   frame), classical RK4.
-//! - [`motors`]: first-order motor speed response (exact per step), thrust `l Kf w^2` with the
-//!   coaxial interference of eq. (5), roll/pitch/yaw torques from the [`octoftc_hal::Airframe`].
+//! - [`motors`]: each motor's speed and shaft torque in every fault class (exact per step),
+//!   thrust `l Kf w^2` with the coaxial interference of eq. (5), roll/pitch from the thrusts,
+//!   yaw from the reaction of each motor's shaft torque, the rotors' angular momentum.
 //! - [`wind`]: mean wind plus a first-order (Dryden-like) gust, acting through linear drag.
 //! - [`sensors`]: motion capture, AHRS and ESC telemetry: rates, noise, latency buffers, the
 //!   current sensor's first-order response; one random stream per sensor.
@@ -26,13 +29,13 @@
 //!
 //! ```
 //! use octoftc_hal::{Airframe, EscTelemetry, Imu, MotorCommand, MotorOutputs, PositionSource};
-//! use octoftc_sim::{FailureEvent, Fault, SimConfig, Simulator};
+//! use octoftc_sim::{FailureEvent, Fault, MotorFailure, SimConfig, Simulator};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let mut sim = Simulator::new_hovering(Airframe::paper(), SimConfig::default(), 7, [0.0, 0.0, 1.0])?;
 //! sim.injector_mut().schedule(FailureEvent {
 //!     time_s: 0.5,
-//!     fault: Fault::Motor { motor: 6, effectiveness: 0.0 },
+//!     fault: Fault::MotorFailure { motor: 6, failure: MotorFailure::Brake },
 //! })?;
 //! let period_s = 0.01; // 100 Hz control loop
 //! for k in 1..=100u32 {
@@ -56,6 +59,7 @@
 pub mod config;
 pub mod injector;
 pub mod motors;
+pub mod plant;
 pub mod rigid_body;
 pub mod sensors;
 pub mod simulator;
@@ -65,6 +69,7 @@ pub use config::{
     AeroConfig, EscConfig, GroundConfig, ImuConfig, MocapConfig, SimConfig, SimConfigError, World,
 };
 pub use injector::{FailureEvent, FailureInjector, Fault, FaultError, MotorFailure};
-pub use motors::{MotorBank, RotorModel, RotorWrench};
+pub use motors::{MotorBank, MotorMode, RotorModel, RotorWrench, StageSpeeds};
+pub use plant::{Plant, PlantUncertainty};
 pub use rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 pub use simulator::{SimError, Simulator, TruthState};
