@@ -231,7 +231,7 @@ pub enum FlightError {
     Refused { command: String, reason: String },
 }
 
-/// Altitude of the climb's end, from which survival is judged, s.
+/// End of the climb, from which survival is judged, s.
 const JUDGE_FROM_S: f64 = 10.0;
 /// A flight that strays this far from its reference after the climb has not survived, m.
 const LOST_AT_ERROR_M: f64 = 1.0;
