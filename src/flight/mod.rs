@@ -1,5 +1,5 @@
-//! Flights: the control pipeline ([`controller`]), lockstep simulated flights ([`simulate`])
-//! and their metrics ([`metrics`]).
+//! Flights: the control pipeline ([`controller`]), lockstep simulated flights of the deployed
+//! vehicle step (`runtime::Vehicle`, [`simulate`]) and their metrics ([`metrics`]).
 
 pub mod controller;
 pub mod metrics;
@@ -9,5 +9,5 @@ pub use controller::{FlightController, Measurements, StepOutput};
 pub use metrics::{AxisErrors, ErrorWindow};
 pub use simulate::{
     fly, fly_for, parse_failures, DetectionReport, FailureSpec, Flight, FlightError, FlightOutcome,
-    FlightReport, FlightSpec, TraceSample,
+    FlightReport, FlightSpec, LockstepFlight, TraceSample,
 };

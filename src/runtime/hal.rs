@@ -73,7 +73,8 @@ impl FlightHal for Simulator {
         if !(0.0..1.0).contains(&effectiveness) {
             return Err(InjectError::Effectiveness(effectiveness));
         }
-        // The same mapping as the lockstep flights (`FailureSpec::fault`).
+        // MAV_CMD_INJECT_FAILURE's two kinds: off (the paper's stop, the propeller freewheels
+        // down) and a partial loss.
         let failure = if effectiveness <= 0.0 {
             MotorFailure::Stop
         } else {
