@@ -14,7 +14,11 @@
 //!
 //! Pure: measurements in, health out; no clocks.
 
-use octoftc_hal::{Airframe, EscSample, MotorCommand, MOTORS};
+mod fused;
+
+pub use fused::FusedFdi;
+
+use octoftc_hal::{Airframe, EscSample, ImuSample, MotorCommand, MOTORS};
 use serde::{Deserialize, Serialize};
 
 /// FDI parameters (`[fdi]` of the configuration; the first three keys are the paper's).
@@ -50,6 +54,61 @@ pub struct FdiConfig {
     /// commanded: a vanished current is then a current-sensor fault, not a motor failure. An
     /// unpowered rotor freewheels down, so half a second after a failure it is well below.
     pub running_speed_ratio: f64,
+    /// Fused detector: ESC telemetry older than this is not evidence, and a motor whose samples
+    /// stay older is reported `telemetry_lost`, s. Default 0.1: ten periods of the 100 Hz
+    /// telemetry (DShot/BLHeli telemetry is 50-1000 Hz), so one or two lost frames do not count.
+    pub telemetry_timeout_s: f64,
+    /// Fused detector: bandwidth K of the body-torque observer (a momentum observer: the
+    /// residual is `K (I w - integral of the expected torque)`, a first-order filter of the
+    /// torque the body misses, with no differentiation of the gyro), rad/s. Default 25: a
+    /// 40 ms time constant, about the motors' own lag (30 ms nominal, 60 ms in the realistic
+    /// world), while the 500 Hz gyro noise (0.008 rad/s) passes as 25 * 0.042 * 0.008 = 0.008 N m
+    /// on roll, 3 % of one motor's hover torque (0.32 N m).
+    pub torque_observer_bandwidth_rad_s: f64,
+    /// Fused detector: time constant of the second low-pass on the torque residual, s.
+    /// Default 0.02: cuts the observer's white-noise feedthrough by ~3 at 250 Hz while adding
+    /// 20 ms to the decision.
+    pub torque_filter_time_constant_s: f64,
+    /// Fused detector: time constant of the slow estimate of the torque residual's bias
+    /// (centre of gravity offset, motor-to-motor spread, all of which the controller's
+    /// integrators carry), s; frozen while some motor is suspect. Default 2: a failure is
+    /// decided within 0.25 s, over which the bias takes up at most 12 % of it.
+    pub torque_bias_time_constant_s: f64,
+    /// Fused detector: scale of the roll/pitch torque residual's uncertainty (noise, inertia
+    /// and lag mismatch), N m; weights the axes when a residual is fitted to a motor's column.
+    /// Default 0.03 (10 % of one motor's hover roll torque).
+    pub torque_scale_roll_pitch_nm: f64,
+    /// Fused detector: the same for yaw, N m. Default 0.006 (10 % of one motor's hover drag
+    /// torque, 0.054 N m): yaw is what tells the two motors of a coaxial pair apart.
+    pub torque_scale_yaw_nm: f64,
+    /// Fused detector: share of a motor's modelled force that the body's motion must miss for
+    /// a failure on the torque alone (no fresh telemetry, or telemetry that disagrees). Default
+    /// 0.6: well above the share a partial fault of effectiveness 0.5 leaves missing once
+    /// settled would be close; the compensating controller drives a lost motor's share to 1.
+    pub torque_failed_ratio: f64,
+    /// Fused detector: the same when the motor's speed or current agrees (speed off or current
+    /// low): the decision is corroborated by a second signal. Default 0.35.
+    pub torque_corroborated_ratio: f64,
+    /// Fused detector: below this missing share the body's motion is as expected, which makes
+    /// a low current or an odd speed a sensor fault. Default 0.2.
+    pub torque_ok_ratio: f64,
+    /// Fused detector: how long the missing share must stay above its threshold, s. Default
+    /// 0.012: three control steps at 250 Hz (a single noisy step does not decide).
+    pub torque_confirmation_s: f64,
+    /// Fused detector: measured current below this share of the expected current is low
+    /// (evidence, and with the body as expected for `sensor_fault_confirmation_s`, a current
+    /// sensor fault). Default 0.6: below current-sensor gain errors of a few per cent.
+    pub current_low_ratio: f64,
+    /// Fused detector: how long a sensor must disagree while the body and the other signals
+    /// are as expected before it is declared faulty, s. Default 0.3: longer than any thrust
+    /// loss takes to show in the torque (so a real loss is never called a sensor fault).
+    pub sensor_fault_confirmation_s: f64,
+    /// Fused detector: a motor whose modelled force is below this is not judged on torque
+    /// (a motor asked for almost nothing has almost nothing to lose), N. Default 0.5.
+    pub min_judged_force_n: f64,
+    /// Fused detector: after a failure is declared, no other failure is declared for this
+    /// long while the allocation moves the load and the bias re-settles, s. Default 0.3.
+    pub settle_after_decision_s: f64,
 }
 
 impl Default for FdiConfig {
@@ -65,13 +124,27 @@ impl Default for FdiConfig {
             partial_confirmation_s: 1.0,
             estimate_time_constant_s: 0.5,
             running_speed_ratio: 0.9,
+            telemetry_timeout_s: 0.1,
+            torque_observer_bandwidth_rad_s: 25.0,
+            torque_filter_time_constant_s: 0.02,
+            torque_bias_time_constant_s: 2.0,
+            torque_scale_roll_pitch_nm: 0.03,
+            torque_scale_yaw_nm: 0.006,
+            torque_failed_ratio: 0.6,
+            torque_corroborated_ratio: 0.35,
+            torque_ok_ratio: 0.2,
+            torque_confirmation_s: 0.012,
+            current_low_ratio: 0.6,
+            sensor_fault_confirmation_s: 0.3,
+            min_judged_force_n: 0.5,
+            settle_after_decision_s: 0.3,
         }
     }
 }
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 10] = [
+        let checks: [(&str, f64, f64, f64); 24] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -102,6 +175,60 @@ impl FdiConfig {
                 60.0,
             ),
             ("running_speed_ratio", self.running_speed_ratio, 0.0, 1.0),
+            ("telemetry_timeout_s", self.telemetry_timeout_s, 1e-3, 60.0),
+            (
+                "torque_observer_bandwidth_rad_s",
+                self.torque_observer_bandwidth_rad_s,
+                0.1,
+                1000.0,
+            ),
+            (
+                "torque_filter_time_constant_s",
+                self.torque_filter_time_constant_s,
+                0.0,
+                10.0,
+            ),
+            (
+                "torque_bias_time_constant_s",
+                self.torque_bias_time_constant_s,
+                0.01,
+                1000.0,
+            ),
+            (
+                "torque_scale_roll_pitch_nm",
+                self.torque_scale_roll_pitch_nm,
+                1e-6,
+                100.0,
+            ),
+            ("torque_scale_yaw_nm", self.torque_scale_yaw_nm, 1e-6, 100.0),
+            ("torque_failed_ratio", self.torque_failed_ratio, 0.0, 2.0),
+            (
+                "torque_corroborated_ratio",
+                self.torque_corroborated_ratio,
+                0.0,
+                2.0,
+            ),
+            ("torque_ok_ratio", self.torque_ok_ratio, 0.0, 1.0),
+            (
+                "torque_confirmation_s",
+                self.torque_confirmation_s,
+                0.0,
+                60.0,
+            ),
+            ("current_low_ratio", self.current_low_ratio, 0.0, 1.0),
+            (
+                "sensor_fault_confirmation_s",
+                self.sensor_fault_confirmation_s,
+                0.0,
+                60.0,
+            ),
+            ("min_judged_force_n", self.min_judged_force_n, 0.0, 1000.0),
+            (
+                "settle_after_decision_s",
+                self.settle_after_decision_s,
+                0.0,
+                60.0,
+            ),
         ];
         for (name, v, lo, hi) in checks {
             if !v.is_finite() || v < lo || v > hi {
@@ -110,15 +237,27 @@ impl FdiConfig {
                 ));
             }
         }
+        if self.torque_ok_ratio > self.torque_corroborated_ratio
+            || self.torque_corroborated_ratio > self.torque_failed_ratio
+        {
+            return Err(format!(
+                "fdi.torque_ok_ratio ({}) <= fdi.torque_corroborated_ratio ({}) <= fdi.torque_failed_ratio ({}) must hold",
+                self.torque_ok_ratio, self.torque_corroborated_ratio, self.torque_failed_ratio
+            ));
+        }
         Ok(())
     }
 }
 
 /// Which detector runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum FdiMode {
-    /// Model-based detection from motor currents.
+    /// Every signal the HAL gives (current, speed, the body's motion) against the nominal
+    /// model: [`FusedFdi`]. The default.
+    #[default]
+    Fused,
+    /// The paper's detector: model-based detection from motor currents (80 % drop).
     Current,
     /// The paper's simulated FDI: a fixed delay after each known injection.
     Paper,
@@ -128,10 +267,11 @@ impl std::str::FromStr for FdiMode {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
+            "fused" => Ok(Self::Fused),
             "current" => Ok(Self::Current),
             "paper" => Ok(Self::Paper),
             _ => Err(format!(
-                "unknown FDI mode '{s}' (expected current or paper)"
+                "unknown FDI mode '{s}' (expected fused, current or paper)"
             )),
         }
     }
@@ -147,6 +287,12 @@ pub enum DetectionKind {
     Partial,
     /// The motor's current sensor reads nothing while the rotor turns: the motor is kept.
     CurrentSensorFault,
+    /// The motor's speed reading is wrong while the current and the body's motion are as
+    /// commanded: the motor is kept.
+    RpmSensorFault,
+    /// The motor's ESC sends no fresh telemetry: the motor is kept and judged from the body's
+    /// motion alone.
+    TelemetryLost,
 }
 
 /// What the FDI concluded happened, from the signals that agree (the `class` of a decision in
@@ -167,6 +313,8 @@ pub enum FaultClass {
     RpmSensorFault,
     /// The ESC sends no telemetry.
     TelemetryLost,
+    /// Thrust lost, seen in the body's motion only (no fresh telemetry tells the cause).
+    ThrustLoss,
 }
 
 /// Which residuals crossed their thresholds for a decision, and their values at that moment.
@@ -185,6 +333,11 @@ pub struct Evidence {
     /// Share of this motor's expected torque that the body's motion does not show (0 as
     /// expected, 1 all missing).
     pub torque_missing_ratio: f64,
+    /// ESC telemetry older than `fdi.telemetry_timeout_s`.
+    pub telemetry_stale: bool,
+    /// The body-torque residual (measured minus expected, bias removed), N m, body frame
+    /// [roll, pitch, yaw].
+    pub torque_residual_nm: [f64; 3],
 }
 
 /// One FDI decision.
@@ -475,26 +628,54 @@ impl PaperFdi {
 #[derive(Debug, Clone)]
 #[allow(clippy::large_enum_variant)]
 pub enum Fdi {
+    Fused(FusedFdi),
     Current(CurrentFdi),
     Paper(PaperFdi),
 }
 
+/// What the FDI reads in one control step.
+#[derive(Debug, Clone, Copy)]
+pub struct FdiInput<'a> {
+    /// Time of the step, s (vehicle clock).
+    pub t: f64,
+    /// Control period, s.
+    pub dt: f64,
+    /// The command sent over the last step.
+    pub command: &'a MotorCommand,
+    /// Latest ESC telemetry.
+    pub esc: &'a [EscSample; MOTORS],
+    /// Latest IMU sample (the fused detector differentiates its rates).
+    pub imu: &'a ImuSample,
+    /// Whether the vehicle flies (off the ground the body's motion is evidence).
+    pub airborne: bool,
+}
+
 impl Fdi {
-    pub fn update(
-        &mut self,
-        t: f64,
-        dt: f64,
-        command: &MotorCommand,
-        esc: &[EscSample; MOTORS],
-    ) -> Vec<Detection> {
+    /// Builds the detector of `mode` (`schedule` only feeds the paper mode).
+    pub fn new(
+        mode: FdiMode,
+        airframe: &Airframe,
+        config: &FdiConfig,
+        schedule: Vec<ScheduledFault>,
+    ) -> Self {
+        match mode {
+            FdiMode::Fused => Fdi::Fused(FusedFdi::new(airframe, config.clone())),
+            FdiMode::Current => Fdi::Current(CurrentFdi::new(airframe, config.clone())),
+            FdiMode::Paper => Fdi::Paper(PaperFdi::new(schedule, config.detection_delay_s)),
+        }
+    }
+
+    pub fn update(&mut self, input: &FdiInput) -> Vec<Detection> {
         match self {
-            Fdi::Current(f) => f.update(t, dt, command, esc),
-            Fdi::Paper(f) => f.update(t),
+            Fdi::Fused(f) => f.update(input),
+            Fdi::Current(f) => f.update(input.t, input.dt, input.command, input.esc),
+            Fdi::Paper(f) => f.update(input.t),
         }
     }
 
     pub fn status(&self) -> &FdiStatus {
         match self {
+            Fdi::Fused(f) => f.status(),
             Fdi::Current(f) => f.status(),
             Fdi::Paper(f) => f.status(),
         }
@@ -502,6 +683,7 @@ impl Fdi {
 
     pub fn detections(&self) -> &[Detection] {
         match self {
+            Fdi::Fused(f) => f.detections(),
             Fdi::Current(f) => f.detections(),
             Fdi::Paper(f) => f.detections(),
         }

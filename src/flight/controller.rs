@@ -12,9 +12,12 @@ use crate::control::{
     AxisReference, CoreOutput, PositionLoop, PositionReference, SlidingCore, SubsystemState,
     TiltReference, AXES,
 };
-use crate::fdi::{CurrentFdi, Detection, Fdi, FdiMode, FdiStatus, PaperFdi, ScheduledFault};
+use crate::fdi::{Detection, Fdi, FdiInput, FdiMode, FdiStatus, ScheduledFault};
 use crate::ftc::{self, FtcStrategy, HealthStatus, StrategyKind};
 use octoftc_hal::{Airframe, EscSample, ImuSample, MotorCommand, PositionSample, MOTORS};
+
+/// Estimated altitude above which the vehicle is taken to fly, m.
+const AIRBORNE_ABOVE_M: f64 = 0.05;
 
 /// What the controller reads in one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,12 +76,7 @@ impl FlightController {
             config.allocation.anti_saturation(),
             &config.ftc(),
         );
-        let fdi = match fdi_mode {
-            FdiMode::Current => Fdi::Current(CurrentFdi::new(a, config.fdi.clone())),
-            FdiMode::Paper => {
-                Fdi::Paper(PaperFdi::new(paper_schedule, config.fdi.detection_delay_s))
-            }
-        };
+        let fdi = Fdi::new(fdi_mode, a, &config.fdi, paper_schedule);
         Self {
             airframe: a.clone(),
             dt: 1.0 / config.control.rate_hz,
@@ -159,9 +157,18 @@ impl FlightController {
         if let Some(fix) = m.position {
             self.estimator.correct(fix.position_m, fix.time_s);
         }
-        let mut detections = self.fdi.update(t, dt, &self.last_command, &m.esc);
         let pos = self.estimator.position();
         let vel = self.estimator.velocity();
+        // The FDI judges the command sent over the last step against what the devices and the
+        // body show now; off the ground only is the body's motion evidence.
+        let mut detections = self.fdi.update(&FdiInput {
+            t,
+            dt,
+            command: &self.last_command,
+            esc: &m.esc,
+            imu: &m.imu,
+            airborne: self.engaged && pos[2] > AIRBORNE_ABOVE_M,
+        });
 
         if !active {
             self.engaged = false;
@@ -184,7 +191,7 @@ impl FlightController {
         self.engaged = true;
 
         let heading = (trig.sin[2], trig.cos[2]);
-        let airborne = pos[2] > 0.05;
+        let airborne = pos[2] > AIRBORNE_ABOVE_M;
         let tilt = self
             .position_loop
             .update(&pos, &vel, reference, heading, dt, airborne);

@@ -418,6 +418,12 @@ impl<H: FlightHal> Vehicle<H> {
                 DetectionKind::CurrentSensorFault => {
                     format!("motor {} current sensor fault: motor kept running", d.motor)
                 }
+                DetectionKind::RpmSensorFault => {
+                    format!("motor {} rpm sensor fault: motor kept running", d.motor)
+                }
+                DetectionKind::TelemetryLost => {
+                    format!("motor {} ESC telemetry lost: motor kept running", d.motor)
+                }
             };
             tracing::warn!(motor = d.motor, kind = ?d.kind, t = d.time_s, "{text}");
             self.emit(Event::Text(Severity::Critical, text));
