@@ -90,12 +90,14 @@ fn measure_latencies_per_class() {
 fn measure_false_alarms() {
     let mut seconds = 0.0;
     let mut alarms = 0;
+    let mut peaks = Vec::new();
     for seed in seeds() {
         for scenario in octoftc_mission::Scenario::ALL {
             let mut s = Setup::hover(seed, 50.0);
             s.scenario = scenario;
             let o = fly(&s);
             seconds += 49.0;
+            peaks.push(o.peak_share);
             for d in &o.detections {
                 alarms += 1;
                 println!(
@@ -105,12 +107,19 @@ fn measure_false_alarms() {
             }
         }
     }
-    println!("false alarms: {alarms} over {seconds} flight-seconds");
+    let (m, p, x) = stats(&mut peaks);
+    println!("false alarms: {alarms} over {seconds} flight-seconds; peak missing share per flight: median {m:.3} p95 {p:.3} max {x:.3}");
 }
 
 #[test]
 #[ignore]
 fn debug_one() {
-    let o = fly(&Setup::hover(1003, 5.0));
+    let o = fly(&Setup::hover(1002, 12.6).with_fault(
+        12.0,
+        Fault::MotorFailure {
+            motor: 6,
+            failure: MotorFailure::PropLoss,
+        },
+    ));
     println!("{:?}", o.detections);
 }

@@ -43,19 +43,23 @@ use crate::allocation::effectiveness_matrix;
 use nalgebra::Vector3;
 use octoftc_hal::{Airframe, MOTORS};
 
+/// Motor-lag hypotheses the torque residual is built under: the nominal time constant and
+/// `fdi.slow_motor_time_constant_s`. A thrust loss shows under both; the residual of a command
+/// transient through a motor slower or faster than modelled shows under one only, so each
+/// motor's missing share is the smaller of the two.
+const LAGS: usize = 2;
+
 /// Per-motor state of the fused detector.
 #[derive(Debug, Clone, Copy)]
 struct MotorState {
-    /// Modelled rotor speed (command through the nominal motor lag), rad/s.
-    speed: f64,
-    /// Its rate over the last step, rad/s^2.
-    speed_rate: f64,
+    /// Modelled rotor speed under each lag hypothesis, rad/s.
+    speed: [f64; LAGS],
+    /// Modelled force the body should get from this motor under each hypothesis, N.
+    force: [f64; LAGS],
     /// Expected measured current (modelled current through the sensor model), A.
     expected_current: f64,
     /// Expected measured current at the measured speed, A.
     expected_at_speed: f64,
-    /// Modelled force the body should get from this motor, N.
-    force: f64,
     torque_for: f64,
     corroborated_for: f64,
     current_low_for: f64,
@@ -73,11 +77,10 @@ struct MotorState {
 impl Default for MotorState {
     fn default() -> Self {
         Self {
-            speed: 0.0,
-            speed_rate: 0.0,
+            speed: [0.0; LAGS],
+            force: [0.0; LAGS],
             expected_current: 0.0,
             expected_at_speed: 0.0,
-            force: 0.0,
             torque_for: 0.0,
             corroborated_for: 0.0,
             current_low_for: 0.0,
@@ -92,7 +95,7 @@ impl Default for MotorState {
     }
 }
 
-/// The body-torque observer.
+/// The body-torque observer of one lag hypothesis.
 #[derive(Debug, Clone, Copy, Default)]
 struct TorqueObserver {
     /// Integrated expected momentum, N m s.
@@ -103,8 +106,19 @@ struct TorqueObserver {
     filtered: Vector3<f64>,
     /// Slow bias of `filtered`, N m.
     bias: Vector3<f64>,
-    /// Time of the last IMU sample used, s.
-    last_imu_s: Option<f64>,
+}
+
+impl TorqueObserver {
+    fn residual(&self) -> Vector3<f64> {
+        self.filtered - self.bias
+    }
+
+    /// Restarts the residual from zero at momentum `p`, keeping the bias.
+    fn restart(&mut self, p: Vector3<f64>) {
+        self.momentum = p;
+        self.raw = Vector3::zeros();
+        self.filtered = self.bias;
+    }
 }
 
 /// Fused FDI: current, speed and body motion against the nominal model.
@@ -117,19 +131,31 @@ pub struct FusedFdi {
     columns: [Vector3<f64>; MOTORS],
     inertia: Vector3<f64>,
     weights: Vector3<f64>,
+    /// Motor time constant of each lag hypothesis, s.
+    lags: [f64; LAGS],
     motors: [MotorState; MOTORS],
-    observer: TorqueObserver,
+    observers: [TorqueObserver; LAGS],
+    /// Time of the last IMU sample used, s.
+    last_imu_s: Option<f64>,
     settle_until_s: f64,
+    /// Largest missing share of any judged healthy motor seen so far (outside the settling
+    /// after a decision): the margin a fault-free flight leaves to `torque_failed_ratio`.
+    peak_share: f64,
     status: FdiStatus,
     detections: Vec<Detection>,
 }
 
-/// Result of fitting the torque residual to the motors' columns.
-#[derive(Debug, Clone, Copy, Default)]
+/// The torque residual fitted to each motor's column (the smaller share of the two lag
+/// hypotheses; NaN for a motor not judged).
+#[derive(Debug, Clone, Copy)]
 struct Fit {
-    /// Missing share of each motor's modelled force (0 judged as expected; NaN not judged).
+    /// Missing share of the force, from roll, pitch and yaw weighted together.
     missing: [f64; MOTORS],
-    /// The motor whose column explains the residual best (largest missing share), if any.
+    /// From roll and pitch alone: the arm.
+    arm: [f64; MOTORS],
+    /// From yaw alone: which motor of the pair.
+    yaw: [f64; MOTORS],
+    /// The motor with the largest missing share, if any is judged.
     best: Option<usize>,
 }
 
@@ -146,11 +172,17 @@ impl FusedFdi {
             columns,
             inertia: Vector3::from(airframe.inertia_kg_m2),
             weights: s.map(|v| 1.0 / (v * v)),
+            lags: [
+                airframe.motor_time_constant_s,
+                config.slow_motor_time_constant_s,
+            ],
             config,
             airframe: airframe.clone(),
             motors: [MotorState::default(); MOTORS],
-            observer: TorqueObserver::default(),
+            observers: [TorqueObserver::default(); LAGS],
+            last_imu_s: None,
             settle_until_s: f64::NEG_INFINITY,
+            peak_share: 0.0,
             status: FdiStatus::default(),
             detections: Vec::new(),
         }
@@ -164,40 +196,60 @@ impl FusedFdi {
         &self.detections
     }
 
+    /// Largest missing share of any judged healthy motor seen so far, outside the settling
+    /// window after a decision (0 before the first airborne step).
+    pub fn peak_missing_share(&self) -> f64 {
+        self.peak_share
+    }
+
+    /// The body-torque residual under the nominal motor lag (measured minus expected, bias
+    /// removed), N m, body frame.
+    pub fn torque_residual_nm(&self) -> [f64; 3] {
+        self.observers[0].residual().into()
+    }
+
     /// One control step; returns the decisions taken in it.
     pub fn update(&mut self, input: &FdiInput) -> Vec<Detection> {
         let mut out = Vec::new();
         let dt = input.dt;
         let t = input.t;
         self.model_motors(input);
-        let tau_expected = self.expected_torque();
-        self.observe(input, &tau_expected);
+        let tau: [Vector3<f64>; LAGS] = std::array::from_fn(|h| self.expected_torque(h));
+        self.observe(input, &tau);
         let fit = self.fit(dt);
-        let residual = self.residual();
-        if std::env::var_os("FDI_DEBUG").is_some() && ((t * 250.0).round() as i64) % 5 == 0 {
+        let residual = self.torque_residual_nm();
+        if std::env::var_os("FDI_DEBUG").is_some() {
+            let r = |v: [f64; MOTORS]| v.map(|x| (x * 100.0).round() / 100.0);
             eprintln!(
-                "DBG t {t:.3} r {:.4} {:.4} {:.4} bias {:.4} {:.4} {:.4} tau {:.4} {:.4} {:.4} best {:?} miss {:?} w {:?}",
-                residual[0], residual[1], residual[2],
-                self.observer.bias.x, self.observer.bias.y, self.observer.bias.z,
-                tau_expected.x, tau_expected.y, tau_expected.z,
-                fit.best, fit.missing.map(|v| (v * 100.0).round() / 100.0),
-                self.motors.map(|m| m.speed.round())
+                "DBG t {t:.3} r {:.3} {:.3} {:.3} all {:?} arm {:?} yaw {:?} w {:?}",
+                residual[0],
+                residual[1],
+                residual[2],
+                r(fit.missing),
+                r(fit.arm),
+                r(fit.yaw),
+                self.motors.map(|m| m.speed[0].round())
             );
         }
         let cfg = &self.config;
         let a_est = (dt / cfg.estimate_time_constant_s).min(1.0);
         let settling = t < self.settle_until_s;
+        if !settling {
+            if let Some(b) = fit.best {
+                self.peak_share = self.peak_share.max(fit.missing[b]);
+            }
+        }
         let mut failed_now = false;
+        let mut partial_now = false;
         for i in 0..MOTORS {
             if self.status.failed[i] {
                 continue;
             }
             let esc = input.esc[i];
             let stale = !(esc.time_s.is_finite() && t - esc.time_s <= cfg.telemetry_timeout_s);
-            let m = &mut self.motors[i];
-            if stale && !m.stale_reported {
-                m.stale_reported = true;
-                out.push(self.decision(
+            if stale && !self.motors[i].stale_reported {
+                self.motors[i].stale_reported = true;
+                out.push(decision(
                     i,
                     t,
                     DetectionKind::TelemetryLost,
@@ -227,26 +279,34 @@ impl FusedFdi {
                 f64::NAN
             };
             let current_low = current_ratio < cfg.current_low_ratio;
-            let speed_ratio = if !stale
+            // Speed: below the slower of the two modelled speeds is slow, above the faster
+            // is fast; in between, the motor is within what its unknown lag allows.
+            let [w0, w1] = m.speed;
+            let (w_lo, w_hi) = (w0.min(w1), w0.max(w1));
+            let speed_known = !stale
                 && m.rpm_trusted
                 && esc.speed_rad_s.is_finite()
-                && m.speed > 0.1 * self.airframe.max_motor_speed_rad_s()
-            {
-                esc.speed_rad_s / m.speed
+                && w_lo > 0.1 * self.airframe.max_motor_speed_rad_s();
+            let (slow_ratio, fast_ratio) = if speed_known {
+                (esc.speed_rad_s / w_lo, esc.speed_rad_s / w_hi)
             } else {
-                f64::NAN
+                (f64::NAN, f64::NAN)
             };
-            let speed_off = speed_ratio.is_finite()
-                && (speed_ratio < cfg.running_speed_ratio
-                    || speed_ratio * cfg.running_speed_ratio > 1.0);
+            let speed_low = slow_ratio < cfg.running_speed_ratio;
+            let speed_high = fast_ratio * cfg.running_speed_ratio > 1.0;
+            let speed_off = speed_low || speed_high;
+            let speed_ratio = if speed_low { slow_ratio } else { fast_ratio };
             let missing = fit.missing[i];
             let judged = missing.is_finite();
-            let isolated = fit.best == Some(i);
-            let torque_failed = judged && isolated && missing >= cfg.torque_failed_ratio;
-            let torque_corroborated = judged
-                && isolated
+            let arm_missing = judged && fit.arm[i] >= cfg.torque_corroborated_ratio;
+            let yaw_agrees = judged && fit.yaw[i] >= cfg.torque_ok_ratio;
+            let torque_failed = arm_missing
+                && yaw_agrees
+                && fit.best == Some(i)
+                && missing >= cfg.torque_failed_ratio;
+            let torque_corroborated = arm_missing
                 && missing >= cfg.torque_corroborated_ratio
-                && (speed_off || current_low);
+                && (speed_low || current_low);
             let torque_ok = !judged || missing < cfg.torque_ok_ratio;
             m.torque_for = if torque_failed {
                 m.torque_for + dt
@@ -284,28 +344,24 @@ impl FusedFdi {
                 && ((m.torque_for >= confirm && m.torque_for > 0.0)
                     || (m.corroborated_for >= confirm && m.corroborated_for > 0.0))
             {
-                let class = if stale || !(m.rpm_trusted && speed_ratio.is_finite()) {
-                    if speed_off {
-                        FaultClass::RotorStopped
-                    } else {
-                        FaultClass::ThrustLoss
-                    }
-                } else if speed_off {
+                let class = if speed_low {
                     FaultClass::RotorStopped
-                } else {
+                } else if speed_known {
                     FaultClass::PropLoss
+                } else {
+                    FaultClass::ThrustLoss
                 };
                 m.failed_class = class;
                 self.status.failed[i] = true;
                 self.status.effectiveness[i] = 0.0;
                 self.status.estimate[i] = 0.0;
                 failed_now = true;
-                out.push(self.decision(i, t, DetectionKind::Failed, class, 0.0, evidence));
+                out.push(decision(i, t, DetectionKind::Failed, class, 0.0, evidence));
                 continue;
             }
             if m.current_low_for >= cfg.sensor_fault_confirmation_s && m.current_low_for > 0.0 {
                 m.current_trusted = false;
-                out.push(self.decision(
+                out.push(decision(
                     i,
                     t,
                     DetectionKind::CurrentSensorFault,
@@ -317,7 +373,7 @@ impl FusedFdi {
             }
             if m.speed_off_for >= cfg.sensor_fault_confirmation_s && m.speed_off_for > 0.0 {
                 m.rpm_trusted = false;
-                out.push(self.decision(
+                out.push(decision(
                     i,
                     t,
                     DetectionKind::RpmSensorFault,
@@ -328,7 +384,6 @@ impl FusedFdi {
                 continue;
             }
             // Partial: the settled missing share, relative to what is declared.
-            let m = &mut self.motors[i];
             if judged && !settling {
                 m.missing_filtered += (missing.clamp(-0.5, 1.5) - m.missing_filtered) * a_est;
             }
@@ -336,14 +391,14 @@ impl FusedFdi {
             let estimate = (declared * (1.0 - m.missing_filtered)).clamp(0.0, 1.0);
             self.status.estimate[i] = estimate;
             let limit = 1.0 - cfg.partial_threshold;
-            if judged && isolated && m.missing_filtered >= limit && !settling {
+            if judged && fit.best == Some(i) && m.missing_filtered >= limit && !settling {
                 m.partial_for += dt;
                 if m.partial_for >= cfg.partial_confirmation_s {
                     m.partial_for = 0.0;
                     m.missing_filtered = 0.0;
                     self.status.effectiveness[i] = estimate;
-                    self.settle_until_s = t + cfg.settle_after_decision_s;
-                    out.push(self.decision(
+                    partial_now = true;
+                    out.push(decision(
                         i,
                         t,
                         DetectionKind::Partial,
@@ -356,8 +411,11 @@ impl FusedFdi {
                 m.partial_for = 0.0;
             }
         }
-        if failed_now {
+        if failed_now || partial_now {
             self.settle_until_s = t + self.config.settle_after_decision_s;
+            // The expected torque no longer holds the failed motor: start the residual afresh
+            // rather than wait for the filters to forget it.
+            self.restart_observers(input);
             for m in &mut self.motors {
                 m.torque_for = 0.0;
                 m.corroborated_for = 0.0;
@@ -369,32 +427,23 @@ impl FusedFdi {
         out
     }
 
-    fn decision(
-        &self,
-        i: usize,
-        t: f64,
-        kind: DetectionKind,
-        class: FaultClass,
-        effectiveness: f64,
-        evidence: Evidence,
-    ) -> Detection {
-        Detection {
-            motor: i + 1,
-            time_s: t,
-            kind,
-            class,
-            effectiveness,
-            evidence,
+    fn restart_observers(&mut self, input: &FdiInput) {
+        let w = Vector3::from(input.imu.gyro_rad_s);
+        if w.iter().all(|v| v.is_finite()) {
+            let p = self.inertia.component_mul(&w);
+            for o in &mut self.observers {
+                o.restart(p);
+            }
         }
     }
 
-    /// Advances each motor's model (speed, current, force) by one step of the command.
+    /// Advances each motor's model (speeds, current, forces) by one step of the command.
     fn model_motors(&mut self, input: &FdiInput) {
         let a = &self.airframe;
         let dt = input.dt;
-        let a_motor = (dt / a.motor_time_constant_s).min(1.0);
         let a_sensor = (dt / self.config.current_sensor_time_constant_s).min(1.0);
         let w_max = a.max_motor_speed_rad_s();
+        let gains: [f64; LAGS] = std::array::from_fn(|h| (dt / self.lags[h]).min(1.0));
         for i in 0..MOTORS {
             let m = &mut self.motors[i];
             let cmd = input.command.speed_rad_s[i];
@@ -403,14 +452,10 @@ impl FusedFdi {
             } else {
                 0.0
             };
-            let before = m.speed;
-            m.speed += (cmd - m.speed) * a_motor;
-            m.speed_rate = if dt > 0.0 {
-                (m.speed - before) / dt
-            } else {
-                0.0
-            };
-            let model_current = a.motor_current_a(m.speed, 1.0);
+            for h in 0..LAGS {
+                m.speed[h] += (cmd - m.speed[h]) * gains[h];
+            }
+            let model_current = a.motor_current_a(m.speed[0], 1.0);
             m.expected_current += (model_current - m.expected_current) * a_sensor;
             let esc = input.esc[i];
             let w_meas = esc.speed_rad_s;
@@ -418,12 +463,12 @@ impl FusedFdi {
                 let at_speed = a.motor_current_a(w_meas.clamp(0.0, w_max), 1.0);
                 m.expected_at_speed += (at_speed - m.expected_at_speed) * a_sensor;
             }
-            m.force = if self.status.failed[i] {
+            if self.status.failed[i] {
                 // A stopped rotor still gives thrust while it spins down: what its measured
                 // speed gives, if that is known. A lost propeller gives none.
                 let fresh = esc.time_s.is_finite()
                     && input.t - esc.time_s <= self.config.telemetry_timeout_s;
-                if m.failed_class == FaultClass::RotorStopped
+                let f = if m.failed_class == FaultClass::RotorStopped
                     && fresh
                     && m.rpm_trusted
                     && w_meas.is_finite()
@@ -432,19 +477,24 @@ impl FusedFdi {
                     a.thrust_coeff * w * w
                 } else {
                     0.0
-                }
+                };
+                m.force = [f; LAGS];
             } else {
-                self.status.effectiveness[i] * a.thrust_coeff * m.speed * m.speed
-            };
+                let l = self.status.effectiveness[i];
+                for h in 0..LAGS {
+                    m.force[h] = l * a.thrust_coeff * m.speed[h] * m.speed[h];
+                }
+            }
         }
     }
 
-    /// Torque the modelled motors should put on the body, N m, body frame: thrust moments
-    /// and drag reactions. The reaction of the rotors' acceleration (`I_r w'`) and their
-    /// gyroscopic torque are left out: with the motors' real lag unknown (30 ms nominal, 60 ms
-    /// measured on some builds) the modelled `I_r w'` of a chattering command is wrong by more
-    /// than a motor's whole drag torque, while its mean over the observer's window is zero.
-    fn expected_torque(&self) -> Vector3<f64> {
+    /// Torque the modelled motors should put on the body under lag hypothesis `h`, N m, body
+    /// frame: thrust moments and drag reactions. The reaction of the rotors' acceleration
+    /// (`I_r w'`) and their gyroscopic torque are left out: with the motors' real lag unknown
+    /// the modelled `I_r w'` of a chattering command is wrong by more than a motor's whole
+    /// drag torque, while its mean over the observer's window is zero (the residual it leaves
+    /// in fault-free flight is under 0.01 N m, see the tests).
+    fn expected_torque(&self, h: usize) -> Vector3<f64> {
         let a = &self.airframe;
         let mut tau = Vector3::zeros();
         for i in 0..MOTORS {
@@ -459,97 +509,121 @@ impl FusedFdi {
                 // An unpowered rotor's drag slows the rotor, not the body: thrust only.
                 col.z = 0.0;
             }
-            tau += col * self.motors[i].force;
+            tau += col * self.motors[i].force[h];
         }
         tau
     }
 
-    /// Advances the torque observer on a new IMU sample.
-    fn observe(&mut self, input: &FdiInput, tau_expected: &Vector3<f64>) {
+    /// Advances the torque observers on a new IMU sample.
+    fn observe(&mut self, input: &FdiInput, tau_expected: &[Vector3<f64>; LAGS]) {
         let c = &self.config;
-        let o = &mut self.observer;
         let w = Vector3::from(input.imu.gyro_rad_s);
-        let p = self.inertia.component_mul(&w);
         let t_imu = input.imu.time_s;
-        if !input.airborne || !w.iter().all(|v| v.is_finite()) || !t_imu.is_finite() {
+        let valid = w.iter().all(|v| v.is_finite()) && t_imu.is_finite();
+        let p = self.inertia.component_mul(&w);
+        if !input.airborne || !valid {
             // On the ground the ground holds the body: its motion is no evidence. Restart.
-            *o = TorqueObserver {
-                momentum: if w.iter().all(|v| v.is_finite()) {
-                    p
-                } else {
-                    Vector3::zeros()
-                },
-                last_imu_s: t_imu.is_finite().then_some(t_imu),
+            let p = if valid { p } else { Vector3::zeros() };
+            self.observers = [TorqueObserver {
+                momentum: p,
                 ..Default::default()
-            };
+            }; LAGS];
+            self.last_imu_s = valid.then_some(t_imu);
             return;
         }
-        let Some(last) = o.last_imu_s else {
-            o.momentum = p;
-            o.last_imu_s = Some(t_imu);
+        let Some(last) = self.last_imu_s else {
+            for o in &mut self.observers {
+                o.momentum = p;
+            }
+            self.last_imu_s = Some(t_imu);
             return;
         };
         let h = t_imu - last;
         if h <= 0.0 {
             return;
         }
-        // A gap longer than a few samples (a frozen IMU) restarts the observer.
+        self.last_imu_s = Some(t_imu);
         if h > 0.1 {
-            o.momentum = p;
-            o.raw = Vector3::zeros();
-            o.last_imu_s = Some(t_imu);
+            // A gap of many samples (a frozen IMU): start the residual afresh.
+            for o in &mut self.observers {
+                o.restart(p);
+            }
             return;
         }
-        o.last_imu_s = Some(t_imu);
         let euler = w.cross(&p);
-        o.momentum += (tau_expected - euler + o.raw) * h;
         let k = c.torque_observer_bandwidth_rad_s;
-        o.raw = (p - o.momentum) * k;
         let a_f = if c.torque_filter_time_constant_s > 0.0 {
             (h / c.torque_filter_time_constant_s).min(1.0)
         } else {
             1.0
         };
-        o.filtered += (o.raw - o.filtered) * a_f;
+        for (o, tau) in self.observers.iter_mut().zip(tau_expected) {
+            o.momentum += (tau - euler + o.raw) * h;
+            o.raw = (p - o.momentum) * k;
+            o.filtered += (o.raw - o.filtered) * a_f;
+        }
     }
 
-    /// The residual with its bias taken out, N m.
-    fn residual(&self) -> [f64; 3] {
-        (self.observer.filtered - self.observer.bias).into()
-    }
-
-    /// Fits the residual to each judged motor's column; updates the bias while no motor is
+    /// Fits the residuals to each judged motor's column; updates the biases while no motor is
     /// suspect.
     fn fit(&mut self, dt: f64) -> Fit {
         let c = &self.config;
-        let e = self.observer.filtered - self.observer.bias;
         let mut fit = Fit {
             missing: [f64::NAN; MOTORS],
+            arm: [f64::NAN; MOTORS],
+            yaw: [f64::NAN; MOTORS],
             best: None,
         };
+        let residuals: [Vector3<f64>; LAGS] = std::array::from_fn(|h| self.observers[h].residual());
         let mut best = f64::NEG_INFINITY;
         for i in 0..MOTORS {
             let m = &self.motors[i];
-            if self.status.failed[i] || m.force < c.min_judged_force_n {
+            if self.status.failed[i] || m.force[0].min(m.force[1]) < c.min_judged_force_n {
                 continue;
             }
             let b = self.columns[i];
             let wb = b.component_mul(&self.weights);
-            let force = -wb.dot(&e) / wb.dot(&b);
-            let share = force / m.force;
-            fit.missing[i] = share;
-            if share > best {
-                best = share;
+            let rp = b.x * b.x + b.y * b.y;
+            let (mut all, mut arm, mut yaw) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+            for (h, e) in residuals.iter().enumerate() {
+                let f = m.force[h];
+                all = all.min(-wb.dot(e) / wb.dot(&b) / f);
+                arm = arm.min(-(b.x * e.x + b.y * e.y) / rp / f);
+                yaw = yaw.min(-e.z / b.z / f);
+            }
+            fit.missing[i] = all;
+            fit.arm[i] = arm;
+            fit.yaw[i] = yaw;
+            if all > best {
+                best = all;
                 fit.best = Some(i);
             }
         }
-        let suspect = best >= c.torque_ok_ratio;
-        if !suspect && self.observer.last_imu_s.is_some() {
+        if best < c.torque_ok_ratio && self.last_imu_s.is_some() {
             let a_b = (dt / c.torque_bias_time_constant_s).min(1.0);
-            let o = &mut self.observer;
-            o.bias += (o.filtered - o.bias) * a_b;
+            for o in &mut self.observers {
+                o.bias += (o.filtered - o.bias) * a_b;
+            }
         }
         fit
+    }
+}
+
+fn decision(
+    i: usize,
+    t: f64,
+    kind: DetectionKind,
+    class: FaultClass,
+    effectiveness: f64,
+    evidence: Evidence,
+) -> Detection {
+    Detection {
+        motor: i + 1,
+        time_s: t,
+        kind,
+        class,
+        effectiveness,
+        evidence,
     }
 }
 

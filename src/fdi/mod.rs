@@ -81,10 +81,16 @@ pub struct FdiConfig {
     /// Fused detector: the same for yaw, N m. Default 0.006 (10 % of one motor's hover drag
     /// torque, 0.054 N m): yaw is what tells the two motors of a coaxial pair apart.
     pub torque_scale_yaw_nm: f64,
+    /// Fused detector: the slowest motor time constant the torque residual allows for, s.
+    /// The residual is built under the nominal lag and under this one, and each motor's
+    /// missing share is the smaller: a command transient through a motor of unknown lag then
+    /// leaves no false residual, a thrust loss shows under both. Default 0.06: twice the
+    /// nominal 30 ms, the mismatch the issue measured on the realistic plant.
+    pub slow_motor_time_constant_s: f64,
     /// Fused detector: share of a motor's modelled force that the body's motion must miss for
-    /// a failure on the torque alone (no fresh telemetry, or telemetry that disagrees). Default
-    /// 0.6: well above the share a partial fault of effectiveness 0.5 leaves missing once
-    /// settled would be close; the compensating controller drives a lost motor's share to 1.
+    /// a failure on the torque alone (no telemetry agrees). Default 0.6: a complete loss
+    /// drives the share to 1 once the controller compensates it (the commands keep asking the
+    /// lost motor), while lag and inertia mismatch leave under 0.35 in fault-free flight.
     pub torque_failed_ratio: f64,
     /// Fused detector: the same when the motor's speed or current agrees (speed off or current
     /// low): the decision is corroborated by a second signal. Default 0.35.
@@ -125,6 +131,7 @@ impl Default for FdiConfig {
             estimate_time_constant_s: 0.5,
             running_speed_ratio: 0.9,
             telemetry_timeout_s: 0.1,
+            slow_motor_time_constant_s: 0.06,
             torque_observer_bandwidth_rad_s: 25.0,
             torque_filter_time_constant_s: 0.02,
             torque_bias_time_constant_s: 2.0,
@@ -144,7 +151,7 @@ impl Default for FdiConfig {
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 24] = [
+        let checks: [(&str, f64, f64, f64); 25] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -201,6 +208,12 @@ impl FdiConfig {
                 100.0,
             ),
             ("torque_scale_yaw_nm", self.torque_scale_yaw_nm, 1e-6, 100.0),
+            (
+                "slow_motor_time_constant_s",
+                self.slow_motor_time_constant_s,
+                1e-3,
+                10.0,
+            ),
             ("torque_failed_ratio", self.torque_failed_ratio, 0.0, 2.0),
             (
                 "torque_corroborated_ratio",

@@ -128,6 +128,11 @@ impl FlightController {
         self.fdi.detections()
     }
 
+    /// The detector itself (for its diagnostics).
+    pub fn fdi(&self) -> &Fdi {
+        &self.fdi
+    }
+
     pub fn estimate(&self) -> ([f64; 3], [f64; 3]) {
         (self.estimator.position(), self.estimator.velocity())
     }

@@ -88,6 +88,9 @@ pub struct Outcome {
     /// Largest distance from the reference after the climb, m.
     pub max_error_m: f64,
     pub crashed: bool,
+    /// Largest missing share of a healthy judged motor the fused detector saw (0 for the
+    /// other detectors).
+    pub peak_share: f64,
 }
 
 /// Flies `setup` in lockstep and returns the FDI's decisions.
@@ -154,6 +157,10 @@ pub fn fly(setup: &Setup) -> Outcome {
         detections: controller.detections().to_vec(),
         max_error_m: max_error,
         crashed: sim.crashed(),
+        peak_share: match controller.fdi() {
+            octoftc::fdi::Fdi::Fused(f) => f.peak_missing_share(),
+            _ => 0.0,
+        },
     }
 }
 
