@@ -4,6 +4,8 @@
 //! # Layout
 //! - [`config`]: [`SimConfig`], every default with its unit and source; `validate()` names the
 //!   bad field as `sim.<section>.<field>`.
+//! - [`plant`]: [`PlantUncertainty`] (`[sim.plant]`), the plant's differences from the
+//!   controller's model, and the [`Plant`] drawn from it per flight on its own random stream.
 //! - [`rigid_body`]: full nonlinear rigid body (quaternion attitude, body rates, z-up earth
 //!   frame), classical RK4.
 //! - [`motors`]: each motor's speed and shaft torque in every fault class (exact per step),
@@ -50,13 +52,22 @@
 //! # }
 //! ```
 //!
-//! Determinism: one seed gives the same flight bit for bit. Each sensor and the gust have their
-//! own ChaCha8 stream of the seed; noise is drawn when a sample is taken, never when it is read,
-//! so how often anything is read changes nothing.
+//! Determinism: one seed gives the same flight bit for bit. Each sensor, the gust, the plant
+//! draw, the AHRS drift, the vibration noise and the ESC frame dropouts have their own ChaCha8
+//! stream of the seed; noise is drawn when a sample is taken, never when it is read, so how
+//! often anything is read changes nothing, and turning the plant uncertainty on does not shift
+//! the sensor noise.
+//!
+//! # Worlds
+//! [`SimConfig::for_world`]: `paper` (the plant is the controller's model, as in the paper's
+//! simulations; the physics of reaction torques and fault classes still applies) and
+//! `realistic` (the robustness campaign's: [`PlantUncertainty::realistic`], gusts, ESC
+//! telemetry latency). [`Simulator::plant`] tells what a flight drew.
 
 pub mod config;
 pub mod injector;
 pub mod motors;
+pub mod plant;
 pub mod rigid_body;
 pub mod sensors;
 pub mod simulator;
@@ -67,5 +78,6 @@ pub use config::{
 };
 pub use injector::{FailureEvent, FailureInjector, Fault, FaultError, MotorFailure};
 pub use motors::{MotorBank, MotorMode, RotorModel, RotorWrench, StageSpeeds};
+pub use plant::{Plant, PlantUncertainty};
 pub use rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 pub use simulator::{SimError, Simulator, TruthState};
