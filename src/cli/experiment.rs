@@ -1,12 +1,17 @@
-//! `octoftc experiment`: the paper's comparison campaign, and `experiment merge` for shards.
+//! `octoftc experiment`: the paper's comparison campaign, the robustness campaign (with
+//! `--faults`), and `experiment merge` for shards of either.
 
 use super::{load_config, parse_fdi, parse_scenario, parse_strategy, Usage};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use octoftc::experiment::robustness::{
+    self, FaultSet, RobustKey, RobustOutcome, RobustSpec, SequenceKind,
+};
 use octoftc::experiment::{self, CampaignSpec, FlightKey, Outcome, PaperFigures, Shard};
 use octoftc::fdi::FdiMode;
 use octoftc::ftc::StrategyKind;
 use octoftc_mission::Scenario;
+use octoftc_sim::World;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -50,6 +55,26 @@ fn parse_strategies(s: &str) -> Result<Strategies, String> {
     }
 }
 
+/// Fault classes of `--faults`.
+#[derive(Clone)]
+struct Faults(Vec<FaultSet>);
+
+fn parse_faults(s: &str) -> Result<Faults, String> {
+    FaultSet::parse_list(s).map(Faults)
+}
+
+/// Sequence kinds of `--sequence`.
+#[derive(Clone)]
+struct Sequences(Vec<SequenceKind>);
+
+fn parse_sequences(s: &str) -> Result<Sequences, String> {
+    SequenceKind::parse_list(s).map(Sequences)
+}
+
+fn parse_world(s: &str) -> Result<World, String> {
+    s.parse()
+}
+
 #[derive(clap::Args)]
 struct RunArgs {
     /// hover, square or all.
@@ -90,6 +115,24 @@ struct RunArgs {
     /// Print summary.json instead of the tables.
     #[arg(long)]
     json: bool,
+    /// The simulated world: paper (the plant is the controller's model) or realistic (plant
+    /// uncertainty, realistic sensors, gusts).
+    #[arg(long, default_value = "paper", value_parser = parse_world)]
+    world: World,
+    /// Run the robustness campaign with these fault classes: stop, brake, seize, prop_loss,
+    /// partial, mixed, desync, none (fault-free flights), all (the first six), or a
+    /// comma-separated list. Without it, the paper's campaign runs.
+    #[arg(long, value_parser = parse_faults)]
+    faults: Option<Faults>,
+    /// Robustness campaign: failure sequences every trial flies: paper (motors 6, 2, 4, 8),
+    /// random (four failures, every prefix set controllable), beyond (ends on a set the health
+    /// policy lands on or calls uncontrollable), both (paper,random), all, or a list [default: both].
+    #[arg(long, value_parser = parse_sequences)]
+    sequence: Option<Sequences>,
+    /// Robustness campaign: write each flight's trace CSV to flights/ (off: a large campaign
+    /// would write thousands of files).
+    #[arg(long)]
+    traces: bool,
 }
 
 #[derive(clap::Args)]
@@ -153,22 +196,7 @@ fn finish(outcome: &Outcome, json: bool, started: Instant) {
     );
 }
 
-fn run_campaign(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
-    let started = Instant::now();
-    let config = load_config(&args.config)?;
-    let spec = CampaignSpec {
-        scenarios: args.scenario.0,
-        strategies: args.strategy.0,
-        trials: args.trials.unwrap_or(config.experiment.trials_per_strategy),
-        seed: args.seed,
-        fdi: args.fdi,
-        shard: args.shard.unwrap_or_default(),
-        trace_every: args.trace_every,
-    };
-    spec.validate().map_err(Usage)?;
-    let paper = paper_figures(&args.paper_dir)?;
-    let pool = pool(args.jobs)?;
-    let flights = spec.flights().len();
+fn progress_bar(flights: usize) -> ProgressBar {
     let target = if std::io::stderr().is_terminal() {
         ProgressDrawTarget::stderr()
     } else {
@@ -181,6 +209,35 @@ fn run_campaign(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    bar
+}
+
+fn run_campaign(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
+    if args.faults.is_some() {
+        return run_robustness(args);
+    }
+    if args.sequence.is_some() || args.traces {
+        return Err(Usage(
+            "--sequence and --traces belong to the robustness campaign: give --faults too".into(),
+        ));
+    }
+    let started = Instant::now();
+    let config = load_config(&args.config)?;
+    let spec = CampaignSpec {
+        scenarios: args.scenario.0,
+        strategies: args.strategy.0,
+        trials: args.trials.unwrap_or(config.experiment.trials_per_strategy),
+        seed: args.seed,
+        fdi: args.fdi,
+        world: args.world,
+        shard: args.shard.unwrap_or_default(),
+        trace_every: args.trace_every,
+    };
+    spec.validate().map_err(Usage)?;
+    let paper = paper_figures(&args.paper_dir)?;
+    let pool = pool(args.jobs)?;
+    let flights = spec.flights().len();
+    let bar = progress_bar(flights);
     let progress = |k: &FlightKey| {
         bar.inc(1);
         if bar.position() >= flights as u64 {
@@ -199,8 +256,87 @@ fn run_campaign(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
     })())
 }
 
+fn finish_robust(outcome: &RobustOutcome, json: bool, started: Instant, flown: bool) {
+    if json {
+        print!("{}", outcome.summary_json);
+    } else {
+        println!("{}", outcome.report);
+    }
+    let secs = started.elapsed().as_secs_f64();
+    let rate = if flown && secs > 0.0 {
+        format!(" ({:.1} flights/s)", outcome.flights as f64 / secs)
+    } else {
+        String::new()
+    };
+    eprintln!(
+        "wrote {} (report.md, summary.json, flights.jsonl, flights.csv, {} flights) in {secs:.1} s{rate}",
+        outcome.dir.display(),
+        outcome.flights,
+    );
+}
+
+fn run_robustness(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
+    let started = Instant::now();
+    let config = load_config(&args.config)?;
+    if args.paper_dir.is_some() {
+        return Err(Usage(
+            "--paper-dir belongs to the paper's campaign, not the robustness campaign (--faults)"
+                .into(),
+        ));
+    }
+    let spec = RobustSpec {
+        world: args.world,
+        faults: args.faults.map(|f| f.0).unwrap_or_default(),
+        sequences: args
+            .sequence
+            .map(|s| s.0)
+            .unwrap_or_else(|| vec![SequenceKind::Paper, SequenceKind::Random]),
+        scenarios: args.scenario.0,
+        strategies: args.strategy.0,
+        trials: args.trials.unwrap_or(config.experiment.trials_per_strategy),
+        seed: args.seed,
+        fdi: args.fdi,
+        shard: args.shard.unwrap_or_default(),
+        traces: args.traces,
+        trace_every: args.trace_every,
+    };
+    spec.validate().map_err(Usage)?;
+    let pool = pool(args.jobs)?;
+    let flights = spec.flights().len();
+    let bar = progress_bar(flights);
+    let progress = |k: &RobustKey| {
+        bar.inc(1);
+        bar.set_message(k.to_string());
+    };
+    let result = pool.install(|| robustness::run(&config, &spec, &args.out, &progress));
+    bar.finish_and_clear();
+    Ok((|| {
+        let outcome = result.context("experiment failed")?;
+        finish_robust(&outcome, args.json, started, true);
+        Ok(())
+    })())
+}
+
 fn run_merge(args: MergeArgs) -> Result<Result<(), anyhow::Error>, Usage> {
     let started = Instant::now();
+    if args
+        .dirs
+        .first()
+        .is_some_and(|d| robustness::merge::is_robustness_output(d))
+    {
+        if args.paper_dir.is_some() {
+            return Err(Usage(
+                "--paper-dir belongs to the paper's campaign, not the robustness campaign".into(),
+            ));
+        }
+        let pool = pool(args.jobs)?;
+        let result = pool.install(|| robustness::merge::merge(&args.dirs, &args.out));
+        return Ok((|| {
+            let outcome = result?;
+            finish_robust(&outcome, args.json, started, false);
+            Ok(())
+        })());
+    }
     let paper = paper_figures(&args.paper_dir)?;
     let pool = pool(args.jobs)?;
     let result = pool.install(|| experiment::merge::merge(&args.dirs, &args.out, paper.as_ref()));

@@ -64,6 +64,8 @@ pub struct CampaignSpec {
     /// Trial `k` flies with seed `seed + k`.
     pub seed: u64,
     pub fdi: FdiMode,
+    /// The simulated world (`--world`; the paper's campaign flies `paper`).
+    pub world: World,
     pub shard: Shard,
     /// Keep a trace row every this many control steps (10 at 250 Hz: 25 rows a second).
     pub trace_every: usize,
@@ -78,6 +80,7 @@ impl CampaignSpec {
             trials: config.experiment.trials_per_strategy,
             seed: 1,
             fdi: FdiMode::Current,
+            world: World::Paper,
             shard: Shard::default(),
             trace_every: DEFAULT_TRACE_EVERY,
         }
@@ -143,6 +146,10 @@ pub struct CampaignInfo {
     /// Trial `k` flies with seed `seed + k`.
     pub seed: u64,
     pub fdi: FdiMode,
+    /// The simulated world; absent in `summary.json` for `paper` (so the paper's campaign
+    /// writes what it always wrote).
+    #[serde(default, skip_serializing_if = "is_paper_world")]
+    pub world: World,
     pub failures: Vec<Failure>,
     pub metrics_window_s: [f64; 2],
     pub control_rate_hz: f64,
@@ -151,6 +158,10 @@ pub struct CampaignInfo {
     pub config_fingerprint: String,
     /// The trials these results cover (all of `0..trials` unless a shard or a partial merge).
     pub trials_covered: Vec<usize>,
+}
+
+fn is_paper_world(w: &World) -> bool {
+    *w == World::Paper
 }
 
 /// FNV-1a, 64 bits, hex.
@@ -173,6 +184,7 @@ impl CampaignInfo {
             trials: spec.trials,
             seed: spec.seed,
             fdi: spec.fdi,
+            world: spec.world,
             failures: failures
                 .iter()
                 .map(|f| Failure {
@@ -200,7 +212,8 @@ pub fn campaign_failures(config: &Config) -> Result<Vec<FailureSpec>, String> {
     parse_failures("paper", config)
 }
 
-/// Flies the spec's flights in parallel on the current rayon pool, writing each trace to
+/// Flies the spec's flights in parallel on the current rayon pool (with `config` as given: the
+/// world's configuration is [`super::run`]'s business), writing each trace to
 /// `flights_dir` as it lands and calling `progress` after each flight. Results in canonical order.
 pub fn run_flights(
     config: &Config,
@@ -219,7 +232,7 @@ pub fn run_flights(
                 strategy: key.strategy,
                 seed: spec.seed + key.trial as u64,
                 fdi: spec.fdi,
-                world: World::Paper,
+                world: spec.world,
                 failures: failures.clone(),
                 trace_every: spec.trace_every,
             };

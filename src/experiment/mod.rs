@@ -27,6 +27,7 @@ pub mod paper;
 pub mod plots;
 pub mod record;
 pub mod report;
+pub mod robustness;
 pub mod stats;
 pub mod summary;
 pub mod timing;
@@ -76,6 +77,8 @@ pub fn run(
     paper: Option<&PaperFigures>,
     progress: &(dyn Fn(&FlightKey) + Sync),
 ) -> Result<Outcome, ExperimentError> {
+    let world_config = robustness::config_for(spec.world, config);
+    let config = &world_config;
     config
         .validate()
         .map_err(|e| ExperimentError::Campaign(format!("invalid configuration: {e}")))?;

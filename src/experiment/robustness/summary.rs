@@ -1,0 +1,238 @@
+//! The robustness campaign's figures per fault class x sequence x scenario x strategy
+//! (`summary.json`): deterministic, computed from the flight records in canonical order, so
+//! merged shards give the same bytes as one run.
+
+use super::super::record::{num, Axes};
+use super::super::stats::quantile_sorted;
+use super::record::RobustRecord;
+use super::spec::{FaultSet, GroupKey, SequenceKind};
+use crate::fdi::FdiMode;
+use crate::flight::FlightOutcome;
+use crate::ftc::StrategyKind;
+use octoftc_mission::Scenario;
+use octoftc_sim::World;
+use serde::{Deserialize, Serialize};
+
+/// What a robustness campaign was (what shards must agree on to merge).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustInfo {
+    /// Always `robustness` (tells this output from the paper campaign's).
+    pub campaign: String,
+    pub octoftc_version: String,
+    pub world: World,
+    pub faults: Vec<FaultSet>,
+    pub sequences: Vec<SequenceKind>,
+    pub scenarios: Vec<Scenario>,
+    pub strategies: Vec<StrategyKind>,
+    pub trials: usize,
+    /// Trial `k` flies with seed `seed + k`.
+    pub seed: u64,
+    pub fdi: FdiMode,
+    pub failure_times_s: Vec<f64>,
+    pub paper_motors: Vec<usize>,
+    pub partial_effectiveness: [f64; 2],
+    /// Sequences of four failures controllable at every step (what `random` draws from).
+    pub random_sequences: usize,
+    /// Sequences ending on a set the policy does not continue on (what `beyond` draws from).
+    pub beyond_sequences: usize,
+    pub metrics_window_s: [f64; 2],
+    pub traces: bool,
+    pub trace_every: usize,
+    /// FNV-1a 64 of the configuration (as JSON).
+    pub config_fingerprint: String,
+    /// The trials these results cover.
+    pub trials_covered: Vec<usize>,
+}
+
+/// How flights ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Outcomes {
+    pub survived: usize,
+    pub landed: usize,
+    pub descended: usize,
+    pub crashed: usize,
+    pub lost: usize,
+}
+
+impl Outcomes {
+    fn add(&mut self, o: FlightOutcome) {
+        match o {
+            FlightOutcome::Survived => self.survived += 1,
+            FlightOutcome::Landed => self.landed += 1,
+            FlightOutcome::Descended => self.descended += 1,
+            FlightOutcome::Crashed => self.crashed += 1,
+            FlightOutcome::Lost => self.lost += 1,
+        }
+    }
+}
+
+/// Latency of the FDI's decisions over the detected injections, s (NaN when none).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Latency {
+    pub n: usize,
+    #[serde(with = "num")]
+    pub median: f64,
+    #[serde(with = "num")]
+    pub p95: f64,
+    #[serde(with = "num")]
+    pub max: f64,
+}
+
+impl Latency {
+    pub fn of(values: &[f64]) -> Self {
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        Self {
+            n: v.len(),
+            median: quantile_sorted(&v, 0.5),
+            p95: quantile_sorted(&v, 0.95),
+            max: v.last().copied().unwrap_or(f64::NAN),
+        }
+    }
+}
+
+/// The figures of one group.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupStats {
+    #[serde(flatten)]
+    pub key: GroupKey,
+    pub flights: usize,
+    /// `survived` in the flight report's sense (no crash, within 1 m of the reference, above
+    /// 0.3 m after the climb).
+    pub survived: usize,
+    /// How the flights ended (the report's `outcome`).
+    pub outcomes: Outcomes,
+    /// Failures injected, and those never declared a thrust loss.
+    pub injected: usize,
+    pub missed: usize,
+    /// Flights with at least one miss.
+    pub flights_with_miss: usize,
+    /// Decisions on a motor with no failure injected before them.
+    pub false_alarms: usize,
+    pub flights_with_false_alarm: usize,
+    /// From each injection to the first thrust-loss decision on its motor.
+    pub latency_s: Latency,
+    /// Over the survived flights: the largest max error, the mean RMS error, the largest
+    /// heading error (NaN when none survived).
+    pub max: Axes,
+    pub rms: Axes,
+    #[serde(with = "num")]
+    pub max_yaw_error_deg: f64,
+    /// Time saturated (some motor at a limit), over all flights: mean and largest, s.
+    #[serde(with = "num")]
+    pub saturated_mean_s: f64,
+    #[serde(with = "num")]
+    pub saturated_max_s: f64,
+    /// Flights whose final failure set is one the policy does not continue on (by the true
+    /// failures), and how those ended.
+    pub beyond_flights: usize,
+    pub beyond_outcomes: Outcomes,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustSummary {
+    pub campaign: RobustInfo,
+    pub groups: Vec<GroupStats>,
+}
+
+fn max_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() {
+        b
+    } else {
+        a.max(b)
+    }
+}
+
+impl GroupStats {
+    /// The figures of a group's records (given in canonical order).
+    pub fn of(key: GroupKey, records: &[&RobustRecord]) -> Self {
+        let mut outcomes = Outcomes::default();
+        let mut beyond_outcomes = Outcomes::default();
+        let mut latencies = Vec::new();
+        let (mut injected, mut missed, mut with_miss, mut fa, mut with_fa) = (0, 0, 0, 0, 0);
+        let mut beyond = 0;
+        let mut max = [f64::NAN; 3];
+        let mut rms_sum = [0.0; 3];
+        let mut yaw = f64::NAN;
+        let mut survived = 0;
+        let (mut sat_sum, mut sat_max) = (0.0, f64::NAN);
+        for r in records {
+            outcomes.add(r.outcome);
+            injected += r.injections.len();
+            missed += r.missed;
+            with_miss += usize::from(r.missed > 0);
+            fa += r.false_alarms;
+            with_fa += usize::from(r.false_alarms > 0);
+            latencies.extend(r.injections.iter().filter_map(|i| i.latency_s));
+            if r.injections
+                .last()
+                .is_some_and(|i| i.set_decision != "continue")
+            {
+                beyond += 1;
+                beyond_outcomes.add(r.outcome);
+            }
+            if r.survived {
+                survived += 1;
+                let m = r.max.to_array();
+                let s = r.rms.to_array();
+                for i in 0..3 {
+                    max[i] = max_nan(max[i], m[i]);
+                    rms_sum[i] += s[i];
+                }
+                yaw = max_nan(yaw, r.max_yaw_error_deg);
+            }
+            sat_sum += r.saturated_time_s;
+            sat_max = max_nan(sat_max, r.saturated_time_s);
+        }
+        let rms = if survived > 0 {
+            rms_sum.map(|s| s / survived as f64)
+        } else {
+            [f64::NAN; 3]
+        };
+        Self {
+            key,
+            flights: records.len(),
+            survived,
+            outcomes,
+            injected,
+            missed,
+            flights_with_miss: with_miss,
+            false_alarms: fa,
+            flights_with_false_alarm: with_fa,
+            latency_s: Latency::of(&latencies),
+            max: Axes::from_array(max),
+            rms: Axes::from_array(rms),
+            max_yaw_error_deg: yaw,
+            saturated_mean_s: if records.is_empty() {
+                f64::NAN
+            } else {
+                sat_sum / records.len() as f64
+            },
+            saturated_max_s: sat_max,
+            beyond_flights: beyond,
+            beyond_outcomes,
+        }
+    }
+}
+
+impl RobustSummary {
+    /// Groups in canonical order from records in canonical order.
+    pub fn build(campaign: RobustInfo, records: &[RobustRecord]) -> Self {
+        let mut groups: Vec<(GroupKey, Vec<&RobustRecord>)> = Vec::new();
+        for r in records {
+            let g = r.key.group();
+            match groups.last_mut() {
+                Some((k, v)) if *k == g => v.push(r),
+                _ => groups.push((g, vec![r])),
+            }
+        }
+        Self {
+            campaign,
+            groups: groups
+                .into_iter()
+                .map(|(k, v)| GroupStats::of(k, &v))
+                .collect(),
+        }
+    }
+}
