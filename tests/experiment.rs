@@ -39,6 +39,7 @@ fn small_spec(trials: usize) -> CampaignSpec {
         trials,
         seed: 1,
         fdi: FdiMode::Current,
+        world: octoftc_sim::World::Paper,
         shard: Shard::default(),
         trace_every: 10,
     }

@@ -18,7 +18,7 @@ fn num(v: f64, digits: usize) -> String {
 }
 
 /// Header of the per-class table.
-pub const CLASS_TABLE_HEADER: [&str; 23] = [
+pub const CLASS_TABLE_HEADER: [&str; 24] = [
     "sequence",
     "scenario",
     "strategy",
@@ -32,6 +32,7 @@ pub const CLASS_TABLE_HEADER: [&str; 23] = [
     "FDI p95 s",
     "FDI max s",
     "missed",
+    "missed surv.",
     "false alarms",
     "max ex",
     "max ey",
@@ -60,6 +61,7 @@ fn row(g: &GroupStats) -> Vec<String> {
         num(g.latency_s.p95, 3),
         num(g.latency_s.max, 3),
         format!("{}/{}", g.missed, g.injected),
+        g.missed_in_survived.to_string(),
         g.false_alarms.to_string(),
         num(g.max.ex, 3),
         num(g.max.ey, 3),
@@ -161,8 +163,8 @@ pub fn report(s: &RobustSummary) -> String {
         out,
         "Columns: outcomes from the flight report (`survived`: no crash, within 1 m of the reference and above 0.3 m \
          after the climb). FDI latency from each injection to the first thrust-loss decision (`failed` or `partial`) on \
-         its motor, over the detected injections; `missed`: injections never so declared, of those injected; `false \
-         alarms`: decisions on a motor with no failure injected before them. Errors (m) over the metrics window \
+         its motor, over the detected injections; `missed`: injections never so declared, of those injected (a flight \
+         lost before an injection counts it too); `missed surv.`: those in the survived flights; `false alarms`: decisions on a motor with no failure injected before them. Errors (m) over the metrics window \
          {:?} s: largest max and mean RMS over the survived flights; `max yaw` likewise. `sat`: time with some motor \
          at a limit, mean and largest over all flights.\n",
         c.metrics_window_s

@@ -105,6 +105,9 @@ pub struct GroupStats {
     /// Failures injected, and those never declared a thrust loss.
     pub injected: usize,
     pub missed: usize,
+    /// Misses in the flights that survived (a flight lost before a later failure is injected
+    /// cannot detect it: those count in `missed` but not here).
+    pub missed_in_survived: usize,
     /// Flights with at least one miss.
     pub flights_with_miss: usize,
     /// Decisions on a motor with no failure injected before them.
@@ -151,6 +154,7 @@ impl GroupStats {
         let mut beyond_outcomes = Outcomes::default();
         let mut latencies = Vec::new();
         let (mut injected, mut missed, mut with_miss, mut fa, mut with_fa) = (0, 0, 0, 0, 0);
+        let mut missed_survived = 0;
         let mut beyond = 0;
         let mut max = [f64::NAN; 3];
         let mut rms_sum = [0.0; 3];
@@ -174,6 +178,7 @@ impl GroupStats {
             }
             if r.survived {
                 survived += 1;
+                missed_survived += r.missed;
                 let m = r.max.to_array();
                 let s = r.rms.to_array();
                 for i in 0..3 {
@@ -197,6 +202,7 @@ impl GroupStats {
             outcomes,
             injected,
             missed,
+            missed_in_survived: missed_survived,
             flights_with_miss: with_miss,
             false_alarms: fa,
             flights_with_false_alarm: with_fa,

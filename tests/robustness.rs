@@ -1,0 +1,386 @@
+//! The robustness campaign (`octoftc experiment --faults ...`): its options, the failure
+//! sequences it draws, how the FDI is scored, its outputs, determinism, shards and merge.
+
+use octoftc::allocation::{Allocator, Vector8};
+use octoftc::config::Config;
+use octoftc::experiment::robustness::record::{score, RobustRecord};
+use octoftc::experiment::robustness::report::CLASS_TABLE_HEADER;
+use octoftc::experiment::robustness::{
+    self, merge, sequence, Controllability, FaultSet, RobustKey, RobustSpec, SequenceKind,
+};
+use octoftc::experiment::Shard;
+use octoftc::fdi::{DetectionKind, Evidence, FaultClass, FdiMode};
+use octoftc::flight::{fly, DetectionReport, FailureSpec, FlightSpec};
+use octoftc::ftc::{HealthAssessor, HealthDecision, StrategyKind};
+use octoftc_mission::Scenario;
+use octoftc_sim::{MotorFailure, World};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!(
+        "octoftc-robustness-test-{name}-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn octoftc(args: &[&str], cwd: &Path) -> (i32, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_octoftc"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// One strategy, one scenario: a flight per trial and sequence kind.
+fn tiny_spec(trials: usize, faults: FaultSet, sequences: Vec<SequenceKind>) -> RobustSpec {
+    RobustSpec {
+        world: World::Paper,
+        faults: vec![faults],
+        sequences,
+        scenarios: vec![Scenario::Hover],
+        strategies: vec![StrategyKind::Stsmc],
+        trials,
+        seed: 1,
+        fdi: FdiMode::Current,
+        shard: Shard::default(),
+        traces: false,
+        trace_every: 10,
+    }
+}
+
+#[test]
+fn bad_robustness_options_are_refused_with_a_clear_message_and_exit_code_2() {
+    let dir = scratch("badopts");
+    let cases: [(&[&str], &str); 7] = [
+        (&["--faults", "wobble"], "unknown fault class 'wobble'"),
+        (&["--faults", "stop,stop"], "given twice"),
+        (
+            &["--faults", "stop", "--sequence", "sideways"],
+            "unknown sequence 'sideways'",
+        ),
+        (
+            &["--faults", "stop", "--world", "moon"],
+            "unknown world 'moon'",
+        ),
+        (
+            &["--faults", "stop", "--trials", "0"],
+            "--trials must be at least 1",
+        ),
+        (&["--sequence", "random"], "give --faults too"),
+        (&["--traces"], "give --faults too"),
+    ];
+    for (args, message) in cases {
+        let mut all = vec!["experiment", "--out", "exp"];
+        all.extend_from_slice(args);
+        let (code, err) = octoftc(&all, &dir);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(message), "{args:?}: {err}");
+    }
+    assert!(!dir.join("exp").exists(), "a refused campaign wrote output");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn fault_and_sequence_lists_parse_to_the_documented_sets() {
+    assert_eq!(
+        FaultSet::parse_list("all").unwrap(),
+        vec![
+            FaultSet::Stop,
+            FaultSet::Brake,
+            FaultSet::Seize,
+            FaultSet::PropLoss,
+            FaultSet::Partial,
+            FaultSet::Mixed
+        ]
+    );
+    assert_eq!(
+        FaultSet::parse_list("mixed,none").unwrap(),
+        vec![FaultSet::None, FaultSet::Mixed]
+    );
+    assert_eq!(
+        SequenceKind::parse_list("both").unwrap(),
+        vec![SequenceKind::Paper, SequenceKind::Random]
+    );
+    assert_eq!(
+        SequenceKind::parse_list("beyond,paper").unwrap(),
+        vec![SequenceKind::Paper, SequenceKind::Beyond]
+    );
+    assert!(FaultSet::parse_list("").is_err());
+}
+
+fn fresh_decision(config: &Config, motors: &[usize]) -> HealthDecision {
+    let a = &config.airframe;
+    let assessor = HealthAssessor::new(a, Allocator::new(a, config.allocation.anti_saturation()));
+    let eff = Vector8::from_fn(|i, _| if motors.contains(&(i + 1)) { 0.0 } else { 1.0 });
+    assessor.assess(&eff).decision()
+}
+
+#[test]
+fn every_prefix_of_a_random_sequence_is_controllable_and_a_beyond_sequence_ends_outside() {
+    let config = Config::paper();
+    let table = Controllability::new(&config);
+    assert!(table.random_count() > 1, "{}", table.random_count());
+    let mut distinct = std::collections::HashSet::new();
+    for seed in 1..=60 {
+        let seq = table.random_sequence(seed).unwrap();
+        assert_eq!(seq.len(), 4);
+        distinct.insert(seq.clone());
+        for n in 1..=4 {
+            assert_eq!(
+                fresh_decision(&config, &seq[..n]),
+                HealthDecision::Continue,
+                "seed {seed}: {:?}",
+                &seq[..n]
+            );
+        }
+        let beyond = table.beyond_sequence(seed).unwrap();
+        let n = beyond.len();
+        for k in 1..n {
+            assert_eq!(
+                fresh_decision(&config, &beyond[..k]),
+                HealthDecision::Continue
+            );
+        }
+        assert_ne!(
+            fresh_decision(&config, &beyond),
+            HealthDecision::Continue,
+            "{beyond:?}"
+        );
+    }
+    assert!(
+        distinct.len() > 10,
+        "only {} distinct sequences",
+        distinct.len()
+    );
+    // The same seed always draws the same sequence, and the paper's is the configuration's.
+    assert_eq!(table.random_sequence(7), table.random_sequence(7));
+    assert_eq!(
+        table.motors(&config, SequenceKind::Paper, 7).unwrap(),
+        vec![6, 2, 4, 8]
+    );
+}
+
+#[test]
+fn mixed_draws_several_classes_and_partial_effectiveness_stays_in_its_range() {
+    let mut classes = std::collections::HashSet::new();
+    for seed in 1..=40 {
+        for i in 0..4 {
+            let p = sequence::failure_class(FaultSet::Partial, seed, i);
+            let l = p.effectiveness();
+            assert!((0.2..=0.7).contains(&l), "{l}");
+            let m = sequence::failure_class(FaultSet::Mixed, seed, i);
+            if let MotorFailure::Partial { effectiveness } = m {
+                assert_eq!(effectiveness, l, "mixed and partial share the draw");
+            }
+            classes.insert(m.name());
+        }
+    }
+    assert_eq!(classes.len(), 5, "{classes:?}");
+}
+
+fn detection(motor: usize, at: f64, kind: DetectionKind) -> DetectionReport {
+    DetectionReport {
+        motor,
+        injected_at_s: None,
+        detected_at_s: at,
+        latency_s: None,
+        kind,
+        class: FaultClass::RotorStopped,
+        effectiveness: 0.0,
+        evidence: Evidence::default(),
+    }
+}
+
+#[test]
+fn a_sensor_fault_verdict_on_a_failed_motor_is_a_miss_and_a_verdict_on_a_healthy_one_a_false_alarm()
+{
+    let failures = [
+        FailureSpec {
+            motor: 6,
+            time_s: 18.0,
+            failure: MotorFailure::PropLoss,
+        },
+        FailureSpec {
+            motor: 2,
+            time_s: 25.0,
+            failure: MotorFailure::Stop,
+        },
+    ];
+    let detections = [
+        detection(6, 18.3, DetectionKind::CurrentSensorFault),
+        detection(2, 25.4, DetectionKind::Failed),
+        detection(3, 30.0, DetectionKind::Failed),
+        // Before the injection on motor 2: a false alarm, not its detection.
+        detection(2, 20.0, DetectionKind::Partial),
+    ];
+    let (inj, det) = score(&failures, &detections, &[]);
+    assert_eq!(
+        inj[0].latency_s, None,
+        "a sensor-fault verdict is no thrust-loss detection"
+    );
+    assert!((inj[1].latency_s.unwrap() - 0.4).abs() < 1e-9);
+    let alarms: Vec<bool> = det.iter().map(|d| d.false_alarm).collect();
+    assert_eq!(alarms, vec![false, false, true, true]);
+}
+
+#[test]
+fn a_flight_with_a_fault_the_fdi_never_saw_counts_as_a_miss() {
+    // A propeller at 95 % of its thrust: above the FDI's partial threshold (0.85), so the
+    // detector never declares it.
+    let config = Config::paper();
+    let failures = vec![FailureSpec {
+        motor: 6,
+        time_s: 18.28,
+        failure: MotorFailure::Partial {
+            effectiveness: 0.95,
+        },
+    }];
+    let spec = FlightSpec {
+        scenario: Scenario::Hover,
+        strategy: StrategyKind::Stsmc,
+        seed: 3,
+        fdi: FdiMode::Current,
+        world: World::Paper,
+        failures: failures.clone(),
+        trace_every: 0,
+    };
+    let flight = fly(&config, &spec).unwrap();
+    let key = RobustKey {
+        faults: FaultSet::Partial,
+        sequence: SequenceKind::Paper,
+        scenario: Scenario::Hover,
+        strategy: StrategyKind::Stsmc,
+        trial: 2,
+    };
+    let r = RobustRecord::new(key, &failures, &["continue".into()], &flight.report, None);
+    assert!(r.survived);
+    assert_eq!(r.missed, 1);
+    assert_eq!(r.injections[0].latency_s, None);
+    let g = robustness::GroupStats::of(key.group(), &[&r]);
+    assert_eq!((g.injected, g.missed, g.missed_in_survived), (1, 1, 1));
+    assert!(g.latency_s.median.is_nan());
+}
+
+#[test]
+fn a_small_campaign_writes_the_per_class_table_and_the_flight_records() {
+    let dir = scratch("small");
+    let spec = tiny_spec(1, FaultSet::Brake, vec![SequenceKind::Paper]);
+    let out = robustness::run(&Config::paper(), &spec, &dir.join("r"), &|_| {}).unwrap();
+    assert_eq!(out.flights, 1);
+    let report = std::fs::read_to_string(dir.join("r/report.md")).unwrap();
+    assert!(report.contains("## Fault class `brake`"), "{report}");
+    let header_line = report
+        .lines()
+        .find(|l| l.starts_with("| sequence"))
+        .unwrap();
+    let cells: Vec<&str> = header_line
+        .trim_matches('|')
+        .split('|')
+        .map(str::trim)
+        .collect();
+    assert_eq!(cells, CLASS_TABLE_HEADER.to_vec());
+    for column in [
+        "survived",
+        "FDI median s",
+        "FDI p95 s",
+        "FDI max s",
+        "missed",
+        "false alarms",
+        "max ex",
+        "RMS ez",
+        "sat mean s",
+        "crashed",
+        "landed",
+        "descended",
+    ] {
+        assert!(cells.contains(&column), "no column {column}");
+    }
+    let row = report.lines().find(|l| l.starts_with("| paper")).unwrap();
+    assert!(row.contains("hover") && row.contains("stsmc"), "{row}");
+    let g = &out.summary.groups[0];
+    assert_eq!((g.flights, g.injected), (1, 4));
+    let csv = std::fs::read_to_string(dir.join("r/flights.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2);
+    assert!(
+        csv.contains("6@18.28:brake 2@25.8:brake 4@32.8:brake 8@40.8:brake"),
+        "{csv}"
+    );
+    assert!(
+        !dir.join("r/flights").exists(),
+        "traces written without --traces"
+    );
+    let jsonl = std::fs::read_to_string(dir.join("r/flights.jsonl")).unwrap();
+    let back = robustness::output::read_flights_jsonl(&jsonl).unwrap();
+    assert_eq!(back.len(), 1);
+    assert_eq!(back[0].key.faults, FaultSet::Brake);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_summary_json_byte_for_byte() {
+    let dir = scratch("determinism");
+    let spec = tiny_spec(1, FaultSet::Mixed, vec![SequenceKind::Random]);
+    let config = Config::paper();
+    robustness::run(&config, &spec, &dir.join("a"), &|_| {}).unwrap();
+    robustness::run(&config, &spec, &dir.join("b"), &|_| {}).unwrap();
+    for f in ["summary.json", "flights.jsonl", "flights.csv", "report.md"] {
+        assert_eq!(
+            std::fs::read(dir.join("a").join(f)).unwrap(),
+            std::fs::read(dir.join("b").join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn shards_merged_give_the_same_summary_as_a_single_run() {
+    let dir = scratch("shards");
+    let config = Config::paper();
+    let whole = tiny_spec(2, FaultSet::Seize, vec![SequenceKind::Random]);
+    robustness::run(&config, &whole, &dir.join("whole"), &|_| {}).unwrap();
+    let mut shards = Vec::new();
+    for k in 1..=2 {
+        let spec = RobustSpec {
+            shard: Shard { index: k, count: 2 },
+            ..whole.clone()
+        };
+        let d = dir.join(format!("shard{k}"));
+        robustness::run(&config, &spec, &d, &|_| {}).unwrap();
+        assert!(merge::is_robustness_output(&d));
+        shards.push(d);
+    }
+    let merged = merge::merge(&shards, &dir.join("merged")).unwrap();
+    assert_eq!(merged.flights, 2);
+    for f in ["summary.json", "flights.jsonl", "flights.csv", "report.md"] {
+        assert_eq!(
+            std::fs::read(dir.join("whole").join(f)).unwrap(),
+            std::fs::read(dir.join("merged").join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+    // Shards of different campaigns do not merge.
+    let other = RobustSpec {
+        faults: vec![FaultSet::Stop],
+        shard: Shard { index: 2, count: 2 },
+        ..whole.clone()
+    };
+    robustness::run(&config, &other, &dir.join("other"), &|_| {}).unwrap();
+    let err = merge::merge(&[shards[0].clone(), dir.join("other")], &dir.join("bad"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("not shards of one campaign") && err.contains("faults"),
+        "{err}"
+    );
+    assert!(!dir.join("bad").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
