@@ -1,7 +1,7 @@
 //! `octoftc experiment`: the paper's comparison campaign, the robustness campaign (with
 //! `--faults`), and `experiment merge` for shards of either.
 
-use super::{load_config, parse_fdi, parse_scenario, parse_strategy, Usage};
+use super::{load_config, load_config_in_world, parse_fdi, parse_scenario, parse_strategy, parse_world, Usage};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use octoftc::experiment::robustness::{
@@ -69,10 +69,6 @@ struct Sequences(Vec<SequenceKind>);
 
 fn parse_sequences(s: &str) -> Result<Sequences, String> {
     SequenceKind::parse_list(s).map(Sequences)
-}
-
-fn parse_world(s: &str) -> Result<World, String> {
-    s.parse()
 }
 
 #[derive(clap::Args)]
@@ -212,6 +208,14 @@ fn progress_bar(flights: usize) -> ProgressBar {
     bar
 }
 
+/// The configuration of `--world` with `--config` on top (`load_config` is that for `paper`).
+fn world_config(args: &RunArgs) -> Result<octoftc::config::Config, Usage> {
+    match args.world {
+        World::Paper => load_config(&args.config),
+        world => load_config_in_world(&args.config, world),
+    }
+}
+
 fn run_campaign(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
     if args.faults.is_some() {
         return run_robustness(args);
@@ -222,7 +226,7 @@ fn run_campaign(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
         ));
     }
     let started = Instant::now();
-    let config = load_config(&args.config)?;
+    let config = world_config(&args)?;
     let spec = CampaignSpec {
         scenarios: args.scenario.0,
         strategies: args.strategy.0,
@@ -277,7 +281,7 @@ fn finish_robust(outcome: &RobustOutcome, json: bool, started: Instant, flown: b
 
 fn run_robustness(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
     let started = Instant::now();
-    let config = load_config(&args.config)?;
+    let config = world_config(&args)?;
     if args.paper_dir.is_some() {
         return Err(Usage(
             "--paper-dir belongs to the paper's campaign, not the robustness campaign (--faults)"

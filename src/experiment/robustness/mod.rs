@@ -45,14 +45,11 @@ use octoftc_sim::World;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
-/// The configuration a world's flights use.
-///
-/// INTERIM (campaign branch): returns `base` unchanged, the world reaching the flight only
-/// through `FlightSpec.world`. Switch to `Config::for_world(world)` applied under `base`
-/// (branch `loop`) once that lands; this is the one place to change.
+/// The configuration a world's flights use: `base` in `world` ([`Config::in_world`]: the
+/// world's simulator in place of `base`'s unless `base` is already of that world, as a
+/// configuration loaded with `--world` and `--config` is). The one place campaigns choose it.
 pub fn config_for(world: World, base: &Config) -> Config {
-    let _ = world;
-    base.clone()
+    base.in_world(world)
 }
 
 /// What a run or merge produced.
