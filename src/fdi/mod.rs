@@ -414,6 +414,10 @@ struct MotorModel {
 /// detector stops judging (a command step the ESC follows at its current limit).
 const TRANSIENT_SPEED_SHARE: f64 = 0.25;
 
+/// How long a vanished current must last on a rotor turning as commanded before the current
+/// detector calls it a current-sensor fault, s.
+const SENSOR_FAULT_CONFIRM_S: f64 = 0.3;
+
 /// Model-based current FDI.
 #[derive(Debug, Clone)]
 pub struct CurrentFdi {
@@ -513,7 +517,9 @@ impl CurrentFdi {
                     && speed >= cfg.running_speed_ratio * m.speed
                     && speed * cfg.running_speed_ratio <= m.speed;
                 if turning {
-                    if !m.sensor_fault {
+                    // A sensor fault is not urgent (nothing is done about it) and a hard
+                    // slow-down's returned current looks the same for a while: it must last.
+                    if !m.sensor_fault && m.low_for >= SENSOR_FAULT_CONFIRM_S {
                         m.sensor_fault = true;
                         out.push(Detection {
                             motor: i + 1,
