@@ -299,7 +299,9 @@ impl SimConfig {
     /// - [`World::Realistic`]: [`PlantUncertainty::realistic`], plus
     ///   - ESC telemetry latency 0.010 s: the KISS / BLHeli_32 serial frame (10 bytes at
     ///     115200 baud, 0.87 ms) is requested from the eight ESCs in turn, so a sample waits up
-    ///     to one polling round (8 x 0.87 = 7 ms) plus the frame's own transfer;
+    ///     to one polling round (8 x 0.87 = 7 ms) plus the frame's own transfer; the rate stays
+    ///     100 Hz per ESC (the round allows up to ~140 Hz), its resolution and lost frames are
+    ///     in the plant table;
     ///   - gusts of 0.65 m/s standard deviation per axis, correlation time 2 s: MIL-F-8785C
     ///     light turbulence at low altitude, `sigma_w = 0.1 W20` with W20 = 3.3 m/s (the top of
     ///     a light breeze, `sim.plant.wind_speed_max_m_s`) and the horizontal intensity
