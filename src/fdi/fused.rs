@@ -137,6 +137,8 @@ pub struct FusedFdi {
     observers: [TorqueObserver; LAGS],
     /// Time of the last IMU sample used, s.
     last_imu_s: Option<f64>,
+    /// Time the vehicle was last seen getting airborne, s.
+    airborne_since_s: Option<f64>,
     settle_until_s: f64,
     /// Largest missing share of any judged healthy motor seen so far (outside the settling
     /// after a decision): the margin a fault-free flight leaves to `torque_failed_ratio`.
@@ -181,6 +183,7 @@ impl FusedFdi {
             motors: [MotorState::default(); MOTORS],
             observers: [TorqueObserver::default(); LAGS],
             last_imu_s: None,
+            airborne_since_s: None,
             settle_until_s: f64::NEG_INFINITY,
             peak_share: 0.0,
             status: FdiStatus::default(),
@@ -216,7 +219,15 @@ impl FusedFdi {
         self.model_motors(input);
         let tau: [Vector3<f64>; LAGS] = std::array::from_fn(|h| self.expected_torque(h));
         self.observe(input, &tau);
-        let fit = self.fit(dt);
+        if !input.airborne {
+            self.airborne_since_s = None;
+        } else if self.airborne_since_s.is_none() {
+            self.airborne_since_s = Some(t);
+        }
+        let warming = self
+            .airborne_since_s
+            .is_none_or(|s| t - s < self.config.torque_warmup_s);
+        let fit = self.fit(dt, warming);
         let residual = self.torque_residual_nm();
         if std::env::var_os("FDI_DEBUG").is_some() {
             let r = |v: [f64; MOTORS]| v.map(|x| (x * 100.0).round() / 100.0);
@@ -233,10 +244,19 @@ impl FusedFdi {
         }
         let cfg = &self.config;
         let a_est = (dt / cfg.estimate_time_constant_s).min(1.0);
-        let settling = t < self.settle_until_s;
+        let settling = t < self.settle_until_s || warming;
         if !settling {
-            if let Some(b) = fit.best {
-                self.peak_share = self.peak_share.max(fit.missing[b]);
+            for (i, &arm) in fit.arm.iter().enumerate() {
+                if arm.is_finite() && arm > self.peak_share {
+                    if std::env::var_os("FDI_PEAK").is_some() {
+                        eprintln!(
+                            "PEAK t {t:.3} m{} arm {arm:.3} yaw {:.3}",
+                            i + 1,
+                            fit.yaw[i]
+                        );
+                    }
+                    self.peak_share = arm;
+                }
             }
         }
         let mut failed_now = false;
@@ -296,17 +316,22 @@ impl FusedFdi {
             let speed_high = fast_ratio * cfg.running_speed_ratio > 1.0;
             let speed_off = speed_low || speed_high;
             let speed_ratio = if speed_low { slow_ratio } else { fast_ratio };
-            let missing = fit.missing[i];
+            // Roll and pitch find the arm (noise and mismatch leave under 0.25 of a motor's
+            // share there); yaw, noisier (vibration, unmodelled rotor reactions), only says
+            // which motor of the pair: the one whose drag reaction is missing.
+            let missing = fit.arm[i];
             let judged = missing.is_finite();
-            let arm_missing = judged && fit.arm[i] >= cfg.torque_corroborated_ratio;
-            let yaw_agrees = judged && fit.yaw[i] >= cfg.torque_ok_ratio;
-            let torque_failed = arm_missing
-                && yaw_agrees
-                && fit.best == Some(i)
-                && missing >= cfg.torque_failed_ratio;
-            let torque_corroborated = arm_missing
-                && missing >= cfg.torque_corroborated_ratio
-                && (speed_low || current_low);
+            let partner = self.airframe.pair_of(i);
+            let yaw_partner = if fit.yaw[partner].is_finite() {
+                fit.yaw[partner]
+            } else {
+                f64::NEG_INFINITY
+            };
+            let yaw_agrees =
+                judged && fit.yaw[i] >= cfg.torque_ok_ratio && fit.yaw[i] > yaw_partner;
+            let torque_failed = judged && yaw_agrees && missing >= cfg.torque_failed_ratio;
+            let torque_corroborated =
+                judged && missing >= cfg.torque_corroborated_ratio && (speed_low || current_low);
             let torque_ok = !judged || missing < cfg.torque_ok_ratio;
             m.torque_for = if torque_failed {
                 m.torque_for + dt
@@ -391,7 +416,7 @@ impl FusedFdi {
             let estimate = (declared * (1.0 - m.missing_filtered)).clamp(0.0, 1.0);
             self.status.estimate[i] = estimate;
             let limit = 1.0 - cfg.partial_threshold;
-            if judged && fit.best == Some(i) && m.missing_filtered >= limit && !settling {
+            if judged && yaw_agrees && m.missing_filtered >= limit && !settling {
                 m.partial_for += dt;
                 if m.partial_for >= cfg.partial_confirmation_s {
                     m.partial_for = 0.0;
@@ -566,7 +591,7 @@ impl FusedFdi {
 
     /// Fits the residuals to each judged motor's column; updates the biases while no motor is
     /// suspect.
-    fn fit(&mut self, dt: f64) -> Fit {
+    fn fit(&mut self, dt: f64, warming: bool) -> Fit {
         let c = &self.config;
         let mut fit = Fit {
             missing: [f64::NAN; MOTORS],
@@ -599,8 +624,14 @@ impl FusedFdi {
                 fit.best = Some(i);
             }
         }
-        if best < c.torque_ok_ratio && self.last_imu_s.is_some() {
-            let a_b = (dt / c.torque_bias_time_constant_s).min(1.0);
+        if warming || best < c.torque_ok_ratio {
+            // While warming up after take-off the bias settles ten times faster.
+            let tau = if warming {
+                0.1 * c.torque_bias_time_constant_s
+            } else {
+                c.torque_bias_time_constant_s
+            };
+            let a_b = (dt / tau).min(1.0);
             for o in &mut self.observers {
                 o.bias += (o.filtered - o.bias) * a_b;
             }

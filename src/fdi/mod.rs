@@ -112,6 +112,11 @@ pub struct FdiConfig {
     /// Fused detector: a motor whose modelled force is below this is not judged on torque
     /// (a motor asked for almost nothing has almost nothing to lose), N. Default 0.5.
     pub min_judged_force_n: f64,
+    /// Fused detector: for this long after take-off the torque residual's bias settles ten
+    /// times faster and the torque decides nothing (leaving the ground, the integrators
+    /// settle on the plant's offsets), s. Default 1.0. A motor lost within it is found from
+    /// its speed and current.
+    pub torque_warmup_s: f64,
     /// Fused detector: after a failure is declared, no other failure is declared for this
     /// long while the allocation moves the load and the bias re-settles, s. Default 0.3.
     pub settle_after_decision_s: f64,
@@ -137,21 +142,22 @@ impl Default for FdiConfig {
             torque_bias_time_constant_s: 2.0,
             torque_scale_roll_pitch_nm: 0.03,
             torque_scale_yaw_nm: 0.006,
-            torque_failed_ratio: 0.6,
-            torque_corroborated_ratio: 0.35,
+            torque_failed_ratio: 0.5,
+            torque_corroborated_ratio: 0.3,
             torque_ok_ratio: 0.2,
             torque_confirmation_s: 0.012,
             current_low_ratio: 0.6,
             sensor_fault_confirmation_s: 0.3,
             min_judged_force_n: 0.5,
             settle_after_decision_s: 0.3,
+            torque_warmup_s: 1.0,
         }
     }
 }
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 25] = [
+        let checks: [(&str, f64, f64, f64); 26] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -236,6 +242,7 @@ impl FdiConfig {
                 60.0,
             ),
             ("min_judged_force_n", self.min_judged_force_n, 0.0, 1000.0),
+            ("torque_warmup_s", self.torque_warmup_s, 0.0, 60.0),
             (
                 "settle_after_decision_s",
                 self.settle_after_decision_s,

@@ -1,6 +1,8 @@
 //! Closed-loop flights for the FDI tests: `octoftc::flight::FlightController` flying an
-//! `octoftc_sim::Simulator` in lockstep. The simulator is built from a **perturbed** airframe
-//! (the plant is not the controller's model) with sensor noise and gusts; the controller and its
+//! `octoftc_sim::Simulator` in lockstep, in the realistic world (`SimConfig::for_world(
+//! World::Realistic)`): the simulator draws its own plant from the seed (mass, centre of
+//! gravity, inertia, per-motor Kf, Kt and lag, coaxial losses, sensor gains, biases, vibration,
+//! telemetry latency, quantisation and dropouts, wind and gusts), while the controller and its
 //! FDI get the nominal airframe. The FDI never sees a measurement made with its own model.
 
 #![allow(dead_code)]
@@ -8,44 +10,9 @@
 use octoftc::config::Config;
 use octoftc::fdi::{Detection, FdiMode};
 use octoftc::flight::{FlightController, Measurements};
-use octoftc_hal::{
-    Airframe, EscSample, EscTelemetry, Imu, ImuSample, MotorOutputs, PositionSource, MOTORS,
-};
+use octoftc_hal::{EscTelemetry, Imu, ImuSample, MotorOutputs, PositionSource};
 use octoftc_mission::{MissionFollower, MissionPlan, Scenario};
-use octoftc_sim::{FailureEvent, Fault, SimConfig, Simulator};
-
-/// The plant: the nominal airframe with the model mismatch (mass +10 %, inertia +20 %,
-/// Kf -5 %, Kt +5 %, motor time constant 60 ms instead of 30 ms, coaxial efficiency 0.80
-/// instead of 0.85).
-pub fn perturbed_airframe(nominal: &Airframe) -> Airframe {
-    let mut a = nominal.clone();
-    a.mass_kg *= 1.10;
-    a.inertia_kg_m2 = a.inertia_kg_m2.map(|v| v * 1.20);
-    a.thrust_coeff *= 0.95;
-    a.drag_coeff *= 1.05;
-    a.motor_time_constant_s = 0.06;
-    a.coaxial_efficiency = 0.80;
-    a
-}
-
-/// The simulated world: default sensor noise (gyro 0.008 rad/s, current 0.05 A, speed 2 rad/s)
-/// plus a steady 1 m/s wind and 0.7 m/s gusts.
-pub fn gusty_world() -> SimConfig {
-    let mut c = SimConfig::default();
-    c.aero.wind_mean_m_s = [1.0, 0.5, 0.0];
-    c.aero.gust_std_m_s = 0.7;
-    c
-}
-
-/// A telemetry fault the simulator does not model yet, applied to what the controller reads
-/// (the HAL behaviour of a link that stopped: the last sample is kept with its old time).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum TelemetryFault {
-    /// From `time_s`, motor `motor`'s ESC sends nothing: its last sample stays.
-    Lost { motor: usize, time_s: f64 },
-    /// From `time_s`, motor `motor`'s speed reading is stuck at its value then.
-    RpmStuck { motor: usize, time_s: f64 },
-}
+use octoftc_sim::{FailureEvent, Fault, SimConfig, Simulator, World};
 
 /// What to fly.
 #[derive(Debug, Clone)]
@@ -54,7 +21,6 @@ pub struct Setup {
     pub scenario: Scenario,
     pub duration_s: f64,
     pub faults: Vec<FailureEvent>,
-    pub telemetry: Vec<TelemetryFault>,
     pub fdi: FdiMode,
 }
 
@@ -65,18 +31,12 @@ impl Setup {
             scenario: Scenario::Hover,
             duration_s,
             faults: Vec::new(),
-            telemetry: Vec::new(),
             fdi: FdiMode::Fused,
         }
     }
 
     pub fn with_fault(mut self, time_s: f64, fault: Fault) -> Self {
         self.faults.push(FailureEvent { time_s, fault });
-        self
-    }
-
-    pub fn with_telemetry(mut self, fault: TelemetryFault) -> Self {
-        self.telemetry.push(fault);
         self
     }
 }
@@ -96,8 +56,12 @@ pub struct Outcome {
 /// Flies `setup` in lockstep and returns the FDI's decisions.
 pub fn fly(setup: &Setup) -> Outcome {
     let config = Config::paper();
-    let plant = perturbed_airframe(&config.airframe);
-    let mut sim = Simulator::new(plant, gusty_world(), setup.seed).expect("valid simulator");
+    let mut sim = Simulator::new(
+        config.airframe.clone(),
+        SimConfig::for_world(World::Realistic),
+        setup.seed,
+    )
+    .expect("valid simulator");
     for f in &setup.faults {
         sim.injector_mut().schedule(*f).expect("valid fault");
     }
@@ -116,7 +80,6 @@ pub fn fly(setup: &Setup) -> Outcome {
     let dt = controller.period_s();
     let steps = (setup.duration_s / dt).round() as u64;
     let mut last_imu = ImuSample::default();
-    let mut held: [Option<EscSample>; MOTORS] = [None; MOTORS];
     let mut max_error: f64 = 0.0;
     for k in 0..=steps {
         let t = k as f64 * dt;
@@ -124,20 +87,7 @@ pub fn fly(setup: &Setup) -> Outcome {
         let imu = sim.read_imu().unwrap_or(last_imu);
         last_imu = imu;
         let position = sim.read_position().unwrap_or(None);
-        let mut esc = sim.read_esc().unwrap_or_default();
-        for f in &setup.telemetry {
-            match *f {
-                TelemetryFault::Lost { motor, time_s } if t >= time_s => {
-                    let h = held[motor - 1].get_or_insert(esc[motor - 1]);
-                    esc[motor - 1] = *h;
-                }
-                TelemetryFault::RpmStuck { motor, time_s } if t >= time_s => {
-                    let h = held[motor - 1].get_or_insert(esc[motor - 1]);
-                    esc[motor - 1].speed_rad_s = h.speed_rad_s;
-                }
-                _ => {}
-            }
-        }
+        let esc = sim.read_esc().unwrap_or_default();
         let (p, v) = controller.estimate();
         let reference = follower.update(t, p, v);
         let active = t >= octoftc_mission::scenario::TAKEOFF_TIME_S && !sim.crashed();
