@@ -110,16 +110,3 @@ fn measure_false_alarms() {
     let (m, p, x) = stats(&mut peaks);
     println!("false alarms: {alarms} over {seconds} flight-seconds; peak missing share per flight: median {m:.3} p95 {p:.3} max {x:.3}");
 }
-
-#[test]
-#[ignore]
-fn debug_one() {
-    let o = fly(&Setup::hover(1002, 12.6).with_fault(
-        12.0,
-        Fault::MotorFailure {
-            motor: 6,
-            failure: MotorFailure::PropLoss,
-        },
-    ));
-    println!("{:?}", o.detections);
-}

@@ -3,36 +3,45 @@
 //!
 //! Three residuals per motor:
 //! - **current**: measured over what the command should draw, through the motor lag and the
-//!   current sensor's first-order response (as [`super::CurrentFdi`]);
-//! - **speed**: measured rotor speed over the modelled speed (the command through the motor lag);
+//!   current sensor's first-order response (0.311 s, as [`super::CurrentFdi`]);
+//! - **speed**: measured rotor speed against the modelled speed (the command through the motor
+//!   lag); telemetry older than `telemetry_timeout_s` is no evidence;
 //! - **torque**: the body's motion against the torque the commanded forces should give. A
 //!   momentum observer (`r = K (I w - integral of (tau_expected - w x I w + r))`) gives, without
-//!   differentiating the gyro, a first-order filter of the torque the body misses; a second
-//!   low-pass takes the gyro noise down and a slow bias estimate takes out what the controller's
-//!   integrators carry anyway (centre of gravity offset, motor spread). The expected torque is
-//!   `sum_i b_i F_i`, `b_i` motor i's roll/pitch/yaw column of the effectiveness matrix and `F_i`
-//!   the force of its modelled speed, plus the reaction of the rotors' acceleration and their
-//!   gyroscopic torque. It is built from the **commands**, which keep including a lost motor
-//!   while it is believed healthy: the controller's integral action hides the loss from the
-//!   attitude within a fraction of a second, but not from this residual, which settles on
-//!   `-b_i F_i` of the lost motor. Each motor's missing share is the weighted least-squares fit
-//!   of the residual to its column, over its modelled force. Roll and pitch find the arm; the
-//!   yaw sign tells the two motors of a coaxial pair apart.
+//!   differentiating the gyro, a first-order filter (bandwidth K) of the torque the body misses;
+//!   a second low-pass takes the 500 Hz gyro noise and vibration down and a slow bias estimate
+//!   takes out what the controller's integrators carry anyway (centre of gravity offset, motor
+//!   spread). The expected torque is `sum_i b_i F_i`, `b_i` motor i's roll/pitch/yaw column of
+//!   [`effectiveness_matrix`] and `F_i` the force of its modelled speed. It is built from the
+//!   **commands**, which keep including a lost motor while it is believed healthy: the
+//!   controller's integral action hides the loss from the attitude within a fraction of a
+//!   second, but not from this residual, which settles on `-b_i F_i` of the lost motor (and
+//!   grows as the controller asks the lost motor for more). The residual is built under two
+//!   motor-lag hypotheses (nominal and `slow_motor_time_constant_s`) and each share is the
+//!   smaller of the two, so command transients through a motor of unknown lag leave no false
+//!   residual.
+//!
+//! Isolation: the roll/pitch part of the residual, fitted to each motor's column, gives the
+//! missing share of the **arm** (both motors of a coaxial pair share it); the yaw part, fitted
+//! alone, says which motor of the pair (their yaw columns have opposite signs): the one whose
+//! drag reaction is missing.
 //!
 //! Decisions (each with its [`Evidence`]):
-//! - torque missing (share >= `torque_failed_ratio`, or >= `torque_corroborated_ratio` with
-//!   the speed off or the current low) -> `Failed`: `RotorStopped` if the rotor does not turn
-//!   as commanded, `PropLoss` if it does, `ThrustLoss` if no fresh telemetry tells;
+//! - arm share >= `torque_failed_ratio` with the yaw agreeing, or >= `torque_corroborated_ratio`
+//!   with the motor's own speed low or current low -> `Failed`: `RotorStopped` if the rotor
+//!   turns slower than commanded, `PropLoss` if it turns as commanded, `ThrustLoss` if no fresh
+//!   telemetry tells;
 //! - current low, speed and torque as expected for `sensor_fault_confirmation_s` ->
-//!   `CurrentSensorFault` (motor kept, current no longer evidence);
+//!   `CurrentSensorFault` (motor kept, its current no longer evidence);
 //! - speed off, current and torque as expected for as long -> `RpmSensorFault` (kept);
 //! - telemetry older than `telemetry_timeout_s` -> `TelemetryLost` (kept, judged on torque);
-//! - a settled missing share between `1 - partial_threshold` and the failure threshold for
+//! - a settled share between `1 - partial_threshold` and the failure threshold for
 //!   `partial_confirmation_s` -> `Partial` with the effectiveness estimated from it.
 //!
 //! Saturation: the expected torque uses the command as sent, clamped to the motor's range as a
-//! motor clamps it, so a saturated controller (which cannot compensate the loss) leaves the
-//! residual as it is: the body then accelerates and the residual shows the loss directly.
+//! motor clamps it; a saturated controller cannot compensate the loss, the body then
+//! accelerates and the residual (which is measured minus expected, whatever the controller
+//! does) shows the loss all the same.
 //!
 //! Allocation-free per step: fixed-size arrays and `nalgebra` 3-vectors only.
 
@@ -140,8 +149,8 @@ pub struct FusedFdi {
     /// Time the vehicle was last seen getting airborne, s.
     airborne_since_s: Option<f64>,
     settle_until_s: f64,
-    /// Largest missing share of any judged healthy motor seen so far (outside the settling
-    /// after a decision): the margin a fault-free flight leaves to `torque_failed_ratio`.
+    /// Largest arm share of any judged healthy motor seen so far (outside the settling after a
+    /// decision and the warm-up): the margin a fault-free flight leaves to the thresholds.
     peak_share: f64,
     status: FdiStatus,
     detections: Vec<Detection>,
@@ -199,8 +208,8 @@ impl FusedFdi {
         &self.detections
     }
 
-    /// Largest missing share of any judged healthy motor seen so far, outside the settling
-    /// window after a decision (0 before the first airborne step).
+    /// Largest arm (roll/pitch) missing share of any judged healthy motor seen so far, outside
+    /// the settling window after a decision and the warm-up (0 before).
     pub fn peak_missing_share(&self) -> f64 {
         self.peak_share
     }
@@ -229,32 +238,12 @@ impl FusedFdi {
             .is_none_or(|s| t - s < self.config.torque_warmup_s);
         let fit = self.fit(dt, warming);
         let residual = self.torque_residual_nm();
-        if std::env::var_os("FDI_DEBUG").is_some() {
-            let r = |v: [f64; MOTORS]| v.map(|x| (x * 100.0).round() / 100.0);
-            eprintln!(
-                "DBG t {t:.3} r {:.3} {:.3} {:.3} all {:?} arm {:?} yaw {:?} w {:?}",
-                residual[0],
-                residual[1],
-                residual[2],
-                r(fit.missing),
-                r(fit.arm),
-                r(fit.yaw),
-                self.motors.map(|m| m.speed[0].round())
-            );
-        }
         let cfg = &self.config;
         let a_est = (dt / cfg.estimate_time_constant_s).min(1.0);
         let settling = t < self.settle_until_s || warming;
         if !settling {
-            for (i, &arm) in fit.arm.iter().enumerate() {
+            for &arm in &fit.arm {
                 if arm.is_finite() && arm > self.peak_share {
-                    if std::env::var_os("FDI_PEAK").is_some() {
-                        eprintln!(
-                            "PEAK t {t:.3} m{} arm {arm:.3} yaw {:.3}",
-                            i + 1,
-                            fit.yaw[i]
-                        );
-                    }
                     self.peak_share = arm;
                 }
             }
@@ -663,5 +652,71 @@ fn nan_to_zero(v: f64) -> f64 {
         v
     } else {
         0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use octoftc_hal::{EscSample, ImuSample, MotorCommand};
+
+    /// A motor at a steady command with telemetry that stops at `lost_at_s`.
+    #[test]
+    fn telemetry_older_than_the_timeout_is_reported_once() {
+        let a = Airframe::paper();
+        let mut fdi = FusedFdi::new(&a, FdiConfig::default());
+        let cmd = MotorCommand {
+            speed_rad_s: [280.0; MOTORS],
+        };
+        let mut esc = [EscSample {
+            current_a: a.motor_current_a(280.0, 1.0),
+            speed_rad_s: 280.0,
+            time_s: 0.0,
+        }; MOTORS];
+        let mut reports = Vec::new();
+        for k in 0..500 {
+            let t = k as f64 * 0.004;
+            for (i, e) in esc.iter_mut().enumerate() {
+                if i != 2 || t < 1.0 {
+                    e.time_s = t;
+                }
+            }
+            let imu = ImuSample {
+                time_s: t,
+                ..Default::default()
+            };
+            reports.extend(fdi.update(&FdiInput {
+                t,
+                dt: 0.004,
+                command: &cmd,
+                esc: &esc,
+                imu: &imu,
+                airborne: false,
+            }));
+        }
+        assert_eq!(reports.len(), 1, "{reports:?}");
+        let d = reports[0];
+        assert_eq!((d.motor, d.kind), (3, DetectionKind::TelemetryLost));
+        assert!((1.09..1.11).contains(&d.time_s), "{}", d.time_s);
+        assert!(!fdi.status().failed[2]);
+    }
+
+    #[test]
+    fn thresholds_out_of_order_are_refused() {
+        let c = FdiConfig {
+            torque_ok_ratio: 0.5,
+            torque_corroborated_ratio: 0.3,
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().contains("fdi.torque_ok_ratio"));
+    }
+
+    #[test]
+    fn fused_is_the_default_mode_and_parses() {
+        assert_eq!(
+            super::super::FdiMode::default(),
+            super::super::FdiMode::Fused
+        );
+        assert_eq!("fused".parse(), Ok(super::super::FdiMode::Fused));
     }
 }

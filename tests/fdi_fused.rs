@@ -1,0 +1,205 @@
+//! Behaviour of the fused FDI (`--fdi fused`, the default) in closed loop: the controller flies
+//! the simulator's realistic world (plant drawn per seed, sensor biases, vibration, telemetry
+//! latency and dropouts, wind and gusts); the detector knows only the nominal airframe.
+//! Thresholds were tuned on seeds 1001-1040 (`tests/fdi_measure.rs`); these tests accept on
+//! seeds 1 and up.
+
+mod fdi_common;
+
+use fdi_common::{fly, stats, Outcome, Setup};
+use octoftc::fdi::{DetectionKind, FaultClass};
+use octoftc_mission::Scenario;
+use octoftc_sim::{Fault, MotorFailure};
+
+/// Acceptance seeds (apart from the tuning seeds 1001+).
+const SEEDS: std::ops::RangeInclusive<u64> = 1..=8;
+const FAIL_AT_S: f64 = 12.0;
+const MOTOR: usize = 6;
+
+fn fail(seed: u64, failure: MotorFailure) -> Outcome {
+    fly(&Setup::hover(seed, 15.0).with_fault(
+        FAIL_AT_S,
+        Fault::MotorFailure {
+            motor: MOTOR,
+            failure,
+        },
+    ))
+}
+
+/// Latency of the failure decision on `MOTOR`, asserting that no other motor was declared.
+fn latency(o: &Outcome, seed: u64) -> f64 {
+    let failed: Vec<_> = o
+        .detections
+        .iter()
+        .filter(|d| d.kind == DetectionKind::Failed)
+        .collect();
+    assert!(
+        failed.iter().all(|d| d.motor == MOTOR),
+        "seed {seed}: a healthy motor declared failed: {failed:?}"
+    );
+    let d = failed
+        .first()
+        .unwrap_or_else(|| panic!("seed {seed}: the failure was missed: {:?}", o.detections));
+    d.time_s - FAIL_AT_S
+}
+
+#[test]
+fn a_lost_propeller_is_declared_a_thrust_loss() {
+    let mut prop_loss = 0;
+    for seed in SEEDS {
+        let o = fail(seed, MotorFailure::PropLoss);
+        latency(&o, seed);
+        let d = o
+            .detections
+            .iter()
+            .find(|d| d.kind == DetectionKind::Failed)
+            .unwrap();
+        assert!(d.evidence.torque_missing, "seed {seed}: {d:?}");
+        assert_ne!(d.class, FaultClass::CurrentSensorFault);
+        prop_loss += usize::from(d.class == FaultClass::PropLoss);
+    }
+    // The rotor still turns as commanded: the class says the propeller is gone.
+    assert!(
+        prop_loss >= SEEDS.count() - 1,
+        "{prop_loss} of {}",
+        SEEDS.count()
+    );
+}
+
+#[test]
+fn a_braked_motor_is_declared_within_a_tenth_of_a_second() {
+    let mut l: Vec<f64> = SEEDS
+        .map(|seed| latency(&fail(seed, MotorFailure::Brake), seed))
+        .collect();
+    let (median, _, max) = stats(&mut l);
+    assert!(median <= 0.1, "median {median:.3} s, max {max:.3} s");
+}
+
+#[test]
+fn a_seized_motor_is_declared_within_a_tenth_of_a_second() {
+    let mut l: Vec<f64> = SEEDS
+        .map(|seed| latency(&fail(seed, MotorFailure::Seize), seed))
+        .collect();
+    let (median, _, max) = stats(&mut l);
+    assert!(median <= 0.1, "median {median:.3} s, max {max:.3} s");
+}
+
+#[test]
+fn a_stopped_motor_is_declared_within_a_quarter_second() {
+    let mut classes = Vec::new();
+    let mut l: Vec<f64> = SEEDS
+        .map(|seed| {
+            let o = fail(seed, MotorFailure::Stop);
+            classes.push(o.detections[0].class);
+            latency(&o, seed)
+        })
+        .collect();
+    let (median, _, max) = stats(&mut l);
+    assert!(median <= 0.25, "median {median:.3} s, max {max:.3} s");
+    assert!(
+        classes.iter().all(|c| *c == FaultClass::RotorStopped),
+        "{classes:?}"
+    );
+}
+
+#[test]
+fn a_dead_current_sensor_is_not_a_motor_failure() {
+    for seed in SEEDS.take(4) {
+        let o = fly(&Setup::hover(seed, 16.0)
+            .with_fault(FAIL_AT_S, Fault::CurrentSensorZero { motor: MOTOR }));
+        assert!(
+            o.detections.iter().all(|d| d.kind != DetectionKind::Failed),
+            "seed {seed}: {:?}",
+            o.detections
+        );
+        let d = o
+            .detections
+            .iter()
+            .find(|d| d.kind == DetectionKind::CurrentSensorFault)
+            .unwrap_or_else(|| panic!("seed {seed}: not reported: {:?}", o.detections));
+        assert_eq!((d.motor, d.class), (MOTOR, FaultClass::CurrentSensorFault));
+        assert!(
+            d.evidence.current_low && !d.evidence.torque_missing,
+            "{d:?}"
+        );
+    }
+}
+
+#[test]
+fn a_stuck_rpm_sensor_is_not_a_motor_failure() {
+    for seed in SEEDS.take(4) {
+        let mut s =
+            Setup::hover(seed, 30.0).with_fault(FAIL_AT_S, Fault::RpmSensorStuck { motor: MOTOR });
+        // The square moves the commands away from the stuck reading.
+        s.scenario = Scenario::Square;
+        let o = fly(&s);
+        assert!(
+            o.detections
+                .iter()
+                .all(|d| d.kind != DetectionKind::Failed && d.kind != DetectionKind::Partial),
+            "seed {seed}: {:?}",
+            o.detections
+        );
+        assert!(
+            o.detections
+                .iter()
+                .all(|d| d.kind == DetectionKind::RpmSensorFault && d.motor == MOTOR),
+            "seed {seed}: {:?}",
+            o.detections
+        );
+    }
+}
+
+#[test]
+fn lost_telemetry_is_reported_and_a_later_thrust_loss_is_still_found_from_the_body() {
+    for seed in SEEDS.take(4) {
+        let o = fly(&Setup::hover(seed, 17.0)
+            .with_fault(FAIL_AT_S, Fault::EscTelemetryLost { motor: MOTOR })
+            .with_fault(
+                14.0,
+                Fault::MotorFailure {
+                    motor: MOTOR,
+                    failure: MotorFailure::PropLoss,
+                },
+            ));
+        let kinds: Vec<_> = o.detections.iter().map(|d| (d.motor, d.kind)).collect();
+        assert_eq!(
+            kinds,
+            [
+                (MOTOR, DetectionKind::TelemetryLost),
+                (MOTOR, DetectionKind::Failed)
+            ],
+            "seed {seed}: {:?}",
+            o.detections
+        );
+        let lost = &o.detections[0];
+        assert!(lost.time_s - FAIL_AT_S <= 0.15, "{lost:?}");
+        let failed = &o.detections[1];
+        assert_eq!(failed.class, FaultClass::ThrustLoss);
+        assert!(failed.evidence.telemetry_stale && failed.evidence.torque_missing);
+        assert!(failed.time_s - 14.0 <= 0.25, "{failed:?}");
+    }
+}
+
+#[test]
+fn fault_free_gusty_flights_bring_no_decision() {
+    for seed in 1..=10 {
+        for scenario in Scenario::ALL {
+            let mut s = Setup::hover(seed, 50.0);
+            s.scenario = scenario;
+            let o = fly(&s);
+            assert!(
+                o.detections.is_empty(),
+                "seed {seed} {scenario:?}: {:?}",
+                o.detections
+            );
+            // Margin: the largest missing share a healthy motor showed, against the 0.3 of a
+            // corroborated decision.
+            assert!(
+                o.peak_share < 0.2,
+                "seed {seed} {scenario:?}: {}",
+                o.peak_share
+            );
+        }
+    }
+}
