@@ -3,36 +3,45 @@
 //!
 //! Three residuals per motor:
 //! - **current**: measured over what the command should draw, through the motor lag and the
-//!   current sensor's first-order response (as [`super::CurrentFdi`]);
-//! - **speed**: measured rotor speed over the modelled speed (the command through the motor lag);
+//!   current sensor's first-order response (0.311 s, as [`super::CurrentFdi`]);
+//! - **speed**: measured rotor speed against the modelled speed (the command through the motor
+//!   lag); telemetry older than `telemetry_timeout_s` is no evidence;
 //! - **torque**: the body's motion against the torque the commanded forces should give. A
 //!   momentum observer (`r = K (I w - integral of (tau_expected - w x I w + r))`) gives, without
-//!   differentiating the gyro, a first-order filter of the torque the body misses; a second
-//!   low-pass takes the gyro noise down and a slow bias estimate takes out what the controller's
-//!   integrators carry anyway (centre of gravity offset, motor spread). The expected torque is
-//!   `sum_i b_i F_i`, `b_i` motor i's roll/pitch/yaw column of the effectiveness matrix and `F_i`
-//!   the force of its modelled speed, plus the reaction of the rotors' acceleration and their
-//!   gyroscopic torque. It is built from the **commands**, which keep including a lost motor
-//!   while it is believed healthy: the controller's integral action hides the loss from the
-//!   attitude within a fraction of a second, but not from this residual, which settles on
-//!   `-b_i F_i` of the lost motor. Each motor's missing share is the weighted least-squares fit
-//!   of the residual to its column, over its modelled force. Roll and pitch find the arm; the
-//!   yaw sign tells the two motors of a coaxial pair apart.
+//!   differentiating the gyro, a first-order filter (bandwidth K) of the torque the body misses;
+//!   a second low-pass takes the 500 Hz gyro noise and vibration down and a slow bias estimate
+//!   takes out what the controller's integrators carry anyway (centre of gravity offset, motor
+//!   spread). The expected torque is `sum_i b_i F_i`, `b_i` motor i's roll/pitch/yaw column of
+//!   [`effectiveness_matrix`] and `F_i` the force of its modelled speed. It is built from the
+//!   **commands**, which keep including a lost motor while it is believed healthy: the
+//!   controller's integral action hides the loss from the attitude within a fraction of a
+//!   second, but not from this residual, which settles on `-b_i F_i` of the lost motor (and
+//!   grows as the controller asks the lost motor for more). The residual is built under two
+//!   motor-lag hypotheses (nominal and `slow_motor_time_constant_s`) and each share is the
+//!   smaller of the two, so command transients through a motor of unknown lag leave no false
+//!   residual.
+//!
+//! Isolation: the roll/pitch part of the residual, fitted to each motor's column, gives the
+//! missing share of the **arm** (both motors of a coaxial pair share it); the yaw part, fitted
+//! alone, says which motor of the pair (their yaw columns have opposite signs): the one whose
+//! drag reaction is missing.
 //!
 //! Decisions (each with its [`Evidence`]):
-//! - torque missing (share >= `torque_failed_ratio`, or >= `torque_corroborated_ratio` with
-//!   the speed off or the current low) -> `Failed`: `RotorStopped` if the rotor does not turn
-//!   as commanded, `PropLoss` if it does, `ThrustLoss` if no fresh telemetry tells;
+//! - arm share >= `torque_failed_ratio` with the yaw agreeing, or >= `torque_corroborated_ratio`
+//!   with the motor's own speed low or current low -> `Failed`: `RotorStopped` if the rotor
+//!   turns slower than commanded, `PropLoss` if it turns as commanded, `ThrustLoss` if no fresh
+//!   telemetry tells;
 //! - current low, speed and torque as expected for `sensor_fault_confirmation_s` ->
-//!   `CurrentSensorFault` (motor kept, current no longer evidence);
+//!   `CurrentSensorFault` (motor kept, its current no longer evidence);
 //! - speed off, current and torque as expected for as long -> `RpmSensorFault` (kept);
 //! - telemetry older than `telemetry_timeout_s` -> `TelemetryLost` (kept, judged on torque);
-//! - a settled missing share between `1 - partial_threshold` and the failure threshold for
+//! - a settled share between `1 - partial_threshold` and the failure threshold for
 //!   `partial_confirmation_s` -> `Partial` with the effectiveness estimated from it.
 //!
 //! Saturation: the expected torque uses the command as sent, clamped to the motor's range as a
-//! motor clamps it, so a saturated controller (which cannot compensate the loss) leaves the
-//! residual as it is: the body then accelerates and the residual shows the loss directly.
+//! motor clamps it; a saturated controller cannot compensate the loss, the body then
+//! accelerates and the residual (which is measured minus expected, whatever the controller
+//! does) shows the loss all the same.
 //!
 //! Allocation-free per step: fixed-size arrays and `nalgebra` 3-vectors only.
 
@@ -137,9 +146,11 @@ pub struct FusedFdi {
     observers: [TorqueObserver; LAGS],
     /// Time of the last IMU sample used, s.
     last_imu_s: Option<f64>,
+    /// Time the vehicle was last seen getting airborne, s.
+    airborne_since_s: Option<f64>,
     settle_until_s: f64,
-    /// Largest missing share of any judged healthy motor seen so far (outside the settling
-    /// after a decision): the margin a fault-free flight leaves to `torque_failed_ratio`.
+    /// Largest arm share of any judged healthy motor seen so far (outside the settling after a
+    /// decision and the warm-up): the margin a fault-free flight leaves to the thresholds.
     peak_share: f64,
     status: FdiStatus,
     detections: Vec<Detection>,
@@ -181,6 +192,7 @@ impl FusedFdi {
             motors: [MotorState::default(); MOTORS],
             observers: [TorqueObserver::default(); LAGS],
             last_imu_s: None,
+            airborne_since_s: None,
             settle_until_s: f64::NEG_INFINITY,
             peak_share: 0.0,
             status: FdiStatus::default(),
@@ -196,8 +208,8 @@ impl FusedFdi {
         &self.detections
     }
 
-    /// Largest missing share of any judged healthy motor seen so far, outside the settling
-    /// window after a decision (0 before the first airborne step).
+    /// Largest arm (roll/pitch) missing share of any judged healthy motor seen so far, outside
+    /// the settling window after a decision and the warm-up (0 before).
     pub fn peak_missing_share(&self) -> f64 {
         self.peak_share
     }
@@ -216,27 +228,24 @@ impl FusedFdi {
         self.model_motors(input);
         let tau: [Vector3<f64>; LAGS] = std::array::from_fn(|h| self.expected_torque(h));
         self.observe(input, &tau);
-        let fit = self.fit(dt);
-        let residual = self.torque_residual_nm();
-        if std::env::var_os("FDI_DEBUG").is_some() {
-            let r = |v: [f64; MOTORS]| v.map(|x| (x * 100.0).round() / 100.0);
-            eprintln!(
-                "DBG t {t:.3} r {:.3} {:.3} {:.3} all {:?} arm {:?} yaw {:?} w {:?}",
-                residual[0],
-                residual[1],
-                residual[2],
-                r(fit.missing),
-                r(fit.arm),
-                r(fit.yaw),
-                self.motors.map(|m| m.speed[0].round())
-            );
+        if !input.airborne {
+            self.airborne_since_s = None;
+        } else if self.airborne_since_s.is_none() {
+            self.airborne_since_s = Some(t);
         }
+        let warming = self
+            .airborne_since_s
+            .is_none_or(|s| t - s < self.config.torque_warmup_s);
+        let fit = self.fit(dt, warming);
+        let residual = self.torque_residual_nm();
         let cfg = &self.config;
         let a_est = (dt / cfg.estimate_time_constant_s).min(1.0);
-        let settling = t < self.settle_until_s;
+        let settling = t < self.settle_until_s || warming;
         if !settling {
-            if let Some(b) = fit.best {
-                self.peak_share = self.peak_share.max(fit.missing[b]);
+            for &arm in &fit.arm {
+                if arm.is_finite() && arm > self.peak_share {
+                    self.peak_share = arm;
+                }
             }
         }
         let mut failed_now = false;
@@ -296,17 +305,22 @@ impl FusedFdi {
             let speed_high = fast_ratio * cfg.running_speed_ratio > 1.0;
             let speed_off = speed_low || speed_high;
             let speed_ratio = if speed_low { slow_ratio } else { fast_ratio };
-            let missing = fit.missing[i];
+            // Roll and pitch find the arm (noise and mismatch leave under 0.25 of a motor's
+            // share there); yaw, noisier (vibration, unmodelled rotor reactions), only says
+            // which motor of the pair: the one whose drag reaction is missing.
+            let missing = fit.arm[i];
             let judged = missing.is_finite();
-            let arm_missing = judged && fit.arm[i] >= cfg.torque_corroborated_ratio;
-            let yaw_agrees = judged && fit.yaw[i] >= cfg.torque_ok_ratio;
-            let torque_failed = arm_missing
-                && yaw_agrees
-                && fit.best == Some(i)
-                && missing >= cfg.torque_failed_ratio;
-            let torque_corroborated = arm_missing
-                && missing >= cfg.torque_corroborated_ratio
-                && (speed_low || current_low);
+            let partner = self.airframe.pair_of(i);
+            let yaw_partner = if fit.yaw[partner].is_finite() {
+                fit.yaw[partner]
+            } else {
+                f64::NEG_INFINITY
+            };
+            let yaw_agrees =
+                judged && fit.yaw[i] >= cfg.torque_ok_ratio && fit.yaw[i] > yaw_partner;
+            let torque_failed = judged && yaw_agrees && missing >= cfg.torque_failed_ratio;
+            let torque_corroborated =
+                judged && missing >= cfg.torque_corroborated_ratio && (speed_low || current_low);
             let torque_ok = !judged || missing < cfg.torque_ok_ratio;
             m.torque_for = if torque_failed {
                 m.torque_for + dt
@@ -391,7 +405,7 @@ impl FusedFdi {
             let estimate = (declared * (1.0 - m.missing_filtered)).clamp(0.0, 1.0);
             self.status.estimate[i] = estimate;
             let limit = 1.0 - cfg.partial_threshold;
-            if judged && fit.best == Some(i) && m.missing_filtered >= limit && !settling {
+            if judged && yaw_agrees && m.missing_filtered >= limit && !settling {
                 m.partial_for += dt;
                 if m.partial_for >= cfg.partial_confirmation_s {
                     m.partial_for = 0.0;
@@ -566,7 +580,7 @@ impl FusedFdi {
 
     /// Fits the residuals to each judged motor's column; updates the biases while no motor is
     /// suspect.
-    fn fit(&mut self, dt: f64) -> Fit {
+    fn fit(&mut self, dt: f64, warming: bool) -> Fit {
         let c = &self.config;
         let mut fit = Fit {
             missing: [f64::NAN; MOTORS],
@@ -599,8 +613,14 @@ impl FusedFdi {
                 fit.best = Some(i);
             }
         }
-        if best < c.torque_ok_ratio && self.last_imu_s.is_some() {
-            let a_b = (dt / c.torque_bias_time_constant_s).min(1.0);
+        if warming || best < c.torque_ok_ratio {
+            // While warming up after take-off the bias settles ten times faster.
+            let tau = if warming {
+                0.1 * c.torque_bias_time_constant_s
+            } else {
+                c.torque_bias_time_constant_s
+            };
+            let a_b = (dt / tau).min(1.0);
             for o in &mut self.observers {
                 o.bias += (o.filtered - o.bias) * a_b;
             }
@@ -632,5 +652,71 @@ fn nan_to_zero(v: f64) -> f64 {
         v
     } else {
         0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use octoftc_hal::{EscSample, ImuSample, MotorCommand};
+
+    /// A motor at a steady command with telemetry that stops at `lost_at_s`.
+    #[test]
+    fn telemetry_older_than_the_timeout_is_reported_once() {
+        let a = Airframe::paper();
+        let mut fdi = FusedFdi::new(&a, FdiConfig::default());
+        let cmd = MotorCommand {
+            speed_rad_s: [280.0; MOTORS],
+        };
+        let mut esc = [EscSample {
+            current_a: a.motor_current_a(280.0, 1.0),
+            speed_rad_s: 280.0,
+            time_s: 0.0,
+        }; MOTORS];
+        let mut reports = Vec::new();
+        for k in 0..500 {
+            let t = k as f64 * 0.004;
+            for (i, e) in esc.iter_mut().enumerate() {
+                if i != 2 || t < 1.0 {
+                    e.time_s = t;
+                }
+            }
+            let imu = ImuSample {
+                time_s: t,
+                ..Default::default()
+            };
+            reports.extend(fdi.update(&FdiInput {
+                t,
+                dt: 0.004,
+                command: &cmd,
+                esc: &esc,
+                imu: &imu,
+                airborne: false,
+            }));
+        }
+        assert_eq!(reports.len(), 1, "{reports:?}");
+        let d = reports[0];
+        assert_eq!((d.motor, d.kind), (3, DetectionKind::TelemetryLost));
+        assert!((1.09..1.11).contains(&d.time_s), "{}", d.time_s);
+        assert!(!fdi.status().failed[2]);
+    }
+
+    #[test]
+    fn thresholds_out_of_order_are_refused() {
+        let c = FdiConfig {
+            torque_ok_ratio: 0.5,
+            torque_corroborated_ratio: 0.3,
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().contains("fdi.torque_ok_ratio"));
+    }
+
+    #[test]
+    fn fused_is_the_default_mode_and_parses() {
+        assert_eq!(
+            super::super::FdiMode::default(),
+            super::super::FdiMode::Fused
+        );
+        assert_eq!("fused".parse(), Ok(super::super::FdiMode::Fused));
     }
 }
