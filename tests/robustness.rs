@@ -384,3 +384,33 @@ fn shards_merged_give_the_same_summary_as_a_single_run() {
     assert!(!dir.join("bad").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_beyond_sequence_ending_on_a_set_the_policy_lands_on_is_reported_with_how_it_ended() {
+    let dir = scratch("beyond");
+    let config = Config::paper();
+    let table = Controllability::new(&config);
+    let seed = (1..200)
+        .find(|&s| {
+            let seq = table.beyond_sequence(s).unwrap();
+            table.decision_of(&seq) == HealthDecision::Land
+        })
+        .expect("some seed draws a sequence ending on a set to land on");
+    let spec = RobustSpec {
+        seed,
+        ..tiny_spec(1, FaultSet::Stop, vec![SequenceKind::Beyond])
+    };
+    let out = robustness::run(&config, &spec, &dir.join("b"), &|_| {}).unwrap();
+    let g = &out.summary.groups[0];
+    assert_eq!(g.beyond_flights, 1);
+    let o = g.beyond_land;
+    assert_eq!(o.survived + o.landed + o.descended + o.crashed + o.lost, 1);
+    assert_eq!(g.beyond_uncontrollable, Default::default());
+    let report = std::fs::read_to_string(dir.join("b/report.md")).unwrap();
+    assert!(
+        report.contains("## Sets the health policy does not continue on"),
+        "{report}"
+    );
+    assert!(report.contains(" land |"), "{report}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

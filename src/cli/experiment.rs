@@ -1,7 +1,10 @@
 //! `octoftc experiment`: the paper's comparison campaign, the robustness campaign (with
 //! `--faults`), and `experiment merge` for shards of either.
 
-use super::{load_config, load_config_in_world, parse_fdi, parse_scenario, parse_strategy, parse_world, Usage};
+use super::{
+    load_config, load_config_in_world, parse_fdi, parse_scenario, parse_strategy, parse_world,
+    Usage,
+};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use octoftc::experiment::robustness::{

@@ -88,26 +88,31 @@ pub fn class_table(s: &RobustSummary, faults: FaultSet) -> String {
 
 /// What the stack did on the sets it cannot continue on, per class.
 fn beyond_table(s: &RobustSummary) -> Option<String> {
-    let rows: Vec<Vec<String>> = s
-        .groups
-        .iter()
-        .filter(|g| g.beyond_flights > 0)
-        .map(|g| {
-            let o = &g.beyond_outcomes;
-            vec![
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    for g in s.groups.iter().filter(|g| g.beyond_flights > 0) {
+        for (set, o) in [
+            ("land", &g.beyond_land),
+            ("uncontrollable", &g.beyond_uncontrollable),
+        ] {
+            let n = o.survived + o.landed + o.descended + o.crashed + o.lost;
+            if n == 0 {
+                continue;
+            }
+            rows.push(vec![
                 g.key.faults.name().to_string(),
                 g.key.sequence.name().to_string(),
                 g.key.scenario.name().to_string(),
                 g.key.strategy.name().to_string(),
-                g.beyond_flights.to_string(),
+                set.to_string(),
+                n.to_string(),
                 o.survived.to_string(),
                 o.landed.to_string(),
                 o.descended.to_string(),
                 o.crashed.to_string(),
                 o.lost.to_string(),
-            ]
-        })
-        .collect();
+            ]);
+        }
+    }
     (!rows.is_empty()).then(|| {
         table(
             &[
@@ -115,6 +120,7 @@ fn beyond_table(s: &RobustSummary) -> Option<String> {
                 "sequence",
                 "scenario",
                 "strategy",
+                "final set",
                 "flights",
                 "survived",
                 "landed",
@@ -177,8 +183,9 @@ pub fn report(s: &RobustSummary) -> String {
     if let Some(t) = beyond_table(s) {
         let _ = writeln!(
             out,
-            "## Sets the health policy does not continue on\n\nFlights whose final failure set the policy would land \
-             on or calls uncontrollable, and how they ended.\n"
+            "## Sets the health policy does not continue on\n\nFlights whose final failure set (the true failures) the \
+             health policy lands on (`land`: hover holds with little margin, or two axes are tied) or calls \
+             `uncontrollable` (hover impossible within the motor limits), and how they ended.\n"
         );
         out += &t;
         out.push('\n');

@@ -127,9 +127,11 @@ pub struct GroupStats {
     #[serde(with = "num")]
     pub saturated_max_s: f64,
     /// Flights whose final failure set is one the policy does not continue on (by the true
-    /// failures), and how those ended.
+    /// failures), and how those ended: sets it lands on (hover holds with little margin, or two
+    /// axes tied), and sets it calls uncontrollable (hover impossible within the motor limits).
     pub beyond_flights: usize,
-    pub beyond_outcomes: Outcomes,
+    pub beyond_land: Outcomes,
+    pub beyond_uncontrollable: Outcomes,
 }
 
 /// `summary.json`.
@@ -151,7 +153,8 @@ impl GroupStats {
     /// The figures of a group's records (given in canonical order).
     pub fn of(key: GroupKey, records: &[&RobustRecord]) -> Self {
         let mut outcomes = Outcomes::default();
-        let mut beyond_outcomes = Outcomes::default();
+        let mut beyond_land = Outcomes::default();
+        let mut beyond_uncontrollable = Outcomes::default();
         let mut latencies = Vec::new();
         let (mut injected, mut missed, mut with_miss, mut fa, mut with_fa) = (0, 0, 0, 0, 0);
         let mut missed_survived = 0;
@@ -169,12 +172,16 @@ impl GroupStats {
             fa += r.false_alarms;
             with_fa += usize::from(r.false_alarms > 0);
             latencies.extend(r.injections.iter().filter_map(|i| i.latency_s));
-            if r.injections
-                .last()
-                .is_some_and(|i| i.set_decision != "continue")
-            {
-                beyond += 1;
-                beyond_outcomes.add(r.outcome);
+            match r.injections.last().map(|i| i.set_decision.as_str()) {
+                Some("land") => {
+                    beyond += 1;
+                    beyond_land.add(r.outcome);
+                }
+                Some("uncontrollable") => {
+                    beyond += 1;
+                    beyond_uncontrollable.add(r.outcome);
+                }
+                _ => {}
             }
             if r.survived {
                 survived += 1;
@@ -217,7 +224,8 @@ impl GroupStats {
             },
             saturated_max_s: sat_max,
             beyond_flights: beyond,
-            beyond_outcomes,
+            beyond_land,
+            beyond_uncontrollable,
         }
     }
 }
