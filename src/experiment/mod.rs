@@ -15,8 +15,11 @@
 //! - [`plots`]: the figures (SVG and PNG).
 //! - [`output`]: writing an output directory all at once ([`Staging`]).
 //! - [`assemble`]: from flights to the output directory; [`merge`]: shards into one.
+//! - [`robustness`]: the robustness campaign (`--faults`): fault classes, sequences drawn
+//!   among the controllable sets, FDI scoring, its own outputs and merge.
 //!
 //! # Output directory
+//! (The paper's campaign; the robustness campaign's is described in [`robustness`].)
 //! `report.md`, `summary.json`, `timing.json`, `config.toml`, `flights/*.csv`, `figures/*.svg|png`.
 
 pub mod assemble;

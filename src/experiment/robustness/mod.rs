@@ -13,6 +13,19 @@
 //! effectiveness is the same in `partial` and in `mixed`, so classes and strategies are compared
 //! on the same draws. `--faults none` flies fault-free flights (false alarms).
 //!
+//! # Command line
+//! `octoftc experiment --faults F [--world paper|realistic] [--sequence S] [--trials N]
+//! [--scenario hover|square|all] [--strategy NAME|all] [--seed N] [--fdi MODE] [--shard K/N]
+//! [--traces] [--trace-every N] [--config FILE] [--jobs N] [--out DIR] [--json]`, then
+//! `octoftc experiment merge DIR... --out DIR` for shards (which must agree on everything but
+//! the trials they cover: world, faults, sequences, seed, configuration...).
+//! - `--faults`: `stop`, `brake`, `seize`, `prop_loss`, `partial`, `mixed`, `desync`, `none`,
+//!   `all` (the first six), or a comma list. Without `--faults` the paper's campaign runs.
+//! - `--sequence`: `paper`, `random`, `beyond`, `both` (= paper,random; the default), `all`,
+//!   or a comma list; every trial flies each kind.
+//! - `--trials`: default the configuration's `experiment.trials_per_strategy` (10); `--seed` 1;
+//!   `--world` paper; `--fdi` the command's default; traces off.
+//!
 //! # Output directory
 //! - `report.md`: the tables, one per fault class (also printed).
 //! - `summary.json`: [`RobustSummary`], deterministic (byte-identical for the same seed and
