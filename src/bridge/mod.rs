@@ -971,7 +971,7 @@ impl Bridge {
                     );
                     let _ = done.blocking_send(Done::Forward(Command::SetStrategy(s)));
                     let ctl =
-                        FlightController::new(c, model.strategy, FdiMode::Current, Vec::new());
+                        FlightController::new(c, model.strategy, FdiMode::default(), Vec::new());
                     let _ = done
                         .blocking_send(Done::Forward(Command::ReplaceController(Box::new(ctl))));
                 });
@@ -988,7 +988,7 @@ impl Bridge {
                     let ctl = FlightController::new(
                         &model.config,
                         model.strategy,
-                        FdiMode::Current,
+                        FdiMode::default(),
                         Vec::new(),
                     );
                     let _ = done

@@ -88,8 +88,9 @@ struct RunArgs {
     /// Trial k flies with seed SEED + k.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// current (model-based detection) or paper (fixed 0.5 s after each injection).
-    #[arg(long, default_value = "current", value_parser = parse_fdi)]
+    /// fused (current, rpm and the body's motion against the model), current (the paper's 80 %
+    /// current drop) or paper (the decision a fixed 0.5 s after each injection).
+    #[arg(long, default_value = "fused", value_parser = parse_fdi)]
     fdi: FdiMode,
     /// Configuration file (TOML; tables of reference/paper-setup.toml plus ours).
     #[arg(long)]

@@ -20,8 +20,9 @@ pub struct SimulateArgs {
     /// Seed of the sensor noise and disturbances.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// current (model-based detection) or paper (fixed 0.5 s after each injection).
-    #[arg(long, default_value = "current", value_parser = parse_fdi)]
+    /// fused (current, rpm and the body's motion against the model), current (the paper's 80 %
+    /// current drop) or paper (the decision a fixed 0.5 s after each injection).
+    #[arg(long, default_value = "fused", value_parser = parse_fdi)]
     fdi: FdiMode,
     /// paper, none, or MOTOR@TIME[:CLASS],... with CLASS stop (default), brake, seize,
     /// prop_loss, desync or an effectiveness in (0, 1), e.g. "6@18.28,2@25.8:brake" or "3@20:0.5".

@@ -166,7 +166,7 @@ fn serve(
         .map_err(|e| anyhow::anyhow!("simulator: {e}"))?;
     let max_speed = config.airframe.max_motor_speed_rad_s();
     let hover_speed = sim.hover_speed_rad_s();
-    let controller = FlightController::new(&config, model.strategy, FdiMode::Current, Vec::new());
+    let controller = FlightController::new(&config, model.strategy, FdiMode::default(), Vec::new());
     let (vch, vlinks) =
         runtime::vehicle::channels(Vehicle::<Simulator>::initial_telemetry(&controller));
     let mut clock = PacedClock::new(args.speed);

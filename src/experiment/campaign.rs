@@ -79,7 +79,7 @@ impl CampaignSpec {
             strategies: StrategyKind::ALL.to_vec(),
             trials: config.experiment.trials_per_strategy,
             seed: 1,
-            fdi: FdiMode::Current,
+            fdi: FdiMode::default(),
             world: World::Paper,
             shard: Shard::default(),
             trace_every: DEFAULT_TRACE_EVERY,

@@ -574,7 +574,7 @@ mod tests {
     fn vehicle(strategy: StrategyKind) -> (Vehicle<Simulator>, VehicleLinks) {
         let config = Config::paper();
         let sim = Simulator::new(config.airframe.clone(), config.sim.clone(), 3).unwrap();
-        let controller = FlightController::new(&config, strategy, FdiMode::Current, Vec::new());
+        let controller = FlightController::new(&config, strategy, FdiMode::default(), Vec::new());
         let (ch, links) = channels(Vehicle::<Simulator>::initial_telemetry(&controller));
         let period = controller.period_s() * 1e6;
         (
