@@ -317,7 +317,7 @@ impl FusedFdi {
                 f64::NEG_INFINITY
             };
             let yaw_agrees =
-                judged && fit.yaw[i] >= cfg.torque_ok_ratio && fit.yaw[i] > yaw_partner;
+                judged && fit.yaw[i] >= cfg.yaw_agreement_ratio && fit.yaw[i] > yaw_partner;
             let torque_failed = judged && yaw_agrees && missing >= cfg.torque_failed_ratio;
             let torque_corroborated =
                 judged && missing >= cfg.torque_corroborated_ratio && (speed_low || current_low);

@@ -98,6 +98,12 @@ pub struct FdiConfig {
     /// Fused detector: below this missing share the body's motion is as expected, which makes
     /// a low current or an odd speed a sensor fault. Default 0.2.
     pub torque_ok_ratio: f64,
+    /// Fused detector: share of a motor's drag torque the yaw residual must miss for the yaw to
+    /// single that motor out of its coaxial pair (a decision on the torque alone). Default 0.3,
+    /// chosen on the tuning seeds 1001-1100 of the realistic world: yaw is the noisiest axis
+    /// (vibration, unmodelled rotor reactions, 10 % Kt spread); at 0.2 one prop loss in 100
+    /// picked the partner, 0.4 took the median prop-loss decision from 0.100 s to 0.118 s.
+    pub yaw_agreement_ratio: f64,
     /// Fused detector: how long the missing share must stay above its threshold, s. Default
     /// 0.012: three control steps at 250 Hz (a single noisy step does not decide).
     pub torque_confirmation_s: f64,
@@ -145,6 +151,7 @@ impl Default for FdiConfig {
             torque_failed_ratio: 0.5,
             torque_corroborated_ratio: 0.3,
             torque_ok_ratio: 0.2,
+            yaw_agreement_ratio: 0.3,
             torque_confirmation_s: 0.012,
             current_low_ratio: 0.6,
             sensor_fault_confirmation_s: 0.3,
@@ -157,7 +164,7 @@ impl Default for FdiConfig {
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 26] = [
+        let checks: [(&str, f64, f64, f64); 27] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -228,6 +235,7 @@ impl FdiConfig {
                 2.0,
             ),
             ("torque_ok_ratio", self.torque_ok_ratio, 0.0, 1.0),
+            ("yaw_agreement_ratio", self.yaw_agreement_ratio, 0.0, 2.0),
             (
                 "torque_confirmation_s",
                 self.torque_confirmation_s,
