@@ -110,3 +110,43 @@ fn measure_false_alarms() {
     let (m, p, x) = stats(&mut peaks);
     println!("false alarms: {alarms} over {seconds} flight-seconds; peak missing share per flight: median {m:.3} p95 {p:.3} max {x:.3}");
 }
+
+#[test]
+#[ignore]
+fn measure_partial_losses() {
+    for l in [0.3, 0.5, 0.7] {
+        let mut est = Vec::new();
+        let mut wrong = 0;
+        for seed in seeds() {
+            let o = fly(&Setup::hover(seed, 16.0).with_fault(
+                12.0,
+                Fault::MotorFailure {
+                    motor: 6,
+                    failure: MotorFailure::Partial { effectiveness: l },
+                },
+            ));
+            wrong += o.detections.iter().filter(|d| d.motor != 6).count();
+            for d in &o.detections {
+                println!(
+                    "  l {l} seed {seed}: {:?} m{} {:?} at {:.3} eff {:.2} arm {:.2}",
+                    d.kind,
+                    d.motor,
+                    d.class,
+                    d.time_s - 12.0,
+                    d.effectiveness,
+                    d.evidence.torque_missing_ratio
+                );
+            }
+            if let Some(d) = o.detections.iter().rfind(|d| d.motor == 6) {
+                est.push(if d.kind == DetectionKind::Failed {
+                    0.0
+                } else {
+                    d.effectiveness
+                });
+            }
+        }
+        let n = est.len();
+        let (m, _, _) = stats(&mut est);
+        println!("partial {l}: {n} detected, median declared effectiveness {m:.2}, {wrong} decisions on other motors");
+    }
+}

@@ -319,8 +319,12 @@ impl FusedFdi {
             let yaw_agrees =
                 judged && fit.yaw[i] >= cfg.yaw_agreement_ratio && fit.yaw[i] > yaw_partner;
             let torque_failed = judged && yaw_agrees && missing >= cfg.torque_failed_ratio;
+            // A second signal corroborates a thrust loss when the rotor turns slower than
+            // commanded or its current is all but gone (the paper's 80 % drop): a merely low
+            // current is what a damaged propeller draws too.
+            let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio;
             let torque_corroborated =
-                judged && missing >= cfg.torque_corroborated_ratio && (speed_low || current_low);
+                judged && missing >= cfg.torque_corroborated_ratio && (speed_low || current_gone);
             let torque_ok = !judged || missing < cfg.torque_ok_ratio;
             m.torque_for = if torque_failed {
                 m.torque_for + dt
