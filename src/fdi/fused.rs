@@ -70,12 +70,16 @@ struct MotorState {
     /// Expected measured current at the measured speed, A.
     expected_at_speed: f64,
     torque_for: f64,
+    /// How long the arm share has stayed above `torque_ok_ratio`, s.
+    suspect_for: f64,
     corroborated_for: f64,
     current_low_for: f64,
     speed_off_for: f64,
     partial_for: f64,
     /// Low-passed missing share (for partial faults).
     missing_filtered: f64,
+    /// Low-passed yaw share (which motor of the pair, for partial faults).
+    yaw_filtered: f64,
     current_trusted: bool,
     rpm_trusted: bool,
     stale_reported: bool,
@@ -91,11 +95,13 @@ impl Default for MotorState {
             expected_current: 0.0,
             expected_at_speed: 0.0,
             torque_for: 0.0,
+            suspect_for: 0.0,
             corroborated_for: 0.0,
             current_low_for: 0.0,
             speed_off_for: 0.0,
             partial_for: 0.0,
             missing_filtered: 0.0,
+            yaw_filtered: 0.0,
             current_trusted: true,
             rpm_trusted: true,
             stale_reported: false,
@@ -318,7 +324,18 @@ impl FusedFdi {
             };
             let yaw_agrees =
                 judged && fit.yaw[i] >= cfg.yaw_agreement_ratio && fit.yaw[i] > yaw_partner;
-            let torque_failed = judged && yaw_agrees && missing >= cfg.torque_failed_ratio;
+            // A complete loss takes the share past the failure threshold within tens of ms of
+            // its onset; a share that has hovered above the suspect level for longer is a
+            // partial loss (settling at 1 - l), left to the partial path.
+            m.suspect_for = if judged && missing >= cfg.torque_ok_ratio {
+                m.suspect_for + dt
+            } else {
+                0.0
+            };
+            let torque_failed = judged
+                && yaw_agrees
+                && missing >= cfg.torque_failed_ratio
+                && m.suspect_for <= cfg.torque_onset_s;
             // A second signal corroborates a thrust loss when the rotor turns slower than
             // commanded or its current is all but gone (the paper's 80 % drop): a merely low
             // current is what a damaged propeller draws too.
@@ -404,12 +421,19 @@ impl FusedFdi {
             // Partial: the settled missing share, relative to what is declared.
             if judged && !settling {
                 m.missing_filtered += (missing.clamp(-0.5, 1.5) - m.missing_filtered) * a_est;
+                m.yaw_filtered += (fit.yaw[i].clamp(-3.0, 3.0) - m.yaw_filtered) * a_est;
             }
             let declared = self.status.effectiveness[i];
             let estimate = (declared * (1.0 - m.missing_filtered)).clamp(0.0, 1.0);
             self.status.estimate[i] = estimate;
             let limit = 1.0 - cfg.partial_threshold;
-            if judged && yaw_agrees && m.missing_filtered >= limit && !settling {
+            let yaw_filtered_partner = self.motors[partner].yaw_filtered;
+            let m = &mut self.motors[i];
+            if judged
+                && m.missing_filtered >= limit
+                && m.yaw_filtered > yaw_filtered_partner
+                && !settling
+            {
                 m.partial_for += dt;
                 if m.partial_for >= cfg.partial_confirmation_s {
                     m.partial_for = 0.0;
@@ -436,9 +460,11 @@ impl FusedFdi {
             self.restart_observers(input);
             for m in &mut self.motors {
                 m.torque_for = 0.0;
+                m.suspect_for = 0.0;
                 m.corroborated_for = 0.0;
                 m.partial_for = 0.0;
                 m.missing_filtered = 0.0;
+                m.yaw_filtered = 0.0;
             }
         }
         record(&mut self.status, &mut self.detections, &out);
@@ -473,12 +499,14 @@ impl FusedFdi {
             for h in 0..LAGS {
                 m.speed[h] += (cmd - m.speed[h]) * gains[h];
             }
-            let model_current = a.motor_current_a(m.speed[0], 1.0);
+            // A declared partial loss draws less current as well.
+            let l = self.status.effectiveness[i];
+            let model_current = a.motor_current_a(m.speed[0], l);
             m.expected_current += (model_current - m.expected_current) * a_sensor;
             let esc = input.esc[i];
             let w_meas = esc.speed_rad_s;
             if w_meas.is_finite() && m.rpm_trusted {
-                let at_speed = a.motor_current_a(w_meas.clamp(0.0, w_max), 1.0);
+                let at_speed = a.motor_current_a(w_meas.clamp(0.0, w_max), l);
                 m.expected_at_speed += (at_speed - m.expected_at_speed) * a_sensor;
             }
             if self.status.failed[i] {
@@ -498,7 +526,6 @@ impl FusedFdi {
                 };
                 m.force = [f; LAGS];
             } else {
-                let l = self.status.effectiveness[i];
                 for h in 0..LAGS {
                     m.force[h] = l * a.thrust_coeff * m.speed[h] * m.speed[h];
                 }

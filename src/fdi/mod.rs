@@ -104,6 +104,12 @@ pub struct FdiConfig {
     /// (vibration, unmodelled rotor reactions, 10 % Kt spread); at 0.2 one prop loss in 100
     /// picked the partner, 0.4 took the median prop-loss decision from 0.100 s to 0.118 s.
     pub yaw_agreement_ratio: f64,
+    /// Fused detector: a failure on the torque alone must cross `torque_failed_ratio` within
+    /// this long of the share first passing `torque_ok_ratio`, s. Default 0.3: a lost
+    /// propeller's share rises through that band in under 0.1 s; a damaged propeller's share
+    /// settles at 1 - l and only noise takes it past the threshold, later: it is left to the
+    /// partial path.
+    pub torque_onset_s: f64,
     /// Fused detector: how long the missing share must stay above its threshold, s. Default
     /// 0.012: three control steps at 250 Hz (a single noisy step does not decide).
     pub torque_confirmation_s: f64,
@@ -152,6 +158,7 @@ impl Default for FdiConfig {
             torque_corroborated_ratio: 0.3,
             torque_ok_ratio: 0.2,
             yaw_agreement_ratio: 0.3,
+            torque_onset_s: 0.3,
             torque_confirmation_s: 0.012,
             current_low_ratio: 0.6,
             sensor_fault_confirmation_s: 0.3,
@@ -164,7 +171,7 @@ impl Default for FdiConfig {
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 27] = [
+        let checks: [(&str, f64, f64, f64); 28] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -242,6 +249,7 @@ impl FdiConfig {
                 0.0,
                 60.0,
             ),
+            ("torque_onset_s", self.torque_onset_s, 0.0, 60.0),
             ("current_low_ratio", self.current_low_ratio, 0.0, 1.0),
             (
                 "sensor_fault_confirmation_s",
