@@ -155,6 +155,10 @@ pub struct FusedFdi {
     /// Time the vehicle was last seen getting airborne, s.
     airborne_since_s: Option<f64>,
     settle_until_s: f64,
+    /// Until then the torque residual's bias is learnt afresh after a decision.
+    relearn_until_s: f64,
+    /// Motors whose current was low in the last step (a common-mode drop is not a sensor fault).
+    current_low_count: usize,
     /// Largest arm share of any judged healthy motor seen so far (outside the settling after a
     /// decision and the warm-up): the margin a fault-free flight leaves to the thresholds.
     peak_share: f64,
@@ -200,6 +204,8 @@ impl FusedFdi {
             last_imu_s: None,
             airborne_since_s: None,
             settle_until_s: f64::NEG_INFINITY,
+            relearn_until_s: f64::NEG_INFINITY,
+            current_low_count: 0,
             peak_share: 0.0,
             status: FdiStatus::default(),
             detections: Vec::new(),
@@ -242,7 +248,11 @@ impl FusedFdi {
         let warming = self
             .airborne_since_s
             .is_none_or(|s| t - s < self.config.torque_warmup_s);
-        let fit = self.fit(dt, warming);
+        // After a decision the allocation, the gains and the lone partner's clean air change
+        // the residual's bias: it is learnt afresh, fast, and meanwhile only a thrust loss
+        // that a second signal corroborates is declared (a torque-only one waits).
+        let relearning = t < self.relearn_until_s;
+        let fit = self.fit(dt, warming || relearning);
         let residual = self.torque_residual_nm();
         let cfg = &self.config;
         let a_est = (dt / cfg.estimate_time_constant_s).min(1.0);
@@ -256,6 +266,7 @@ impl FusedFdi {
         }
         let mut failed_now = false;
         let mut partial_now = false;
+        let mut low_now = 0;
         for i in 0..MOTORS {
             if self.status.failed[i] {
                 continue;
@@ -294,6 +305,7 @@ impl FusedFdi {
                 f64::NAN
             };
             let current_low = current_ratio < cfg.current_low_ratio;
+            low_now += usize::from(current_low);
             // Speed: below the slower of the two modelled speeds is slow, above the faster
             // is fast; in between, the motor is within what its unknown lag allows.
             let [w0, w1] = m.speed;
@@ -332,7 +344,13 @@ impl FusedFdi {
             } else {
                 0.0
             };
+            // Only the motor that explains the residual best may be blamed: after earlier
+            // failures the allocator's answer to a new one moves other motors' commands (and
+            // speeds) a lot, and their shares follow the lost motor's, weaker.
+            let best_fit = fit.best == Some(i);
             let torque_failed = judged
+                && !relearning
+                && best_fit
                 && yaw_agrees
                 && missing >= cfg.torque_failed_ratio
                 && m.suspect_for <= cfg.torque_onset_s;
@@ -340,8 +358,14 @@ impl FusedFdi {
             // commanded or its current is all but gone (the paper's 80 % drop): a merely low
             // current is what a damaged propeller draws too.
             let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio;
-            let torque_corroborated =
-                judged && missing >= cfg.torque_corroborated_ratio && (speed_low || current_gone);
+            // Yaw must point at this motor rather than its partner: the partner of a failing
+            // motor is commanded up at once and lags behind its model too.
+            let yaw_prefers = judged && fit.yaw[i] > yaw_partner;
+            let torque_corroborated = judged
+                && best_fit
+                && yaw_prefers
+                && missing >= cfg.torque_corroborated_ratio
+                && (speed_low || current_gone);
             let torque_ok = !judged || missing < cfg.torque_ok_ratio;
             m.torque_for = if torque_failed {
                 m.torque_for + dt
@@ -353,7 +377,10 @@ impl FusedFdi {
             } else {
                 0.0
             };
-            m.current_low_for = if current_low && !speed_off && torque_ok {
+            // Several currents low at once is the model (a hard slow-down, a landing), not
+            // several sensors failing together.
+            let common_mode = self.current_low_count > 1;
+            m.current_low_for = if current_low && !speed_off && torque_ok && !common_mode {
                 m.current_low_for + dt
             } else {
                 0.0
@@ -430,6 +457,7 @@ impl FusedFdi {
             let yaw_filtered_partner = self.motors[partner].yaw_filtered;
             let m = &mut self.motors[i];
             if judged
+                && !relearning
                 && m.missing_filtered >= limit
                 && m.yaw_filtered > yaw_filtered_partner
                 && !settling
@@ -453,8 +481,10 @@ impl FusedFdi {
                 m.partial_for = 0.0;
             }
         }
+        self.current_low_count = low_now;
         if failed_now || partial_now {
             self.settle_until_s = t + self.config.settle_after_decision_s;
+            self.relearn_until_s = t + self.config.relearn_after_decision_s;
             // The expected torque no longer holds the failed motor: start the residual afresh
             // rather than wait for the filters to forget it.
             self.restart_observers(input);
@@ -645,7 +675,8 @@ impl FusedFdi {
             }
         }
         if warming || best < c.torque_ok_ratio {
-            // While warming up after take-off the bias settles ten times faster.
+            // While warming up after take-off, or relearning after a decision, the bias
+            // settles ten times faster.
             let tau = if warming {
                 0.1 * c.torque_bias_time_constant_s
             } else {

@@ -129,6 +129,13 @@ pub struct FdiConfig {
     /// settle on the plant's offsets), s. Default 1.0. A motor lost within it is found from
     /// its speed and current.
     pub torque_warmup_s: f64,
+    /// Fused detector: after a decision, how long the torque residual's bias is relearnt fast
+    /// and only corroborated thrust losses are declared (no torque-only or partial ones), s.
+    /// Default 1.5: the reconfigured allocation, the raised gains and the lone partner's clean
+    /// air shift the residual for about a second (seen on tuning seeds 1001-1010 as false
+    /// torque-only decisions 0.3 s after a second failure); a later loss that only the torque
+    /// shows is decided after it.
+    pub relearn_after_decision_s: f64,
     /// Fused detector: after a failure is declared, no other failure is declared for this
     /// long while the allocation moves the load and the bias re-settles, s. Default 0.3.
     pub settle_after_decision_s: f64,
@@ -165,13 +172,14 @@ impl Default for FdiConfig {
             min_judged_force_n: 0.5,
             settle_after_decision_s: 0.3,
             torque_warmup_s: 1.0,
+            relearn_after_decision_s: 1.5,
         }
     }
 }
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 28] = [
+        let checks: [(&str, f64, f64, f64); 29] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -259,6 +267,12 @@ impl FdiConfig {
             ),
             ("min_judged_force_n", self.min_judged_force_n, 0.0, 1000.0),
             ("torque_warmup_s", self.torque_warmup_s, 0.0, 60.0),
+            (
+                "relearn_after_decision_s",
+                self.relearn_after_decision_s,
+                0.0,
+                60.0,
+            ),
             (
                 "settle_after_decision_s",
                 self.settle_after_decision_s,
