@@ -163,11 +163,17 @@ def test_motor_failure_shows_in_statustext_and_esc_status(pymav):
     assert command(m, MAV.MAV_CMD_INJECT_FAILURE, 101, 1, 6) == MAV.MAV_RESULT_ACCEPTED
     texts = status_texts(m, 30, "motor 6 failed")
     assert any(t.startswith("motor 6 failed, reconfigured: STSMC, 7 motors left") for t in texts), texts
-    st = wait(m, "UNKNOWN_291", 5, lambda s: esc_status(s)["index"] == 4)
+    # Motor 6 is the second of motors 5-8. The fused FDI decides within a fraction of a
+    # second, before the current sensor's lag (0.31 s) has shown the whole drop: wait for
+    # the reported current to fall by 80 % and more, as the paper's Fig. 3 shows it.
+    def dropped(st):
+        s = esc_status(st)
+        others = min(s["current"][0], s["current"][2], s["current"][3])
+        return s["index"] == 4 and others > 1.0 and s["current"][1] < 0.2 * others
+
+    st = wait(m, "UNKNOWN_291", 5, dropped)
+    assert st is not None, "motor 6's reported current never fell by 80 %"
     s = esc_status(st)
-    # Motor 6 is the second of motors 5-8: its current has dropped by the FDI's 80 % and more.
-    others = min(s["current"][0], s["current"][2], s["current"][3])
-    assert others > 1.0 and s["current"][1] < 0.2 * others, s
     assert s["rpm"][1] < 0.8 * min(s["rpm"][0], s["rpm"][2], s["rpm"][3]), s
     info = wait(m, "UNKNOWN_290", 5, lambda i: esc_info(i)["index"] == 4)
     assert esc_info(info)["failure_flags"][1] != 0
