@@ -203,3 +203,47 @@ fn fault_free_gusty_flights_bring_no_decision() {
         }
     }
 }
+
+/// Seeds of the successive-failure test: apart from the tuning seeds (1001 on) and from the
+/// campaign's acceptance seeds (1-100), so the fix it checks was not chosen on them.
+const SEQUENCE_SEEDS: std::ops::RangeInclusive<u64> = 201..=204;
+
+/// The paper's four top motors, 1-based, and when each fails, s.
+const PAPER_SEQUENCE: [(usize, f64); 4] = [(6, 18.28), (2, 25.8), (4, 32.8), (8, 40.8)];
+
+#[test]
+fn the_papers_four_top_motor_losses_are_each_declared_once_and_no_healthy_motor_is() {
+    // Braking and seizing motors are where the controller's answer (a command chattering
+    // between 0 and full speed on the motors left) used to be taken for further failures.
+    for failure in [MotorFailure::Brake, MotorFailure::Seize, MotorFailure::Stop] {
+        for seed in SEQUENCE_SEEDS {
+            let mut s = Setup::hover(seed, 45.0);
+            for (motor, t) in PAPER_SEQUENCE {
+                s = s.with_fault(t, Fault::MotorFailure { motor, failure });
+            }
+            let o = fly(&s);
+            let failed: Vec<_> = o
+                .detections
+                .iter()
+                .filter(|d| d.kind != DetectionKind::TelemetryLost)
+                .map(|d| (d.motor, d.kind, d.time_s))
+                .collect();
+            assert_eq!(
+                failed.len(),
+                PAPER_SEQUENCE.len(),
+                "{failure:?} seed {seed}: {failed:?}"
+            );
+            for ((motor, t), (m, kind, at)) in PAPER_SEQUENCE.iter().zip(&failed) {
+                assert_eq!(
+                    (*m, *kind),
+                    (*motor, DetectionKind::Failed),
+                    "{failure:?} seed {seed}: {failed:?}"
+                );
+                assert!(
+                    (*t..*t + 0.5).contains(at),
+                    "{failure:?} seed {seed}: motor {m} declared at {at} s: {failed:?}"
+                );
+            }
+        }
+    }
+}

@@ -58,11 +58,24 @@ use octoftc_hal::{Airframe, MOTORS};
 /// motor's missing share is the smaller of the two.
 const LAGS: usize = 2;
 
+/// Steps of modelled speed kept to compare a telemetry sample with the model at the time the
+/// sample was taken: 32 steps of the 250 Hz loop (128 ms) outlast `telemetry_timeout_s`.
+const HISTORY: usize = 32;
+
 /// Per-motor state of the fused detector.
 #[derive(Debug, Clone, Copy)]
 struct MotorState {
     /// Modelled rotor speed under each lag hypothesis, rad/s.
     speed: [f64; LAGS],
+    /// Recent modelled speeds (slower and faster of the hypotheses) with their times, a ring
+    /// buffer: telemetry arrives a period and a latency after it was taken, and a rotor whose
+    /// command chatters changes its speed by tens of rad/s over that time.
+    history: [(f64, f64, f64); HISTORY],
+    /// Next slot of `history`.
+    history_next: usize,
+    /// Until then the modelled motor regenerates (or just did): an unsigned current reading
+    /// of 0 is what a healthy motor gives, s.
+    regenerating_until_s: f64,
     /// Modelled force the body should get from this motor under each hypothesis, N.
     force: [f64; LAGS],
     /// Expected measured current (modelled current through the sensor model), A.
@@ -91,6 +104,9 @@ impl Default for MotorState {
     fn default() -> Self {
         Self {
             speed: [0.0; LAGS],
+            history: [(f64::NEG_INFINITY, 0.0, 0.0); HISTORY],
+            history_next: 0,
+            regenerating_until_s: f64::NEG_INFINITY,
             force: [0.0; LAGS],
             expected_current: 0.0,
             expected_at_speed: 0.0,
@@ -106,6 +122,28 @@ impl Default for MotorState {
             rpm_trusted: true,
             stale_reported: false,
             failed_class: FaultClass::RotorStopped,
+        }
+    }
+}
+
+impl MotorState {
+    /// Slowest and fastest modelled speed within one step `dt` of `time_s` (a telemetry
+    /// sample's time), rad/s; the latest model if the history does not reach back that far.
+    fn speed_band_at(&self, time_s: f64, dt: f64) -> (f64, f64) {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        if time_s.is_finite() {
+            for &(t, l, h) in &self.history {
+                if (t - time_s).abs() <= dt {
+                    lo = lo.min(l);
+                    hi = hi.max(h);
+                }
+            }
+        }
+        if lo <= hi {
+            (lo, hi)
+        } else {
+            let [w0, w1] = self.speed;
+            (w0.min(w1), w0.max(w1))
         }
     }
 }
@@ -176,7 +214,7 @@ struct Fit {
     arm: [f64; MOTORS],
     /// From yaw alone: which motor of the pair.
     yaw: [f64; MOTORS],
-    /// The motor with the largest missing share, if any is judged.
+    /// The motor that explains most of the residual, if any is judged.
     best: Option<usize>,
 }
 
@@ -304,12 +342,15 @@ impl FusedFdi {
             } else {
                 f64::NAN
             };
-            let current_low = current_ratio < cfg.current_low_ratio;
+            // A healthy motor braking down regenerates and its unsigned current reads 0: no
+            // evidence (of a failure or of a sensor fault) while the model regenerates or did
+            // within the telemetry's delay.
+            let regenerating = t < m.regenerating_until_s;
+            let current_low = current_ratio < cfg.current_low_ratio && !regenerating;
             low_now += usize::from(current_low);
             // Speed: below the slower of the two modelled speeds is slow, above the faster
             // is fast; in between, the motor is within what its unknown lag allows.
-            let [w0, w1] = m.speed;
-            let (w_lo, w_hi) = (w0.min(w1), w0.max(w1));
+            let (w_lo, w_hi) = m.speed_band_at(esc.time_s, dt);
             let speed_known = !stale
                 && m.rpm_trusted
                 && esc.speed_rad_s.is_finite()
@@ -357,7 +398,7 @@ impl FusedFdi {
             // A second signal corroborates a thrust loss when the rotor turns slower than
             // commanded or its current is all but gone (the paper's 80 % drop): a merely low
             // current is what a damaged propeller draws too.
-            let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio;
+            let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio && !regenerating;
             // Yaw must point at this motor rather than its partner: the partner of a failing
             // motor is commanded up at once and lags behind its model too.
             let yaw_prefers = judged && fit.yaw[i] > yaw_partner;
@@ -527,8 +568,18 @@ impl FusedFdi {
                 0.0
             };
             for h in 0..LAGS {
+                let before = m.speed[h];
                 m.speed[h] += (cmd - m.speed[h]) * gains[h];
+                // Shaft torque of the modelled motor: I_r w' + Kt w^2; below zero it brakes.
+                let w_dot = (m.speed[h] - before) / dt.max(1e-6);
+                let w = m.speed[h];
+                if a.rotor_inertia_kg_m2 * w_dot + a.drag_coeff * w * w < 0.0 {
+                    m.regenerating_until_s = input.t + self.config.regeneration_hold_s;
+                }
             }
+            let [w0, w1] = m.speed;
+            m.history[m.history_next] = (input.t, w0.min(w1), w0.max(w1));
+            m.history_next = (m.history_next + 1) % HISTORY;
             // A declared partial loss draws less current as well.
             let l = self.status.effectiveness[i];
             let model_current = a.motor_current_a(m.speed[0], l);
@@ -651,6 +702,7 @@ impl FusedFdi {
         };
         let residuals: [Vector3<f64>; LAGS] = std::array::from_fn(|h| self.observers[h].residual());
         let mut best = f64::NEG_INFINITY;
+        let mut largest_share = f64::NEG_INFINITY;
         for i in 0..MOTORS {
             let m = &self.motors[i];
             if self.status.failed[i] || m.force[0].min(m.force[1]) < c.min_judged_force_n {
@@ -669,12 +721,20 @@ impl FusedFdi {
             fit.missing[i] = all;
             fit.arm[i] = arm;
             fit.yaw[i] = yaw;
-            if all > best {
-                best = all;
+            // The motor that explains the most of the residual (weighted norm removed by the
+            // fit, its share bounded to [0, 1]: no motor loses more than its whole force) is
+            // the best fit. Ranking by the share alone favours a motor asked for little: a
+            // residual that is another motor's loss is a large share of its small force.
+            largest_share = largest_share.max(all);
+            let f = m.force[0].min(m.force[1]);
+            let s = all.clamp(0.0, 1.0);
+            let explained = s * f * f * wb.dot(&b) * (2.0 * all - s);
+            if explained > best {
+                best = explained;
                 fit.best = Some(i);
             }
         }
-        if warming || best < c.torque_ok_ratio {
+        if warming || largest_share < c.torque_ok_ratio {
             // While warming up after take-off, or relearning after a decision, the bias
             // settles ten times faster.
             let tau = if warming {

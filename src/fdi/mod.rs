@@ -139,6 +139,16 @@ pub struct FdiConfig {
     /// Fused detector: after a failure is declared, no other failure is declared for this
     /// long while the allocation moves the load and the bias re-settles, s. Default 0.3.
     pub settle_after_decision_s: f64,
+    /// Fused detector: for this long after the nominal motor model last regenerated (its
+    /// command far enough below its speed that the shaft torque turns negative), a vanished
+    /// current is no evidence of a failure, s. Default 0.05: the ESC's unsigned telemetry reads
+    /// 0 while a healthy motor brakes down, and the reading arrives up to one telemetry period
+    /// (10 ms at 100 Hz) plus the ESC's latency (10 ms) later, with margin for the sensor's
+    /// own response. Seen on tuning seeds 1001-1010 (STSMC, brake/seize, the paper's sequence):
+    /// after the second failure motor 4's command chattered between 0 and ~270 rad/s and its
+    /// regenerating current was read as `prop_loss` evidence. A real failure keeps its command
+    /// up (the controller asks the lost motor for more), so its current still counts.
+    pub regeneration_hold_s: f64,
 }
 
 impl Default for FdiConfig {
@@ -173,13 +183,14 @@ impl Default for FdiConfig {
             settle_after_decision_s: 0.3,
             torque_warmup_s: 1.0,
             relearn_after_decision_s: 1.5,
+            regeneration_hold_s: 0.05,
         }
     }
 }
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 29] = [
+        let checks: [(&str, f64, f64, f64); 30] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -279,6 +290,7 @@ impl FdiConfig {
                 0.0,
                 60.0,
             ),
+            ("regeneration_hold_s", self.regeneration_hold_s, 0.0, 10.0),
         ];
         for (name, v, lo, hi) in checks {
             if !v.is_finite() || v < lo || v > hi {
