@@ -5,7 +5,10 @@
 //! - **current**: measured over what the command should draw, through the motor lag and the
 //!   current sensor's first-order response (0.311 s, as [`super::CurrentFdi`]);
 //! - **speed**: measured rotor speed against the modelled speed (the command through the motor
-//!   lag); telemetry older than `telemetry_timeout_s` is no evidence;
+//!   lag) at the time the sample was taken (telemetry is a period and a latency old, and a
+//!   chattering command moves a rotor by tens of rad/s in that time); telemetry older than
+//!   `telemetry_timeout_s` is no evidence; a current read while the modelled motor regenerates
+//!   (unsigned telemetry reads 0) is no evidence either;
 //! - **torque**: the body's motion against the torque the commanded forces should give. A
 //!   momentum observer (`r = K (I w - integral of (tau_expected - w x I w + r))`) gives, without
 //!   differentiating the gyro, a first-order filter (bandwidth K) of the torque the body misses;
@@ -24,7 +27,10 @@
 //! Isolation: the roll/pitch part of the residual, fitted to each motor's column, gives the
 //! missing share of the **arm** (both motors of a coaxial pair share it); the yaw part, fitted
 //! alone, says which motor of the pair (their yaw columns have opposite signs): the one whose
-//! drag reaction is missing.
+//! drag reaction is missing. Only the motor that explains most of the residual (the weighted
+//! norm its fit removes, its share bounded to [0, 1]) may be blamed. A rotor measured faster
+//! than any lag allows (freewheeling down after its command dropped) is modelled at its measured
+//! speed, so the thrust it still gives is not read as a loss on the opposite arm.
 //!
 //! Decisions (each with its [`Evidence`]):
 //! - arm share >= `torque_failed_ratio` with the yaw agreeing, or >= `torque_corroborated_ratio`
@@ -70,12 +76,9 @@ struct MotorState {
     /// Recent modelled speeds (slower and faster of the hypotheses) with their times, a ring
     /// buffer: telemetry arrives a period and a latency after it was taken, and a rotor whose
     /// command chatters changes its speed by tens of rad/s over that time.
-    history: [(f64, f64, f64); HISTORY],
+    history: [(f64, f64, f64, bool); HISTORY],
     /// Next slot of `history`.
     history_next: usize,
-    /// Until then the modelled motor regenerates (or just did): an unsigned current reading
-    /// of 0 is what a healthy motor gives, s.
-    regenerating_until_s: f64,
     /// Modelled force the body should get from this motor under each hypothesis, N.
     force: [f64; LAGS],
     /// Expected measured current (modelled current through the sensor model), A.
@@ -104,9 +107,8 @@ impl Default for MotorState {
     fn default() -> Self {
         Self {
             speed: [0.0; LAGS],
-            history: [(f64::NEG_INFINITY, 0.0, 0.0); HISTORY],
+            history: [(f64::NEG_INFINITY, 0.0, 0.0, false); HISTORY],
             history_next: 0,
-            regenerating_until_s: f64::NEG_INFINITY,
             force: [0.0; LAGS],
             expected_current: 0.0,
             expected_at_speed: 0.0,
@@ -132,7 +134,7 @@ impl MotorState {
     fn speed_band_at(&self, time_s: f64, dt: f64) -> (f64, f64) {
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         if time_s.is_finite() {
-            for &(t, l, h) in &self.history {
+            for &(t, l, h, _) in &self.history {
                 if (t - time_s).abs() <= dt {
                     lo = lo.min(l);
                     hi = hi.max(h);
@@ -145,6 +147,18 @@ impl MotorState {
             let [w0, w1] = self.speed;
             (w0.min(w1), w0.max(w1))
         }
+    }
+}
+
+impl MotorState {
+    /// Whether the modelled motor regenerated (under either lag) within `margin` of `time_s`
+    /// (a telemetry sample's time).
+    fn regenerating_near(&self, time_s: f64, margin: f64) -> bool {
+        time_s.is_finite()
+            && self
+                .history
+                .iter()
+                .any(|&(t, _, _, r)| r && (t - time_s).abs() <= margin)
     }
 }
 
@@ -345,7 +359,7 @@ impl FusedFdi {
             // A healthy motor braking down regenerates and its unsigned current reads 0: no
             // evidence (of a failure or of a sensor fault) while the model regenerates or did
             // within the telemetry's delay.
-            let regenerating = t < m.regenerating_until_s;
+            let regenerating = m.regenerating_near(esc.time_s, cfg.regeneration_hold_s);
             let current_low = current_ratio < cfg.current_low_ratio && !regenerating;
             low_now += usize::from(current_low);
             // Speed: below the slower of the two modelled speeds is slow, above the faster
@@ -421,7 +435,12 @@ impl FusedFdi {
             // Several currents low at once is the model (a hard slow-down, a landing), not
             // several sensors failing together.
             let common_mode = self.current_low_count > 1;
-            m.current_low_for = if current_low && !speed_off && torque_ok && !common_mode {
+            // While the modelled motor regenerates its current is no evidence either way: the
+            // count of a vanished current pauses (a dead sensor is still found between the
+            // command's drops, which a chattering controller makes frequent).
+            m.current_low_for = if regenerating && !speed_off && torque_ok {
+                m.current_low_for
+            } else if current_low && !speed_off && torque_ok && !common_mode {
                 m.current_low_for + dt
             } else {
                 0.0
@@ -567,6 +586,7 @@ impl FusedFdi {
             } else {
                 0.0
             };
+            let mut regenerating = false;
             for h in 0..LAGS {
                 let before = m.speed[h];
                 m.speed[h] += (cmd - m.speed[h]) * gains[h];
@@ -574,11 +594,11 @@ impl FusedFdi {
                 let w_dot = (m.speed[h] - before) / dt.max(1e-6);
                 let w = m.speed[h];
                 if a.rotor_inertia_kg_m2 * w_dot + a.drag_coeff * w * w < 0.0 {
-                    m.regenerating_until_s = input.t + self.config.regeneration_hold_s;
+                    regenerating = true;
                 }
             }
             let [w0, w1] = m.speed;
-            m.history[m.history_next] = (input.t, w0.min(w1), w0.max(w1));
+            m.history[m.history_next] = (input.t, w0.min(w1), w0.max(w1), regenerating);
             m.history_next = (m.history_next + 1) % HISTORY;
             // A declared partial loss draws less current as well.
             let l = self.status.effectiveness[i];
@@ -607,8 +627,21 @@ impl FusedFdi {
                 };
                 m.force = [f; LAGS];
             } else {
+                // A rotor measured faster than any lag allows (a freewheeling rotor whose
+                // command dropped, before it is declared) gives the thrust of its speed: the
+                // excess over the model at the sample's time is added to the model. Otherwise
+                // the thrust it still gives reads as a loss on the opposite arm.
+                let fresh = esc.time_s.is_finite()
+                    && input.t - esc.time_s <= self.config.telemetry_timeout_s;
+                let excess = if fresh && m.rpm_trusted && w_meas.is_finite() {
+                    let (_, w_hi) = m.speed_band_at(esc.time_s, dt);
+                    (w_meas.min(w_max) - w_hi).max(0.0)
+                } else {
+                    0.0
+                };
                 for h in 0..LAGS {
-                    m.force[h] = l * a.thrust_coeff * m.speed[h] * m.speed[h];
+                    let w = m.speed[h] + excess;
+                    m.force[h] = l * a.thrust_coeff * w * w;
                 }
             }
         }

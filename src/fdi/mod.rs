@@ -139,15 +139,17 @@ pub struct FdiConfig {
     /// Fused detector: after a failure is declared, no other failure is declared for this
     /// long while the allocation moves the load and the bias re-settles, s. Default 0.3.
     pub settle_after_decision_s: f64,
-    /// Fused detector: for this long after the nominal motor model last regenerated (its
-    /// command far enough below its speed that the shaft torque turns negative), a vanished
-    /// current is no evidence of a failure, s. Default 0.05: the ESC's unsigned telemetry reads
-    /// 0 while a healthy motor brakes down, and the reading arrives up to one telemetry period
-    /// (10 ms at 100 Hz) plus the ESC's latency (10 ms) later, with margin for the sensor's
-    /// own response. Seen on tuning seeds 1001-1010 (STSMC, brake/seize, the paper's sequence):
-    /// after the second failure motor 4's command chattered between 0 and ~270 rad/s and its
-    /// regenerating current was read as `prop_loss` evidence. A real failure keeps its command
-    /// up (the controller asks the lost motor for more), so its current still counts.
+    /// Fused detector: a current sample taken within this long of a step where the nominal
+    /// motor model regenerated (its command far enough below its speed that the shaft torque
+    /// `I_r w' + Kt w^2` turns negative, under either lag) is no evidence of a failure, and
+    /// pauses the count towards a current-sensor fault, s. Default 0.012 (three 250 Hz steps
+    /// either side of the sample's time stamp): the ESC's unsigned telemetry reads 0 while a
+    /// healthy motor brakes down, and the sample's time stamp, the sensor's response and the
+    /// model's lag are each uncertain by a step or so. Seen on tuning seeds 1001-1010 (STSMC,
+    /// brake/seize, the paper's sequence): after the second failure motor 4's command
+    /// chattered between 0 and ~270 rad/s and its regenerating current was read as `prop_loss`
+    /// evidence. A real failure keeps its command up (the controller asks the lost motor for
+    /// more), so its current still counts.
     pub regeneration_hold_s: f64,
 }
 
@@ -183,7 +185,7 @@ impl Default for FdiConfig {
             settle_after_decision_s: 0.3,
             torque_warmup_s: 1.0,
             relearn_after_decision_s: 1.5,
-            regeneration_hold_s: 0.05,
+            regeneration_hold_s: 0.012,
         }
     }
 }
