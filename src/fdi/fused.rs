@@ -5,7 +5,10 @@
 //! - **current**: measured over what the command should draw, through the motor lag and the
 //!   current sensor's first-order response (0.311 s, as [`super::CurrentFdi`]);
 //! - **speed**: measured rotor speed against the modelled speed (the command through the motor
-//!   lag); telemetry older than `telemetry_timeout_s` is no evidence;
+//!   lag) at the time the sample was taken (telemetry is a period and a latency old, and a
+//!   chattering command moves a rotor by tens of rad/s in that time); telemetry older than
+//!   `telemetry_timeout_s` is no evidence; a current read while the modelled motor regenerates
+//!   (unsigned telemetry reads 0) is no evidence either;
 //! - **torque**: the body's motion against the torque the commanded forces should give. A
 //!   momentum observer (`r = K (I w - integral of (tau_expected - w x I w + r))`) gives, without
 //!   differentiating the gyro, a first-order filter (bandwidth K) of the torque the body misses;
@@ -24,7 +27,10 @@
 //! Isolation: the roll/pitch part of the residual, fitted to each motor's column, gives the
 //! missing share of the **arm** (both motors of a coaxial pair share it); the yaw part, fitted
 //! alone, says which motor of the pair (their yaw columns have opposite signs): the one whose
-//! drag reaction is missing.
+//! drag reaction is missing. Only the motor that explains most of the residual (the weighted
+//! norm its fit removes, its share bounded to [0, 1]) may be blamed. A rotor measured faster
+//! than any lag allows (freewheeling down after its command dropped) is modelled at its measured
+//! speed, so the thrust it still gives is not read as a loss on the opposite arm.
 //!
 //! Decisions (each with its [`Evidence`]):
 //! - arm share >= `torque_failed_ratio` with the yaw agreeing, or >= `torque_corroborated_ratio`
@@ -58,11 +64,21 @@ use octoftc_hal::{Airframe, MOTORS};
 /// motor's missing share is the smaller of the two.
 const LAGS: usize = 2;
 
+/// Steps of modelled speed kept to compare a telemetry sample with the model at the time the
+/// sample was taken: 32 steps of the 250 Hz loop (128 ms) outlast `telemetry_timeout_s`.
+const HISTORY: usize = 32;
+
 /// Per-motor state of the fused detector.
 #[derive(Debug, Clone, Copy)]
 struct MotorState {
     /// Modelled rotor speed under each lag hypothesis, rad/s.
     speed: [f64; LAGS],
+    /// Recent modelled speeds (slower and faster of the hypotheses) with their times, a ring
+    /// buffer: telemetry arrives a period and a latency after it was taken, and a rotor whose
+    /// command chatters changes its speed by tens of rad/s over that time.
+    history: [(f64, f64, f64, bool); HISTORY],
+    /// Next slot of `history`.
+    history_next: usize,
     /// Modelled force the body should get from this motor under each hypothesis, N.
     force: [f64; LAGS],
     /// Expected measured current (modelled current through the sensor model), A.
@@ -91,6 +107,8 @@ impl Default for MotorState {
     fn default() -> Self {
         Self {
             speed: [0.0; LAGS],
+            history: [(f64::NEG_INFINITY, 0.0, 0.0, false); HISTORY],
+            history_next: 0,
             force: [0.0; LAGS],
             expected_current: 0.0,
             expected_at_speed: 0.0,
@@ -107,6 +125,40 @@ impl Default for MotorState {
             stale_reported: false,
             failed_class: FaultClass::RotorStopped,
         }
+    }
+}
+
+impl MotorState {
+    /// Slowest and fastest modelled speed within one step `dt` of `time_s` (a telemetry
+    /// sample's time), rad/s; the latest model if the history does not reach back that far.
+    fn speed_band_at(&self, time_s: f64, dt: f64) -> (f64, f64) {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        if time_s.is_finite() {
+            for &(t, l, h, _) in &self.history {
+                if (t - time_s).abs() <= dt {
+                    lo = lo.min(l);
+                    hi = hi.max(h);
+                }
+            }
+        }
+        if lo <= hi {
+            (lo, hi)
+        } else {
+            let [w0, w1] = self.speed;
+            (w0.min(w1), w0.max(w1))
+        }
+    }
+}
+
+impl MotorState {
+    /// Whether the modelled motor regenerated (under either lag) within `margin` of `time_s`
+    /// (a telemetry sample's time).
+    fn regenerating_near(&self, time_s: f64, margin: f64) -> bool {
+        time_s.is_finite()
+            && self
+                .history
+                .iter()
+                .any(|&(t, _, _, r)| r && (t - time_s).abs() <= margin)
     }
 }
 
@@ -176,7 +228,7 @@ struct Fit {
     arm: [f64; MOTORS],
     /// From yaw alone: which motor of the pair.
     yaw: [f64; MOTORS],
-    /// The motor with the largest missing share, if any is judged.
+    /// The motor that explains most of the residual, if any is judged.
     best: Option<usize>,
 }
 
@@ -304,12 +356,15 @@ impl FusedFdi {
             } else {
                 f64::NAN
             };
-            let current_low = current_ratio < cfg.current_low_ratio;
+            // A healthy motor braking down regenerates and its unsigned current reads 0: no
+            // evidence (of a failure or of a sensor fault) while the model regenerates or did
+            // within the telemetry's delay.
+            let regenerating = m.regenerating_near(esc.time_s, cfg.regeneration_hold_s);
+            let current_low = current_ratio < cfg.current_low_ratio && !regenerating;
             low_now += usize::from(current_low);
             // Speed: below the slower of the two modelled speeds is slow, above the faster
             // is fast; in between, the motor is within what its unknown lag allows.
-            let [w0, w1] = m.speed;
-            let (w_lo, w_hi) = (w0.min(w1), w0.max(w1));
+            let (w_lo, w_hi) = m.speed_band_at(esc.time_s, dt);
             let speed_known = !stale
                 && m.rpm_trusted
                 && esc.speed_rad_s.is_finite()
@@ -357,7 +412,7 @@ impl FusedFdi {
             // A second signal corroborates a thrust loss when the rotor turns slower than
             // commanded or its current is all but gone (the paper's 80 % drop): a merely low
             // current is what a damaged propeller draws too.
-            let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio;
+            let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio && !regenerating;
             // Yaw must point at this motor rather than its partner: the partner of a failing
             // motor is commanded up at once and lags behind its model too.
             let yaw_prefers = judged && fit.yaw[i] > yaw_partner;
@@ -380,7 +435,12 @@ impl FusedFdi {
             // Several currents low at once is the model (a hard slow-down, a landing), not
             // several sensors failing together.
             let common_mode = self.current_low_count > 1;
-            m.current_low_for = if current_low && !speed_off && torque_ok && !common_mode {
+            // While the modelled motor regenerates its current is no evidence either way: the
+            // count of a vanished current pauses (a dead sensor is still found between the
+            // command's drops, which a chattering controller makes frequent).
+            m.current_low_for = if regenerating && !speed_off && torque_ok {
+                m.current_low_for
+            } else if current_low && !speed_off && torque_ok && !common_mode {
                 m.current_low_for + dt
             } else {
                 0.0
@@ -526,9 +586,20 @@ impl FusedFdi {
             } else {
                 0.0
             };
+            let mut regenerating = false;
             for h in 0..LAGS {
+                let before = m.speed[h];
                 m.speed[h] += (cmd - m.speed[h]) * gains[h];
+                // Shaft torque of the modelled motor: I_r w' + Kt w^2; below zero it brakes.
+                let w_dot = (m.speed[h] - before) / dt.max(1e-6);
+                let w = m.speed[h];
+                if a.rotor_inertia_kg_m2 * w_dot + a.drag_coeff * w * w < 0.0 {
+                    regenerating = true;
+                }
             }
+            let [w0, w1] = m.speed;
+            m.history[m.history_next] = (input.t, w0.min(w1), w0.max(w1), regenerating);
+            m.history_next = (m.history_next + 1) % HISTORY;
             // A declared partial loss draws less current as well.
             let l = self.status.effectiveness[i];
             let model_current = a.motor_current_a(m.speed[0], l);
@@ -556,8 +627,21 @@ impl FusedFdi {
                 };
                 m.force = [f; LAGS];
             } else {
+                // A rotor measured faster than any lag allows (a freewheeling rotor whose
+                // command dropped, before it is declared) gives the thrust of its speed: the
+                // excess over the model at the sample's time is added to the model. Otherwise
+                // the thrust it still gives reads as a loss on the opposite arm.
+                let fresh = esc.time_s.is_finite()
+                    && input.t - esc.time_s <= self.config.telemetry_timeout_s;
+                let excess = if fresh && m.rpm_trusted && w_meas.is_finite() {
+                    let (_, w_hi) = m.speed_band_at(esc.time_s, dt);
+                    (w_meas.min(w_max) - w_hi).max(0.0)
+                } else {
+                    0.0
+                };
                 for h in 0..LAGS {
-                    m.force[h] = l * a.thrust_coeff * m.speed[h] * m.speed[h];
+                    let w = m.speed[h] + excess;
+                    m.force[h] = l * a.thrust_coeff * w * w;
                 }
             }
         }
@@ -651,6 +735,7 @@ impl FusedFdi {
         };
         let residuals: [Vector3<f64>; LAGS] = std::array::from_fn(|h| self.observers[h].residual());
         let mut best = f64::NEG_INFINITY;
+        let mut largest_share = f64::NEG_INFINITY;
         for i in 0..MOTORS {
             let m = &self.motors[i];
             if self.status.failed[i] || m.force[0].min(m.force[1]) < c.min_judged_force_n {
@@ -669,12 +754,20 @@ impl FusedFdi {
             fit.missing[i] = all;
             fit.arm[i] = arm;
             fit.yaw[i] = yaw;
-            if all > best {
-                best = all;
+            // The motor that explains the most of the residual (weighted norm removed by the
+            // fit, its share bounded to [0, 1]: no motor loses more than its whole force) is
+            // the best fit. Ranking by the share alone favours a motor asked for little: a
+            // residual that is another motor's loss is a large share of its small force.
+            largest_share = largest_share.max(all);
+            let f = m.force[0].min(m.force[1]);
+            let s = all.clamp(0.0, 1.0);
+            let explained = s * f * f * wb.dot(&b) * (2.0 * all - s);
+            if explained > best {
+                best = explained;
                 fit.best = Some(i);
             }
         }
-        if warming || best < c.torque_ok_ratio {
+        if warming || largest_share < c.torque_ok_ratio {
             // While warming up after take-off, or relearning after a decision, the bias
             // settles ten times faster.
             let tau = if warming {
