@@ -101,6 +101,8 @@ struct MotorState {
     stale_reported: bool,
     /// Class of a declared failure.
     failed_class: FaultClass,
+    /// When it was declared failed, s.
+    failed_at_s: f64,
 }
 
 impl Default for MotorState {
@@ -124,6 +126,7 @@ impl Default for MotorState {
             rpm_trusted: true,
             stale_reported: false,
             failed_class: FaultClass::RotorStopped,
+            failed_at_s: f64::NEG_INFINITY,
         }
     }
 }
@@ -211,6 +214,9 @@ pub struct FusedFdi {
     relearn_until_s: f64,
     /// Motors whose current was low in the last step (a common-mode drop is not a sensor fault).
     current_low_count: usize,
+    /// Motors whose rotor was slow or whose current had all but gone in the last step: a
+    /// torque-only decision does not blame the partner of such a motor.
+    corroborating: [bool; MOTORS],
     /// Largest arm share of any judged healthy motor seen so far (outside the settling after a
     /// decision and the warm-up): the margin a fault-free flight leaves to the thresholds.
     peak_share: f64,
@@ -258,6 +264,7 @@ impl FusedFdi {
             settle_until_s: f64::NEG_INFINITY,
             relearn_until_s: f64::NEG_INFINITY,
             current_low_count: 0,
+            corroborating: [false; MOTORS],
             peak_share: 0.0,
             status: FdiStatus::default(),
             detections: Vec::new(),
@@ -319,10 +326,17 @@ impl FusedFdi {
         let mut failed_now = false;
         let mut partial_now = false;
         let mut low_now = 0;
+        let mut corroborating = [false; MOTORS];
         for i in 0..MOTORS {
             if self.status.failed[i] {
                 continue;
             }
+            // What the partner says, read before this motor's state is borrowed.
+            let pair = self.airframe.pair_of(i);
+            let partner_corroborates = !self.status.failed[pair] && self.corroborating[pair];
+            let partner_blamed_on_torque = self.status.failed[pair]
+                && self.motors[pair].failed_class == FaultClass::PropLoss
+                && t - self.motors[pair].failed_at_s <= cfg.misattribution_window_s;
             let esc = input.esc[i];
             let stale = !(esc.time_s.is_finite() && t - esc.time_s <= cfg.telemetry_timeout_s);
             if stale && !self.motors[i].stale_reported {
@@ -405,6 +419,7 @@ impl FusedFdi {
             let best_fit = fit.best == Some(i);
             let torque_failed = judged
                 && !relearning
+                && !partner_corroborates
                 && best_fit
                 && yaw_agrees
                 && missing >= cfg.torque_failed_ratio
@@ -413,6 +428,7 @@ impl FusedFdi {
             // commanded or its current is all but gone (the paper's 80 % drop): a merely low
             // current is what a damaged propeller draws too.
             let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio && !regenerating;
+            corroborating[i] = speed_low || current_gone;
             // Yaw must point at this motor rather than its partner: the partner of a failing
             // motor is commanded up at once and lags behind its model too.
             let yaw_prefers = judged && fit.yaw[i] > yaw_partner;
@@ -474,11 +490,39 @@ impl FusedFdi {
                     FaultClass::ThrustLoss
                 };
                 m.failed_class = class;
+                m.failed_at_s = t;
                 self.status.failed[i] = true;
                 self.status.effectiveness[i] = 0.0;
                 self.status.estimate[i] = 0.0;
                 failed_now = true;
                 out.push(decision(i, t, DetectionKind::Failed, class, 0.0, evidence));
+                continue;
+            }
+            if m.current_low_for >= cfg.sensor_fault_confirmation_s
+                && m.current_low_for > 0.0
+                && partner_blamed_on_torque
+            {
+                // The partner was declared a lost propeller on the torque alone, and now this
+                // motor draws the no-load current while turning as commanded and the body does
+                // what the model says: the propeller lost was this one. Undo the partner's
+                // decision and declare this motor.
+                m.failed_class = FaultClass::PropLoss;
+                m.failed_at_s = t;
+                self.status.failed[i] = true;
+                self.status.effectiveness[i] = 0.0;
+                self.status.estimate[i] = 0.0;
+                self.status.failed[pair] = false;
+                self.status.effectiveness[pair] = 1.0;
+                self.status.estimate[pair] = 1.0;
+                failed_now = true;
+                out.push(decision(
+                    i,
+                    t,
+                    DetectionKind::Failed,
+                    FaultClass::PropLoss,
+                    0.0,
+                    evidence,
+                ));
                 continue;
             }
             if m.current_low_for >= cfg.sensor_fault_confirmation_s && m.current_low_for > 0.0 {
@@ -542,6 +586,7 @@ impl FusedFdi {
             }
         }
         self.current_low_count = low_now;
+        self.corroborating = corroborating;
         if failed_now || partial_now {
             self.settle_until_s = t + self.config.settle_after_decision_s;
             self.relearn_until_s = t + self.config.relearn_after_decision_s;

@@ -136,6 +136,12 @@ pub struct FdiConfig {
     /// torque-only decisions 0.3 s after a second failure); a later loss that only the torque
     /// shows is decided after it.
     pub relearn_after_decision_s: f64,
+    /// Fused detector: for this long after a motor was declared a lost propeller on the torque
+    /// alone, its coaxial partner drawing the no-load current while turning as commanded (with
+    /// the body as the model says) means the decision blamed the wrong rotor of the pair: it
+    /// is undone and the partner declared, s. Default 2: the current sensor's lag (0.31 s) and
+    /// the sensor-fault confirmation (0.3 s) put that evidence at about 0.7 s.
+    pub misattribution_window_s: f64,
     /// Fused detector: after a failure is declared, no other failure is declared for this
     /// long while the allocation moves the load and the bias re-settles, s. Default 0.3.
     pub settle_after_decision_s: f64,
@@ -185,6 +191,7 @@ impl Default for FdiConfig {
             settle_after_decision_s: 0.3,
             torque_warmup_s: 1.0,
             relearn_after_decision_s: 1.5,
+            misattribution_window_s: 2.0,
             regeneration_hold_s: 0.012,
         }
     }
@@ -192,7 +199,7 @@ impl Default for FdiConfig {
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 30] = [
+        let checks: [(&str, f64, f64, f64); 31] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -283,6 +290,12 @@ impl FdiConfig {
             (
                 "relearn_after_decision_s",
                 self.relearn_after_decision_s,
+                0.0,
+                60.0,
+            ),
+            (
+                "misattribution_window_s",
+                self.misattribution_window_s,
                 0.0,
                 60.0,
             ),
