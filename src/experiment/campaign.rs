@@ -106,23 +106,37 @@ impl CampaignSpec {
     }
 
     pub fn validate(&self) -> Result<(), String> {
-        if self.scenarios.is_empty() || self.strategies.is_empty() {
-            return Err("no scenario or no strategy to fly".into());
-        }
-        if self.trials == 0 {
-            return Err("--trials must be at least 1".into());
-        }
-        if self.trace_every == 0 {
-            return Err("--trace-every must be at least 1".into());
-        }
-        if self.seed.checked_add(self.trials as u64).is_none() {
-            return Err(format!(
-                "--seed {} + {} trials overflows a 64-bit seed",
-                self.seed, self.trials
-            ));
-        }
-        Ok(())
+        validate_runs(
+            self.scenarios.is_empty() || self.strategies.is_empty(),
+            self.trials,
+            self.trace_every,
+            self.seed,
+        )
     }
+}
+
+/// The checks every campaign shares: something to fly, trials, trace rows and seeds in range.
+pub(crate) fn validate_runs(
+    nothing_to_fly: bool,
+    trials: usize,
+    trace_every: usize,
+    seed: u64,
+) -> Result<(), String> {
+    if nothing_to_fly {
+        return Err("no scenario or no strategy to fly".into());
+    }
+    if trials == 0 {
+        return Err("--trials must be at least 1".into());
+    }
+    if trace_every == 0 {
+        return Err("--trace-every must be at least 1".into());
+    }
+    if seed.checked_add(trials as u64).is_none() {
+        return Err(format!(
+            "--seed {seed} + {trials} trials overflows a 64-bit seed"
+        ));
+    }
+    Ok(())
 }
 
 pub const DEFAULT_TRACE_EVERY: usize = 10;
@@ -133,6 +147,16 @@ pub struct Failure {
     pub motor: usize,
     pub time_s: f64,
     pub failure: MotorFailure,
+}
+
+impl From<&FailureSpec> for Failure {
+    fn from(f: &FailureSpec) -> Self {
+        Self {
+            motor: f.motor,
+            time_s: f.time_s,
+            failure: f.failure,
+        }
+    }
 }
 
 /// What a campaign was, as written in `summary.json` (what shards must agree on to merge).
@@ -185,14 +209,7 @@ impl CampaignInfo {
             seed: spec.seed,
             fdi: spec.fdi,
             world: spec.world,
-            failures: failures
-                .iter()
-                .map(|f| Failure {
-                    motor: f.motor,
-                    time_s: f.time_s,
-                    failure: f.failure,
-                })
-                .collect(),
+            failures: failures.iter().map(Failure::from).collect(),
             metrics_window_s: config.experiment.metrics_window_s,
             control_rate_hz: config.control.rate_hz,
             trace_every: spec.trace_every,

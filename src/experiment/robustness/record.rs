@@ -149,14 +149,7 @@ impl RobustRecord {
         Self {
             key,
             seed: r.seed,
-            failures: failures
-                .iter()
-                .map(|f| Failure {
-                    motor: f.motor,
-                    time_s: f.time_s,
-                    failure: f.failure,
-                })
-                .collect(),
+            failures: failures.iter().map(Failure::from).collect(),
             missed: injections.iter().filter(|i| i.latency_s.is_none()).count(),
             false_alarms: detections.iter().filter(|d| d.false_alarm).count(),
             injections,

@@ -295,28 +295,18 @@ pub struct RobustSpec {
 
 impl RobustSpec {
     pub fn validate(&self) -> Result<(), String> {
-        if self.scenarios.is_empty() || self.strategies.is_empty() {
-            return Err("no scenario or no strategy to fly".into());
-        }
         if self.faults.is_empty() {
             return Err("--faults names no fault class".into());
         }
         if self.sequences.is_empty() || self.sequences.contains(&SequenceKind::None) {
             return Err("--sequence must name paper, random or beyond".into());
         }
-        if self.trials == 0 {
-            return Err("--trials must be at least 1".into());
-        }
-        if self.trace_every == 0 {
-            return Err("--trace-every must be at least 1".into());
-        }
-        if self.seed.checked_add(self.trials as u64).is_none() {
-            return Err(format!(
-                "--seed {} + {} trials overflows a 64-bit seed",
-                self.seed, self.trials
-            ));
-        }
-        Ok(())
+        crate::experiment::campaign::validate_runs(
+            self.scenarios.is_empty() || self.strategies.is_empty(),
+            self.trials,
+            self.trace_every,
+            self.seed,
+        )
     }
 
     /// The sequence kinds a fault set flies.
