@@ -106,6 +106,15 @@ pub struct ControlConfig {
     pub estimator_accel_noise_m_s2: f64,
     /// Estimator: acceleration-bias random walk, m/s^3.
     pub estimator_bias_noise_m_s3: f64,
+    /// Settling time of the sliding core's disturbance trim (`control::surface::DisturbanceTrim`)
+    /// inside the boundary layer, s; 0 turns it off (the paper's law). Default 2: slow beside
+    /// the attitude loop (the surfaces settle in 0.2-0.3 s) and the 0.1-0.5 s detection window,
+    /// so it takes the constant torques of a real airframe (centre of gravity, thrust
+    /// coefficients) without hiding a failure; chosen on tuning seeds 1001 and up.
+    pub trim_time_constant_s: f64,
+    /// Bound of each trim as a multiple of its axis's switching gain K. Default 1: with the
+    /// trim the law rejects a constant disturbance up to twice the paper's K.
+    pub trim_limit: f64,
 }
 
 impl Default for ControlConfig {
@@ -116,6 +125,8 @@ impl Default for ControlConfig {
             estimator_position_noise_m: n.position_m,
             estimator_accel_noise_m_s2: n.accel_m_s2,
             estimator_bias_noise_m_s3: n.bias_m_s3,
+            trim_time_constant_s: 2.0,
+            trim_limit: 1.0,
         }
     }
 }
@@ -331,6 +342,13 @@ impl Config {
         check("position.max_tilt_deg", p.max_tilt_deg, 1.0, 60.0)?;
         let c = &self.control;
         check("control.rate_hz", c.rate_hz, 10.0, 10_000.0)?;
+        check(
+            "control.trim_time_constant_s",
+            c.trim_time_constant_s,
+            0.0,
+            600.0,
+        )?;
+        check("control.trim_limit", c.trim_limit, 0.0, 10.0)?;
         check(
             "control.estimator_position_noise_m",
             c.estimator_position_noise_m,

@@ -273,3 +273,45 @@ fn a_flight_reports_its_world() {
     assert_eq!(f.report.outcome, FlightOutcome::Survived);
     assert!(f.report.survived && f.report.failsafe.is_none());
 }
+
+/// A paper-world flight of a vehicle whose centre of gravity is `cg_m` off in body x and y
+/// (nothing else differs from the controller's model), hovering fault-free.
+fn off_centre_hover(cg_m: f64, trim_time_constant_s: f64) -> octoftc::flight::FlightReport {
+    let mut config = Config::paper();
+    config.sim.plant.cg_offset_m = cg_m;
+    config.control.trim_time_constant_s = trim_time_constant_s;
+    // The plant draws the offset uniformly in +-cg_m per axis: pick a seed where both are
+    // near the bound, so the torque is what this test says.
+    let seed = (1..500)
+        .find(|&s| {
+            let sim = octoftc_sim::Simulator::new(config.airframe.clone(), config.sim.clone(), s)
+                .unwrap();
+            sim.plant().cg_offset_m.iter().all(|c| c.abs() > 0.8 * cg_m)
+        })
+        .expect("a seed with a large offset");
+    let spec = flight(
+        StrategyKind::Stsmc,
+        Scenario::Hover,
+        FdiMode::Fused,
+        "none",
+        seed,
+    );
+    fly(&config, &spec).unwrap().report
+}
+
+#[test]
+fn a_centre_of_gravity_two_centimetres_off_is_trimmed_out_and_hover_holds() {
+    // 1.6 kg x 9.81 x 0.016-0.02 m = 0.25-0.31 N m on roll and pitch: past the paper's
+    // switching gain (K I = 5 x 0.042 = 0.21 N m), which alone leaves the attitude off its
+    // reference and the vehicle drifting.
+    let untrimmed = off_centre_hover(0.02, 0.0);
+    assert_ne!(untrimmed.outcome, FlightOutcome::Survived, "{untrimmed:?}");
+    let trimmed = off_centre_hover(0.02, 2.0);
+    assert_eq!(trimmed.outcome, FlightOutcome::Survived, "{trimmed:?}");
+    assert!(
+        trimmed.max.ex < 0.1 && trimmed.max.ey < 0.1,
+        "max errors {:?}",
+        trimmed.max
+    );
+    assert!(trimmed.detections.is_empty(), "{:?}", trimmed.detections);
+}

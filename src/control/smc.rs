@@ -3,7 +3,7 @@
 //! `f_1 = -G`, `f_2 = theta' psi' (Iyy-Izz)/Ixx`, `f_3 = phi' psi' (Izz-Ixx)/Iyy`,
 //! `f_4 = phi' theta' (Ixx-Iyy)/Izz`, `g_1 = cos(phi)cos(theta)/m`, `g_2..4 = 1/I`.
 
-use super::surface::{sat, IntegralSurface, SmcGains, SurfaceSample};
+use super::surface::{sat, DisturbanceTrim, IntegralSurface, SmcGains, SurfaceSample};
 use octoftc_hal::Airframe;
 
 /// Number of controlled subsystems (z, roll, pitch, yaw), the rows of the virtual input.
@@ -33,12 +33,15 @@ pub struct SubsystemState {
 /// What the shared core computes for each subsystem before a strategy closes the law.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CoreOutput {
-    /// `nu_i = x_d'' - lambda e' - k e - f_i`: the equivalent-control acceleration.
+    /// `nu_i = x_d'' - lambda e' - k e - f_i - d_hat_i`: the equivalent-control acceleration,
+    /// with the disturbance trim `d_hat_i` (0 without trim, the paper's law).
     pub nu: [f64; AXES],
     /// Model input gain g_i.
     pub g: [f64; AXES],
     /// Errors and sliding variables.
     pub surface: [SurfaceSample; AXES],
+    /// The disturbance trim `d_hat_i` in `nu_i`, subsystem acceleration units.
+    pub trim: [f64; AXES],
 }
 
 impl CoreOutput {
@@ -70,6 +73,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 pub struct SlidingCore {
     gains: [SmcGains; AXES],
     surfaces: [IntegralSurface; AXES],
+    trims: [DisturbanceTrim; AXES],
     mass: f64,
     gravity: f64,
     inertia: [f64; 3],
@@ -78,10 +82,22 @@ pub struct SlidingCore {
 }
 
 impl SlidingCore {
+    /// The paper's core, without disturbance trim.
     pub fn new(airframe: &Airframe, gains: [SmcGains; AXES]) -> Self {
+        Self::with_trim(airframe, gains, 0.0, 0.0)
+    }
+
+    /// The core with a [`DisturbanceTrim`] on each subsystem (`time_constant_s` 0: none).
+    pub fn with_trim(
+        airframe: &Airframe,
+        gains: [SmcGains; AXES],
+        time_constant_s: f64,
+        limit_ratio: f64,
+    ) -> Self {
         Self {
             gains,
             surfaces: gains.map(|g| IntegralSurface::new(g.lambda, g.k)),
+            trims: gains.map(|g| DisturbanceTrim::new(&g, time_constant_s, limit_ratio)),
             mass: airframe.mass_kg,
             gravity: airframe.gravity_m_s2,
             inertia: airframe.inertia_kg_m2,
@@ -95,6 +111,7 @@ impl SlidingCore {
 
     pub fn reset(&mut self) {
         self.surfaces.iter_mut().for_each(IntegralSurface::reset);
+        self.trims.iter_mut().for_each(DisturbanceTrim::reset);
     }
 
     /// Nominal `1/g_i` at level attitude: [m, Ixx, Iyy, Izz].
@@ -103,13 +120,15 @@ impl SlidingCore {
     }
 
     /// Updates the surfaces and the subsystem models. `integrate[i]` false holds axis i's
-    /// integral (anti-windup).
+    /// integral and trim (anti-windup); `trim` false holds every trim (on the ground, where
+    /// the contact takes the torques).
     pub fn update(
         &mut self,
         state: &SubsystemState,
         refs: &[AxisReference; AXES],
         dt: f64,
         integrate: [bool; AXES],
+        trim: bool,
     ) -> CoreOutput {
         let [phi, theta, _] = state.angles;
         let [dphi, dtheta, dpsi] = state.angle_rates;
@@ -136,8 +155,10 @@ impl SlidingCore {
             let de = dx[i] - refs[i].dx;
             let sample = self.surfaces[i].update(e, de, dt, integrate[i]);
             let gi = &self.gains[i];
-            out.nu[i] = refs[i].ddx - gi.lambda * de - gi.k * e - f[i];
+            let d_hat = self.trims[i].update(sample.s, dt, trim && integrate[i]);
+            out.nu[i] = refs[i].ddx - gi.lambda * de - gi.k * e - f[i] - d_hat;
             out.surface[i] = sample;
+            out.trim[i] = d_hat;
         }
         out
     }
@@ -165,7 +186,7 @@ mod tests {
             AxisReference::default(),
             AxisReference::default(),
         ];
-        let out = core.update(&state, &refs, 0.004, [true; AXES]);
+        let out = core.update(&state, &refs, 0.004, [true; AXES], true);
         let u = out.law(&out.inv_g(), &[6.0, 5.0, 5.0, 6.0], &[0.15; AXES]);
         assert!((u[Z] - a.weight_n()).abs() < 1e-12, "{}", u[Z]);
         assert_eq!(&u[1..], &[0.0, 0.0, 0.0]);
@@ -192,13 +213,14 @@ mod tests {
             &refs,
             0.01,
             [true; 4],
+            true,
         );
         let state = SubsystemState {
             z: 0.9,
             angles: [0.1, 0.0, 0.0],
             ..Default::default()
         };
-        let out = core.update(&state, &refs, 0.01, [true; AXES]);
+        let out = core.update(&state, &refs, 0.01, [true; AXES], true);
         let u = out.law(&out.inv_g(), &[6.0, 5.0, 5.0, 6.0], &[0.15; AXES]);
         assert!(u[Z] > a.weight_n());
         assert!(u[ROLL] < 0.0);
@@ -226,7 +248,7 @@ mod tests {
         let dt = 0.001;
         let ixx = a.inertia_kg_m2[0];
         let disturbance = 3.0; // rad/s^2, below K_roll = 5
-        core.update(&SubsystemState::default(), &refs, dt, [true; AXES]);
+        core.update(&SubsystemState::default(), &refs, dt, [true; AXES], true);
         // Kicked off the manifold: a 1 rad/s roll rate.
         let (mut phi, mut rate) = (0.0, 1.0);
         let mut last_v = f64::INFINITY;
@@ -237,7 +259,7 @@ mod tests {
                 angle_rates: [rate, 0.0, 0.0],
                 ..Default::default()
             };
-            let out = core.update(&state, &refs, dt, [true; AXES]);
+            let out = core.update(&state, &refs, dt, [true; AXES], true);
             let s = out.surface[ROLL].s;
             let v = 0.5 * s * s;
             if s.abs() > 0.15 {

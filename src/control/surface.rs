@@ -74,6 +74,57 @@ impl IntegralSurface {
     }
 }
 
+/// Estimate of a constant disturbance acceleration on one subsystem, for the laws to cancel:
+/// `d_hat' = gamma s`, bounded. The paper's law rejects a disturbance only while it is below the
+/// switching gain K (then `s` settles inside the boundary layer); a larger one (a centre of
+/// gravity 1 cm off, inertia and thrust coefficients off their model) leaves a steady error
+/// `(d - K) / k`. With `x'' = f + g u + d`, `u = (nu - d_hat - K sat(s/eps)) / g`, the function
+/// `V = s^2/2 + (d - d_hat)^2 / (2 gamma)` has `V' = -K s sat(s/eps) <= 0`: the estimate takes
+/// the constant part of `d` and the switching term keeps its whole margin for what changes.
+/// Inside the boundary layer `d - d_hat` decays with time constant `K / (eps gamma)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisturbanceTrim {
+    gamma: f64,
+    limit: f64,
+    value: f64,
+}
+
+impl DisturbanceTrim {
+    /// A trim for a subsystem with `gains`, settling in `time_constant_s` inside the boundary
+    /// layer, bounded by `limit_ratio` times the switching gain. A time constant of 0 (or a
+    /// limit of 0) is no trim: the paper's law exactly.
+    pub fn new(gains: &SmcGains, time_constant_s: f64, limit_ratio: f64) -> Self {
+        let gamma = if time_constant_s > 0.0 && gains.epsilon > 0.0 {
+            gains.switching / (gains.epsilon * time_constant_s)
+        } else {
+            0.0
+        };
+        Self {
+            gamma,
+            limit: (limit_ratio * gains.switching).max(0.0),
+            value: 0.0,
+        }
+    }
+
+    /// The estimate, in the subsystem's acceleration units.
+    pub fn value(&self) -> f64 {
+        self.value
+    }
+
+    pub fn reset(&mut self) {
+        self.value = 0.0;
+    }
+
+    /// Advances the estimate with the sliding variable `s`; held when `adapt` is false (on the
+    /// ground, or while the axis cannot be allocated).
+    pub fn update(&mut self, s: f64, dt: f64, adapt: bool) -> f64 {
+        if adapt && s.is_finite() {
+            self.value = (self.value + self.gamma * s * dt).clamp(-self.limit, self.limit);
+        }
+        self.value
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -95,6 +146,63 @@ mod tests {
         }
         // lambda e + k * (0.1 * 1 s) = 0.3 + 0.2
         assert!((last - 0.5).abs() < 1e-9, "{last}");
+    }
+
+    fn roll_gains() -> SmcGains {
+        SmcGains {
+            lambda: 5.0,
+            k: 4.0,
+            switching: 5.0,
+            epsilon: 0.15,
+        }
+    }
+
+    /// `x'' = u + d` under the law `u = -lambda e' - k e - d_hat - K sat(s/eps)` from rest at the
+    /// reference; returns the final error and the trim.
+    fn fly_axis(d: f64, trim: &mut DisturbanceTrim, seconds: f64) -> (f64, f64) {
+        let g = roll_gains();
+        let mut surface = IntegralSurface::new(g.lambda, g.k);
+        let (mut x, mut v, dt) = (0.0, 0.0, 0.001);
+        for _ in 0..(seconds / dt) as usize {
+            let s = surface.update(x, v, dt, true).s;
+            let d_hat = trim.update(s, dt, true);
+            let u = -g.lambda * v - g.k * x - d_hat - g.switching * sat(s / g.epsilon);
+            v += (u + d) * dt;
+            x += v * dt;
+        }
+        (x, trim.value())
+    }
+
+    #[test]
+    fn a_disturbance_beyond_the_switching_gain_leaves_the_papers_law_off_its_reference() {
+        // d = 7 > K = 5: the steady error of the law without trim is (d - K) / k = 0.5.
+        let (e, _) = fly_axis(
+            7.0,
+            &mut DisturbanceTrim::new(&roll_gains(), 0.0, 1.0),
+            20.0,
+        );
+        assert!((e - 0.5).abs() < 0.02, "{e}");
+    }
+
+    #[test]
+    fn the_trim_takes_a_constant_disturbance_beyond_the_switching_gain() {
+        let mut trim = DisturbanceTrim::new(&roll_gains(), 1.0, 1.0);
+        let (e, d_hat) = fly_axis(7.0, &mut trim, 20.0);
+        assert!(e.abs() < 1e-3, "error {e}");
+        // It takes the part of d beyond what the switching term gives inside its layer.
+        assert!(d_hat > 2.0 && d_hat <= 5.0, "trim {d_hat}");
+    }
+
+    #[test]
+    fn the_trim_is_bounded_and_held() {
+        let mut trim = DisturbanceTrim::new(&roll_gains(), 0.1, 0.5);
+        for _ in 0..10_000 {
+            trim.update(10.0, 0.01, true);
+        }
+        assert_eq!(trim.value(), 2.5);
+        trim.update(-10.0, 0.01, false);
+        trim.update(f64::NAN, 0.01, true);
+        assert_eq!(trim.value(), 2.5);
     }
 
     #[test]

@@ -86,7 +86,12 @@ impl FlightController {
                 config.position.max_tilt_deg.to_radians(),
                 a.gravity_m_s2,
             ),
-            core: SlidingCore::new(a, gains),
+            core: SlidingCore::with_trim(
+                a,
+                gains,
+                config.control.trim_time_constant_s,
+                config.control.trim_limit,
+            ),
             strategy,
             fdi,
             last_command: MotorCommand::default(),
@@ -225,7 +230,9 @@ impl FlightController {
                 ..Default::default()
             },
         ];
-        let core = self.core.update(&state, &refs, dt, self.integrate);
+        let core = self
+            .core
+            .update(&state, &refs, dt, self.integrate, airborne);
         let out = self.strategy.step(&core, self.fdi.status(), dt);
         let alloc = out.allocation;
         for i in 0..AXES {
