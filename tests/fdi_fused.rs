@@ -247,3 +247,58 @@ fn the_papers_four_top_motor_losses_are_each_declared_once_and_no_healthy_motor_
         }
     }
 }
+
+#[test]
+fn a_lost_propeller_first_blamed_on_its_partner_is_handed_back_within_a_quarter_second() {
+    // Which rotor of a coaxial pair lost its propeller only yaw tells at first (rpm is as
+    // commanded, the current sensor lags 0.31 s); when yaw points at the partner, the lost
+    // propeller's current gives it away once it falls under 60 % of what it should draw.
+    let airframe = octoftc_hal::Airframe::paper();
+    let mut handed_back = 0;
+    for seed in 301..=340 {
+        let mut s = Setup::hover(seed, 50.0);
+        for (motor, t) in PAPER_SEQUENCE {
+            s = s.with_fault(
+                t,
+                Fault::MotorFailure {
+                    motor,
+                    failure: MotorFailure::PropLoss,
+                },
+            );
+        }
+        let o = fly(&s);
+        assert!(!o.crashed && o.max_error_m < 1.0, "seed {seed}: {o:?}");
+        let failed: Vec<_> = o
+            .detections
+            .iter()
+            .filter(|d| d.kind == DetectionKind::Failed)
+            .collect();
+        // The first three losses are declared within 0.5 s. (After them the allocator all
+        // but idles the last top rotor, to balance yaw: losing its propeller then loses no
+        // thrust, and there is nothing to see until it is asked for some.)
+        for (motor, t) in &PAPER_SEQUENCE[..3] {
+            assert!(
+                failed
+                    .iter()
+                    .any(|d| d.motor == *motor && (*t..*t + 0.5).contains(&d.time_s)),
+                "seed {seed}: motor {motor} not declared within 0.5 s: {failed:?}"
+            );
+        }
+        for d in failed
+            .iter()
+            .filter(|d| !PAPER_SEQUENCE.iter().any(|p| p.0 == d.motor))
+        {
+            // A healthy rotor declared: its partner must take the decision over, soon.
+            let partner = airframe.pair_of(d.motor - 1) + 1;
+            let back = failed
+                .iter()
+                .find(|b| b.motor == partner && b.time_s > d.time_s && b.time_s - d.time_s <= 0.25);
+            assert!(
+                back.is_some(),
+                "seed {seed}: {d:?} never handed back: {failed:?}"
+            );
+            handed_back += 1;
+        }
+    }
+    assert!(handed_back > 0, "no seed exercised the hand-back");
+}

@@ -90,6 +90,9 @@ struct MotorState {
     suspect_for: f64,
     corroborated_for: f64,
     current_low_for: f64,
+    /// How long the current has been low while the partner stood declared a lost propeller on
+    /// the torque alone, s.
+    handback_for: f64,
     speed_off_for: f64,
     partial_for: f64,
     /// Low-passed missing share (for partial faults).
@@ -118,6 +121,7 @@ impl Default for MotorState {
             suspect_for: 0.0,
             corroborated_for: 0.0,
             current_low_for: 0.0,
+            handback_for: 0.0,
             speed_off_for: 0.0,
             partial_for: 0.0,
             missing_filtered: 0.0,
@@ -461,6 +465,12 @@ impl FusedFdi {
             } else {
                 0.0
             };
+            m.handback_for = if partner_blamed_on_torque && (speed_low || current_low && !speed_off)
+            {
+                m.handback_for + dt
+            } else {
+                0.0
+            };
             m.speed_off_for = if speed_off && !current_low && torque_ok {
                 m.speed_off_for + dt
             } else {
@@ -498,15 +508,19 @@ impl FusedFdi {
                 out.push(decision(i, t, DetectionKind::Failed, class, 0.0, evidence));
                 continue;
             }
-            if m.current_low_for >= cfg.sensor_fault_confirmation_s
-                && m.current_low_for > 0.0
-                && partner_blamed_on_torque
-            {
+            if m.handback_for >= cfg.handback_confirmation_s && m.handback_for > 0.0 {
                 // The partner was declared a lost propeller on the torque alone, and now this
-                // motor draws the no-load current while turning as commanded and the body does
-                // what the model says: the propeller lost was this one. Undo the partner's
-                // decision and declare this motor.
-                m.failed_class = FaultClass::PropLoss;
+                // motor turns slower than commanded, or draws (all but) the no-load current
+                // while turning as commanded: the thrust lost was this one's. Undo the
+                // partner's decision and declare this motor. (Both rotors of a pair failing
+                // within the window would be taken for this; the second is then declared
+                // when the torque shows it after the relearning.)
+                let class = if speed_low {
+                    FaultClass::RotorStopped
+                } else {
+                    FaultClass::PropLoss
+                };
+                m.failed_class = class;
                 m.failed_at_s = t;
                 self.status.failed[i] = true;
                 self.status.effectiveness[i] = 0.0;
@@ -515,14 +529,7 @@ impl FusedFdi {
                 self.status.effectiveness[pair] = 1.0;
                 self.status.estimate[pair] = 1.0;
                 failed_now = true;
-                out.push(decision(
-                    i,
-                    t,
-                    DetectionKind::Failed,
-                    FaultClass::PropLoss,
-                    0.0,
-                    evidence,
-                ));
+                out.push(decision(i, t, DetectionKind::Failed, class, 0.0, evidence));
                 continue;
             }
             if m.current_low_for >= cfg.sensor_fault_confirmation_s && m.current_low_for > 0.0 {

@@ -139,9 +139,17 @@ pub struct FdiConfig {
     /// Fused detector: for this long after a motor was declared a lost propeller on the torque
     /// alone, its coaxial partner drawing the no-load current while turning as commanded (with
     /// the body as the model says) means the decision blamed the wrong rotor of the pair: it
-    /// is undone and the partner declared, s. Default 2: the current sensor's lag (0.31 s) and
-    /// the sensor-fault confirmation (0.3 s) put that evidence at about 0.7 s.
+    /// is undone and the partner declared, s. Default 2: the current sensor's lag (0.31 s) puts
+    /// that evidence at about 0.2-0.3 s, later when the rotor was asked for little.
     pub misattribution_window_s: f64,
+    /// Fused detector: how long the partner of a motor declared a lost propeller on the torque
+    /// alone must turn slower than commanded, or draw under `current_low_ratio` of its
+    /// expected current while turning as commanded, for the decision to be handed to it, s. Default 0.05: a healthy partner of a
+    /// lost propeller is asked for more and draws more at once (its expected current follows
+    /// the same sensor lag), so a current this low is the lost propeller's; the body's motion
+    /// is not asked to agree, as it is for a sensor fault, because the wrong rotor declared
+    /// leaves a torque missing until the hand-back.
+    pub handback_confirmation_s: f64,
     /// Fused detector: after a failure is declared, no other failure is declared for this
     /// long while the allocation moves the load and the bias re-settles, s. Default 0.3.
     pub settle_after_decision_s: f64,
@@ -192,6 +200,7 @@ impl Default for FdiConfig {
             torque_warmup_s: 1.0,
             relearn_after_decision_s: 1.5,
             misattribution_window_s: 2.0,
+            handback_confirmation_s: 0.05,
             regeneration_hold_s: 0.012,
         }
     }
@@ -199,7 +208,7 @@ impl Default for FdiConfig {
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 31] = [
+        let checks: [(&str, f64, f64, f64); 32] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -296,6 +305,12 @@ impl FdiConfig {
             (
                 "misattribution_window_s",
                 self.misattribution_window_s,
+                0.0,
+                60.0,
+            ),
+            (
+                "handback_confirmation_s",
+                self.handback_confirmation_s,
                 0.0,
                 60.0,
             ),
