@@ -53,13 +53,14 @@ fn tiny_spec(trials: usize, faults: FaultSet, sequences: Vec<SequenceKind>) -> R
         shard: Shard::default(),
         traces: false,
         trace_every: 10,
+        duration_s: 50.0,
     }
 }
 
 #[test]
 fn bad_robustness_options_are_refused_with_a_clear_message_and_exit_code_2() {
     let dir = scratch("badopts");
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 9] = [
         (&["--faults", "wobble"], "unknown fault class 'wobble'"),
         (&["--faults", "stop,stop"], "given twice"),
         (
@@ -76,6 +77,11 @@ fn bad_robustness_options_are_refused_with_a_clear_message_and_exit_code_2() {
         ),
         (&["--sequence", "random"], "give --faults too"),
         (&["--traces"], "give --faults too"),
+        (&["--duration", "60"], "give --faults too"),
+        (
+            &["--faults", "none", "--duration", "5"],
+            "--duration must be in [20, 3600] s",
+        ),
     ];
     for (args, message) in cases {
         let mut all = vec!["experiment", "--out", "exp"];
@@ -321,6 +327,40 @@ fn a_small_campaign_writes_the_per_class_table_and_the_flight_records() {
     let back = robustness::output::read_flights_jsonl(&jsonl).unwrap();
     assert_eq!(back.len(), 1);
     assert_eq!(back[0].key.faults, FaultSet::Brake);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn fault_free_flights_last_the_duration_asked_for() {
+    let dir = scratch("duration");
+    let spec = RobustSpec {
+        traces: true,
+        trace_every: 250,
+        duration_s: 60.0,
+        ..tiny_spec(1, FaultSet::None, vec![SequenceKind::Paper])
+    };
+    let out = robustness::run(&Config::paper(), &spec, &dir.join("r"), &|_| {}).unwrap();
+    assert_eq!(out.summary.campaign.duration_s, 60.0);
+    let report = std::fs::read_to_string(dir.join("r/report.md")).unwrap();
+    assert!(report.contains("flights of 60 s"), "{report}");
+    let trace_dir = dir.join("r/flights");
+    let file = std::fs::read_dir(&trace_dir)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
+    let trace = std::fs::read_to_string(file.path()).unwrap();
+    let last_t: f64 = trace
+        .lines()
+        .last()
+        .and_then(|l| l.split(',').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap();
+    assert!(
+        (59.0..=60.1).contains(&last_t),
+        "last trace row at {last_t} s"
+    );
+    assert_eq!(out.summary.groups[0].outcomes.survived, 1);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

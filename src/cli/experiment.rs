@@ -133,6 +133,10 @@ struct RunArgs {
     /// would write thousands of files).
     #[arg(long)]
     traces: bool,
+    /// Robustness campaign: length of every flight, s [default: the scenario's, 50]; e.g. 60
+    /// for the fault-free acceptance flights.
+    #[arg(long)]
+    duration: Option<f64>,
 }
 
 #[derive(clap::Args)]
@@ -224,9 +228,9 @@ fn run_campaign(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
     if args.faults.is_some() {
         return run_robustness(args);
     }
-    if args.sequence.is_some() || args.traces {
+    if args.sequence.is_some() || args.traces || args.duration.is_some() {
         return Err(Usage(
-            "--sequence and --traces belong to the robustness campaign: give --faults too".into(),
+            "--sequence, --traces and --duration belong to the robustness campaign: give --faults too".into(),
         ));
     }
     let started = Instant::now();
@@ -307,6 +311,9 @@ fn run_robustness(args: RunArgs) -> Result<Result<(), anyhow::Error>, Usage> {
         shard: args.shard.unwrap_or_default(),
         traces: args.traces,
         trace_every: args.trace_every,
+        duration_s: args
+            .duration
+            .unwrap_or(octoftc_mission::scenario::SCENARIO_DURATION_S),
     };
     spec.validate().map_err(Usage)?;
     let pool = pool(args.jobs)?;

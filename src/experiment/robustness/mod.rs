@@ -53,7 +53,7 @@ use super::campaign::{fingerprint, FLIGHTS_DIR};
 use super::output::Staging;
 use super::{config_toml, trace, ExperimentError};
 use crate::config::Config;
-use crate::flight::{fly, FlightSpec};
+use crate::flight::{fly_for, FlightSpec};
 use octoftc_sim::World;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -96,6 +96,7 @@ pub fn info(config: &Config, spec: &RobustSpec, table: &Controllability) -> Robu
         random_sequences: table.random_count(),
         beyond_sequences: table.beyond_count(),
         metrics_window_s: config.experiment.metrics_window_s,
+        duration_s: spec.duration_s,
         traces: spec.traces,
         trace_every: spec.trace_every,
         config_fingerprint: fingerprint(config),
@@ -135,8 +136,8 @@ fn fly_one(
             0
         },
     };
-    let flight =
-        fly(config, &fs).map_err(|e| ExperimentError::Flight(key.to_string(), e.to_string()))?;
+    let flight = fly_for(config, &fs, spec.duration_s)
+        .map_err(|e| ExperimentError::Flight(key.to_string(), e.to_string()))?;
     let csv = match flights_dir {
         Some(dir) => {
             let name = key.csv_name();

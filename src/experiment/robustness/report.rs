@@ -141,7 +141,7 @@ pub fn report(s: &RobustSummary) -> String {
     let names = |v: Vec<&str>| v.join(", ");
     let _ = writeln!(
         out,
-        "World `{}`, FDI `{}`, fault classes {}, sequences {}, {} trial(s) per group (seeds {} + trial; trials {} covered), scenarios {}, strategies {}.\n",
+        "World `{}`, FDI `{}`, fault classes {}, sequences {}, {} trial(s) per group (seeds {} + trial; trials {} covered), scenarios {}, strategies {}, flights of {} s.\n",
         c.world.name(),
         serde_json::to_value(c.fdi).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(),
         names(c.faults.iter().map(|f| f.name()).collect()),
@@ -151,6 +151,7 @@ pub fn report(s: &RobustSummary) -> String {
         ranges(&c.trials_covered),
         names(c.scenarios.iter().map(|f| f.name()).collect()),
         names(c.strategies.iter().map(|f| f.name()).collect()),
+        c.duration_s,
     );
     let _ = writeln!(
         out,

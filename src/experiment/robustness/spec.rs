@@ -291,6 +291,9 @@ pub struct RobustSpec {
     pub traces: bool,
     /// Keep a trace row every this many control steps (with `traces`).
     pub trace_every: usize,
+    /// Length of every flight, s (the scenario's 50 s by default; the plan holds its last
+    /// point after its end).
+    pub duration_s: f64,
 }
 
 impl RobustSpec {
@@ -300,6 +303,12 @@ impl RobustSpec {
         }
         if self.sequences.is_empty() || self.sequences.contains(&SequenceKind::None) {
             return Err("--sequence must name paper, random or beyond".into());
+        }
+        if !(self.duration_s.is_finite() && (20.0..=3600.0).contains(&self.duration_s)) {
+            return Err(format!(
+                "--duration must be in [20, 3600] s (the climb and the failures come first), got {}",
+                self.duration_s
+            ));
         }
         crate::experiment::campaign::validate_runs(
             self.scenarios.is_empty() || self.strategies.is_empty(),

@@ -36,6 +36,8 @@ pub struct RobustInfo {
     /// Sequences ending on a set the policy does not continue on (what `beyond` draws from).
     pub beyond_sequences: usize,
     pub metrics_window_s: [f64; 2],
+    /// Length of every flight, s.
+    pub duration_s: f64,
     pub traces: bool,
     pub trace_every: usize,
     /// FNV-1a 64 of the configuration (as JSON).
