@@ -136,17 +136,37 @@ impl Default for MotorState {
 }
 
 impl MotorState {
+    /// The history entries within `margin` of `time_s`. The history is written once per
+    /// control step, so only the few slots around `(latest - time_s) / dt` steps back are
+    /// looked at (two slots of slack each side for an irregular step), not all 32.
+    fn near(
+        &self,
+        time_s: f64,
+        margin: f64,
+        dt: f64,
+    ) -> impl Iterator<Item = &(f64, f64, f64, bool)> {
+        let latest = (self.history_next + HISTORY - 1) % HISTORY;
+        let t_latest = self.history[latest].0;
+        let (from, to) = if time_s.is_finite() && t_latest.is_finite() && dt > 0.0 {
+            let lo = ((t_latest - time_s - margin) / dt).floor() - 2.0;
+            let hi = ((t_latest - time_s + margin) / dt).ceil() + 2.0;
+            (lo.max(0.0) as usize, hi.min(HISTORY as f64 - 1.0))
+        } else {
+            (1, -1.0)
+        };
+        let to = if to >= 0.0 { to as usize + 1 } else { 0 };
+        (from..to.max(from))
+            .map(move |back| &self.history[(latest + HISTORY - back) % HISTORY])
+            .filter(move |e| (e.0 - time_s).abs() <= margin)
+    }
+
     /// Slowest and fastest modelled speed within one step `dt` of `time_s` (a telemetry
     /// sample's time), rad/s; the latest model if the history does not reach back that far.
     fn speed_band_at(&self, time_s: f64, dt: f64) -> (f64, f64) {
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        if time_s.is_finite() {
-            for &(t, l, h, _) in &self.history {
-                if (t - time_s).abs() <= dt {
-                    lo = lo.min(l);
-                    hi = hi.max(h);
-                }
-            }
+        for &(_, l, h, _) in self.near(time_s, dt, dt) {
+            lo = lo.min(l);
+            hi = hi.max(h);
         }
         if lo <= hi {
             (lo, hi)
@@ -155,17 +175,11 @@ impl MotorState {
             (w0.min(w1), w0.max(w1))
         }
     }
-}
 
-impl MotorState {
     /// Whether the modelled motor regenerated (under either lag) within `margin` of `time_s`
     /// (a telemetry sample's time).
-    fn regenerating_near(&self, time_s: f64, margin: f64) -> bool {
-        time_s.is_finite()
-            && self
-                .history
-                .iter()
-                .any(|&(t, _, _, r)| r && (t - time_s).abs() <= margin)
+    fn regenerating_near(&self, time_s: f64, margin: f64, dt: f64) -> bool {
+        self.near(time_s, margin, dt).any(|&(_, _, _, r)| r)
     }
 }
 
@@ -377,7 +391,7 @@ impl FusedFdi {
             // A healthy motor braking down regenerates and its unsigned current reads 0: no
             // evidence (of a failure or of a sensor fault) while the model regenerates or did
             // within the telemetry's delay.
-            let regenerating = m.regenerating_near(esc.time_s, cfg.regeneration_hold_s);
+            let regenerating = m.regenerating_near(esc.time_s, cfg.regeneration_hold_s, dt);
             let current_low = current_ratio < cfg.current_low_ratio && !regenerating;
             low_now += usize::from(current_low);
             // Speed: below the slower of the two modelled speeds is slow, above the faster
