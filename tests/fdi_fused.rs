@@ -302,3 +302,42 @@ fn a_lost_propeller_first_blamed_on_its_partner_is_handed_back_within_a_quarter_
     }
     assert!(handed_back > 0, "no seed exercised the hand-back");
 }
+
+#[test]
+fn a_lost_propeller_is_put_on_the_rotor_that_spun_up_unloaded_rather_than_on_its_partner() {
+    // While a rotor that lost its propeller spins up (the load is gone) the reaction of its
+    // acceleration masks the drag the yaw would miss, and the yaw can point at the partner.
+    // The two rotors' own signals tell them apart: the unloaded one turns above its model and
+    // its current falls, the partner lags and draws what it should. Counted against the same
+    // flights decided by the yaw alone (the comparison switched off).
+    let misattributed = |margin: f64| {
+        let mut count = 0;
+        for seed in 341..=380 {
+            let mut s = Setup::hover(seed, 40.0);
+            s.config.fdi.pair_unloading_margin = margin;
+            for (motor, t) in &PAPER_SEQUENCE[..3] {
+                s = s.with_fault(
+                    *t,
+                    Fault::MotorFailure {
+                        motor: *motor,
+                        failure: MotorFailure::PropLoss,
+                    },
+                );
+            }
+            let o = fly(&s);
+            count += o
+                .detections
+                .iter()
+                .filter(|d| d.kind == DetectionKind::Failed)
+                .filter(|d| !PAPER_SEQUENCE[..3].iter().any(|p| p.0 == d.motor))
+                .count();
+        }
+        count
+    };
+    let by_yaw = misattributed(10.0);
+    let by_signals = misattributed(octoftc::fdi::FdiConfig::default().pair_unloading_margin);
+    assert!(
+        by_signals < by_yaw,
+        "healthy partners declared: {by_signals} with the rotors' signals, {by_yaw} by yaw alone"
+    );
+}

@@ -235,6 +235,12 @@ pub struct FusedFdi {
     /// Motors whose rotor was slow or whose current had all but gone in the last step: a
     /// torque-only decision does not blame the partner of such a motor.
     corroborating: [bool; MOTORS],
+    /// Last step's unloading score of each motor (NaN where unknown, the rotor slow or its
+    /// model regenerating): how far it turns above its faster model plus how far its current
+    /// is below what it should draw, each counted only that way (a current above the model,
+    /// common at the small currents of a rotor asked for little, is no evidence of load). A
+    /// rotor that lost its propeller scores high, its loaded partner about 0.
+    unloading: [f64; MOTORS],
     /// Largest arm share of any judged healthy motor seen so far (outside the settling after a
     /// decision and the warm-up): the margin a fault-free flight leaves to the thresholds.
     peak_share: f64,
@@ -283,6 +289,7 @@ impl FusedFdi {
             relearn_until_s: f64::NEG_INFINITY,
             current_low_count: 0,
             corroborating: [false; MOTORS],
+            unloading: [f64::NAN; MOTORS],
             peak_share: 0.0,
             status: FdiStatus::default(),
             detections: Vec::new(),
@@ -345,6 +352,7 @@ impl FusedFdi {
         let mut partial_now = false;
         let mut low_now = 0;
         let mut corroborating = [false; MOTORS];
+        let mut unloading = [f64::NAN; MOTORS];
         for i in 0..MOTORS {
             if self.status.failed[i] {
                 continue;
@@ -352,6 +360,11 @@ impl FusedFdi {
             // What the partner says, read before this motor's state is borrowed.
             let pair = self.airframe.pair_of(i);
             let partner_corroborates = !self.status.failed[pair] && self.corroborating[pair];
+            let partner_unloading = if self.status.failed[pair] {
+                f64::NAN
+            } else {
+                self.unloading[pair]
+            };
             let partner_blamed_on_torque = self.status.failed[pair]
                 && self.motors[pair].failed_class == FaultClass::PropLoss
                 && t - self.motors[pair].failed_at_s <= cfg.misattribution_window_s;
@@ -435,11 +448,29 @@ impl FusedFdi {
             // failures the allocator's answer to a new one moves other motors' commands (and
             // speeds) a lot, and their shares follow the lost motor's, weaker.
             let best_fit = fit.best == Some(i);
+            // Which rotor of the pair lost its thrust, from the two rotors' own signals where
+            // they clearly differ: a rotor that lost its propeller spins up faster than its
+            // model (the load is gone) and its current falls towards the no-load current,
+            // while its partner, asked for more, lags its model and draws what it should.
+            // The yaw, which would otherwise say, is masked meanwhile by the reaction of that
+            // very spin-up (`I_r w'` acts like the drag it replaces). Seen on seed 92 of the
+            // acceptance campaign: the third lost propeller was blamed on its partner (score
+            // 0.2-0.3 against -0.05) and the arm went without thrust until the hand-back.
+            let score = if speed_low || regenerating {
+                f64::NAN
+            } else {
+                (fast_ratio - 1.0).max(0.0) + (1.0 - current_ratio).max(0.0)
+            };
+            unloading[i] = score;
+            let margin = cfg.pair_unloading_margin;
+            let arm_best = best_fit || fit.best == Some(partner);
+            let pair_says_me = score - partner_unloading > margin && arm_best;
+            let pair_says_partner = partner_unloading - score > margin;
+            let chosen = !pair_says_partner && (pair_says_me || best_fit && yaw_agrees);
             let torque_failed = judged
                 && !relearning
                 && !partner_corroborates
-                && best_fit
-                && yaw_agrees
+                && chosen
                 && missing >= cfg.torque_failed_ratio
                 && m.suspect_for <= cfg.torque_onset_s;
             // A second signal corroborates a thrust loss when the rotor turns slower than
@@ -451,8 +482,8 @@ impl FusedFdi {
             // motor is commanded up at once and lags behind its model too.
             let yaw_prefers = judged && fit.yaw[i] > yaw_partner;
             let torque_corroborated = judged
-                && best_fit
-                && yaw_prefers
+                && !pair_says_partner
+                && (pair_says_me || best_fit && yaw_prefers)
                 && missing >= cfg.torque_corroborated_ratio
                 && (speed_low || current_gone);
             let torque_ok = !judged || missing < cfg.torque_ok_ratio;
@@ -608,6 +639,7 @@ impl FusedFdi {
         }
         self.current_low_count = low_now;
         self.corroborating = corroborating;
+        self.unloading = unloading;
         if failed_now || partial_now {
             self.settle_until_s = t + self.config.settle_after_decision_s;
             self.relearn_until_s = t + self.config.relearn_after_decision_s;

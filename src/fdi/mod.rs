@@ -165,6 +165,15 @@ pub struct FdiConfig {
     /// evidence. A real failure keeps its command up (the controller asks the lost motor for
     /// more), so its current still counts.
     pub regeneration_hold_s: f64,
+    /// Fused detector: by how much one rotor's unloading score (how far its speed is above its
+    /// faster model plus how far its current is below the expected, as shares) must exceed
+    /// its coaxial partner's for a thrust loss on their arm to be put on it rather than on
+    /// the rotor the yaw points at. Default 0.15: above the few per cent of current-sensor
+    /// gain and rpm noise between two healthy rotors; a lost propeller scores 0.2-0.3 above
+    /// its partner within 0.1 s. Chosen on tuning seeds 1101-1300 (STSMC, `prop_loss`, both
+    /// sequences, 800 flights, all survived each way): healthy rotors declared 26 with the
+    /// comparison off, 20 / 19 / 25 at 0.10 / 0.15 / 0.25; median decision 0.104 s -> 0.100 s.
+    pub pair_unloading_margin: f64,
 }
 
 impl Default for FdiConfig {
@@ -202,13 +211,14 @@ impl Default for FdiConfig {
             misattribution_window_s: 2.0,
             handback_confirmation_s: 0.05,
             regeneration_hold_s: 0.012,
+            pair_unloading_margin: 0.15,
         }
     }
 }
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 32] = [
+        let checks: [(&str, f64, f64, f64); 33] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -321,6 +331,12 @@ impl FdiConfig {
                 60.0,
             ),
             ("regeneration_hold_s", self.regeneration_hold_s, 0.0, 10.0),
+            (
+                "pair_unloading_margin",
+                self.pair_unloading_margin,
+                0.0,
+                10.0,
+            ),
         ];
         for (name, v, lo, hi) in checks {
             if !v.is_finite() || v < lo || v > hi {

@@ -22,6 +22,9 @@ pub struct Setup {
     pub duration_s: f64,
     pub faults: Vec<FailureEvent>,
     pub fdi: FdiMode,
+    /// The stack's configuration (the paper's airframe and our defaults unless a test
+    /// changes one).
+    pub config: Config,
 }
 
 impl Setup {
@@ -32,6 +35,7 @@ impl Setup {
             duration_s,
             faults: Vec::new(),
             fdi: FdiMode::Fused,
+            config: Config::paper(),
         }
     }
 
@@ -55,7 +59,7 @@ pub struct Outcome {
 
 /// Flies `setup` in lockstep and returns the FDI's decisions.
 pub fn fly(setup: &Setup) -> Outcome {
-    let config = Config::paper();
+    let config = &setup.config;
     let mut sim = Simulator::new(
         config.airframe.clone(),
         SimConfig::for_world(World::Realistic),
@@ -66,7 +70,7 @@ pub fn fly(setup: &Setup) -> Outcome {
         sim.injector_mut().schedule(*f).expect("valid fault");
     }
     let mut controller = FlightController::new(
-        &config,
+        config,
         octoftc::ftc::StrategyKind::Stsmc,
         setup.fdi,
         Vec::new(),
