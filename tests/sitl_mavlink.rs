@@ -932,3 +932,164 @@ fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confi
     assert_eq!(hb.custom_mode, 393216, "OFFBOARD");
     s.stop();
 }
+
+#[test]
+fn a_runaway_offboard_setpoint_stays_in_the_envelope_hold_stops_it_and_a_nan_disarm_is_refused() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut s = Sitl::start(8.0, "runaway");
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    assert!(s
+        .recv_until(
+            Duration::from_secs(10),
+            |m| matches!(m, MavMessage::LOCAL_POSITION_NED(p) if p.z < -0.9)
+        )
+        .is_some());
+    // The runaway: 10 km up and 1e30 m away, in one setpoint.
+    let setpoint = MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        x: 1e30,
+        y: 1e30,
+        z: -10_000.0,
+        type_mask: PositionTargetTypemask::from_bits_truncate(0b0000_1111_1111_1000),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    });
+    for _ in 0..5 {
+        s.send(&setpoint);
+        let _ = s.recv_until(Duration::from_millis(20), |_| false);
+    }
+    // The mode command's ACK is read in the loop below, with the STATUSTEXT that follows it.
+    s.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: 1.0,
+        param2: 6.0,
+        command: MavCmd::MAV_CMD_DO_SET_MODE,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    let mut offboard_ack = None;
+    // 60 s of vehicle time streaming it (7.5 s at speed 8): climb 1 m/s and 2 m/s across at
+    // most (MPC_Z_VEL_MAX_UP, MPC_XY_VEL_MAX), never beyond GF_MAX_HOR_DIST 50 m and
+    // GF_MAX_VER_DIST 20 m (each with a metre of slack for the tracking error).
+    let end = Instant::now() + Duration::from_millis(7500);
+    let (mut far, mut high) = (0.0f32, 0.0f32);
+    let mut track: Vec<(u32, f32, f32, f32)> = Vec::new();
+    let mut clamped_said = 0;
+    let mut last = None;
+    while Instant::now() < end {
+        s.send(&setpoint);
+        let end_step = Instant::now() + Duration::from_millis(40);
+        while let Some(m) =
+            s.recv_until(end_step.saturating_duration_since(Instant::now()), |_| true)
+        {
+            match m {
+                MavMessage::LOCAL_POSITION_NED(p) => {
+                    track.push((p.time_boot_ms, p.x, p.y, p.z));
+                    far = far.max(p.x.hypot(p.y));
+                    high = high.max(-p.z);
+                    last = Some(p);
+                }
+                MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").contains("clamped") => {
+                    clamped_said += 1;
+                }
+                MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_DO_SET_MODE => {
+                    offboard_ack = Some(a.result);
+                }
+                _ => {}
+            }
+        }
+    }
+    // Speeds over each second of vehicle time (the estimate's velocity is noisy sample by
+    // sample; a user checks the distance flown).
+    let (mut top_xy, mut top_up) = (0.0f32, 0.0f32);
+    for (i, a) in track.iter().enumerate() {
+        if let Some(b) = track[i..].iter().find(|b| b.0 >= a.0 + 1000) {
+            let dt = (b.0 - a.0) as f32 / 1000.0;
+            top_xy = top_xy.max((b.1 - a.1).hypot(b.2 - a.2) / dt);
+            top_up = top_up.max(-(b.3 - a.3) / dt);
+        }
+    }
+    assert_eq!(offboard_ack, Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert!(top_xy < 2.0 * 1.1, "horizontal speed {top_xy} m/s");
+    assert!(top_up < 1.0 * 1.1, "climb rate {top_up} m/s");
+    assert!(
+        top_xy > 1.5,
+        "it should have flown at the limit: {top_xy} m/s"
+    );
+    assert!(
+        far < 51.0 && high < 21.0,
+        "reached {far} m out, {high} m up"
+    );
+    assert!(
+        high > 10.0,
+        "it should have climbed towards the fence: {high} m"
+    );
+    assert_eq!(clamped_said, 1, "the clamp is said once");
+    // A force-disarm with a NaN action is refused: the motors keep running.
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [f32::NAN, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_DENIED)
+    );
+    // Hold (PX4 AUTO.LOITER): the vehicle stops where it is, within a bounded distance.
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    let at_hold = last.expect("positions were streamed");
+    let end = Instant::now() + Duration::from_secs(3);
+    let mut after = at_hold.clone();
+    while Instant::now() < end {
+        if let Some(MavMessage::LOCAL_POSITION_NED(p)) = s
+            .recv_until(Duration::from_millis(100), |m| {
+                matches!(m, MavMessage::LOCAL_POSITION_NED(_))
+            })
+        {
+            after = p;
+        }
+    }
+    let moved = ((after.x - at_hold.x).powi(2)
+        + (after.y - at_hold.y).powi(2)
+        + (after.z - at_hold.z).powi(2))
+    .sqrt();
+    assert!(moved < 3.0, "moved {moved} m after Hold");
+    assert!(
+        after.vx.hypot(after.vy) < 0.3 && after.vz.abs() < 0.3,
+        "{after:?}"
+    );
+    let hb = s.recv_until(Duration::from_secs(2), |m| {
+        matches!(m, MavMessage::HEARTBEAT(_))
+    });
+    let Some(MavMessage::HEARTBEAT(hb)) = hb else {
+        panic!("no heartbeat")
+    };
+    assert!(
+        hb.base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+        "still armed after the NaN disarm"
+    );
+    s.stop();
+}

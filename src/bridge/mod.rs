@@ -639,10 +639,20 @@ impl Bridge {
         match c.command {
             C::MAV_CMD_COMPONENT_ARM_DISARM => {
                 let force = p[1] == CMD_FORCE_MAGIC;
-                let cmd = if p[0] >= 0.5 {
+                // Exactly 1 arms and exactly 0 disarms (PX4 refuses any other action): a NaN
+                // or a stray value must never stop the motors in flight.
+                let cmd = if p[0] == 1.0 {
                     Command::Arm { force }
-                } else {
+                } else if p[0] == 0.0 {
                     Command::Disarm { force }
+                } else {
+                    self.ack(c.command, MavResult::MAV_RESULT_DENIED, target);
+                    let why = format!(
+                        "arm/disarm refused: param1 {} is neither 1 (arm) nor 0 (disarm)",
+                        p[0]
+                    );
+                    self.text(Severity::Warning, &why);
+                    return;
                 };
                 self.request(cmd, then);
             }

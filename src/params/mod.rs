@@ -456,6 +456,64 @@ pub static PARAMS: &[ParamDef] = &[
         "offboard setpoint timeout, s",
         |m| m.settings.offboard_timeout_s
     ),
+    real!(
+        "MPC_XY_VEL_MAX",
+        0.1,
+        20.0,
+        Settings,
+        "largest horizontal speed of an offboard setpoint, m/s",
+        |m| m.settings.envelope.max_xy_speed_m_s
+    ),
+    real!(
+        "MPC_Z_VEL_MAX_UP",
+        0.1,
+        8.0,
+        Settings,
+        "largest climb rate of an offboard setpoint, m/s",
+        |m| m.settings.envelope.max_up_speed_m_s
+    ),
+    real!(
+        "MPC_Z_VEL_MAX_DN",
+        0.1,
+        4.0,
+        Settings,
+        "largest sink rate of an offboard setpoint, m/s",
+        |m| m.settings.envelope.max_down_speed_m_s
+    ),
+    real!(
+        "MPC_ACC_HOR",
+        0.1,
+        10.0,
+        Settings,
+        "largest acceleration of an offboard reference, every axis, m/s^2",
+        |m| m.settings.envelope.max_accel_m_s2
+    ),
+    real!(
+        "GF_MAX_HOR_DIST",
+        0.0,
+        10000.0,
+        Settings,
+        "geofence: largest horizontal distance from home, m (0: none)",
+        |m| m.settings.envelope.fence_horizontal_m
+    ),
+    real!(
+        "GF_MAX_VER_DIST",
+        0.0,
+        10000.0,
+        Settings,
+        "geofence: largest altitude above home, m (0: none)",
+        |m| m.settings.envelope.fence_vertical_m
+    ),
+    ParamDef {
+        name: "GF_ACTION",
+        kind: ParamType::Int32,
+        min: 0.0,
+        max: 5.0,
+        effect: Effect::Settings,
+        doc: "geofence breach: 0 none, 1 warning, 2 hold, 3 return to launch, 5 land (4, termination, is refused)",
+        get: |m| f64::from(m.settings.envelope.fence_action),
+        set: |m, v| m.settings.envelope.fence_action = v as u8,
+    },
     ParamDef {
         name: "SYS_FAILURE_EN",
         kind: ParamType::Int32,
@@ -580,6 +638,13 @@ impl ParamStore {
         // The trajectory limits fly in both places; keep them equal.
         next.config.trajectory = next.settings.trajectory;
         next.config
+            .validate()
+            .map_err(|reason| ParamError::Invalid {
+                name: p.name,
+                reason,
+            })?;
+        next.settings
+            .envelope
             .validate()
             .map_err(|reason| ParamError::Invalid {
                 name: p.name,

@@ -25,7 +25,7 @@ pub mod vehicle;
 
 pub use clock::{Clock, LockstepClock, PacedClock};
 pub use hal::{FlightHal, HalKind, InjectError};
-pub use supervisor::{Supervisor, VehicleSettings};
+pub use supervisor::{Envelope, Supervisor, VehicleSettings};
 pub use timing::{LoopTiming, TimingSummary};
 pub use vehicle::{lockstep_channels, LockstepLinks};
 pub use vehicle::{LogSample, Vehicle, VehicleChannels, VehicleLinks};

@@ -48,6 +48,122 @@ pub struct VehicleSettings {
     /// Sink rate of an emergency descent, m/s. Default 0.7 m/s, PX4's MPC_LAND_SPEED default
     /// (the speed PX4's DESCEND flies), under the simulator's 1 m/s crash touchdown speed.
     pub descend_speed_m_s: f64,
+    /// The envelope every external setpoint is clamped to (offboard today; missions are
+    /// flown by the trajectory generator within `trajectory`'s limits, which must lie inside).
+    pub envelope: Envelope,
+}
+
+/// Speed limits and geofence (PX4's parameter names in brackets; PX4's defaults are for
+/// large outdoor vehicles, ours for a 1.6 kg octorotor flown in a lab or a field, and PX4
+/// leaves the fence off by default where we keep one on).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Envelope {
+    /// Horizontal speed, m/s [MPC_XY_VEL_MAX]. Default 2 (PX4 12).
+    pub max_xy_speed_m_s: f64,
+    /// Climb rate, m/s [MPC_Z_VEL_MAX_UP]. Default 1 (PX4 3).
+    pub max_up_speed_m_s: f64,
+    /// Sink rate, m/s [MPC_Z_VEL_MAX_DN]. Default 0.7 (PX4 1.5): PX4's landing speed, under
+    /// the 1 m/s at which the simulator calls a touchdown a crash.
+    pub max_down_speed_m_s: f64,
+    /// Acceleration of the reference, every axis, m/s^2 [MPC_ACC_HOR; PX4 has separate
+    /// vertical limits]. Default 1 (PX4 3): a speed step the position loop can track without
+    /// overshooting the speed limit.
+    pub max_accel_m_s2: f64,
+    /// Largest horizontal distance from home, m; 0: no limit [GF_MAX_HOR_DIST]. Default 50.
+    pub fence_horizontal_m: f64,
+    /// Largest altitude above home, m; 0: no limit [GF_MAX_VER_DIST]. Default 20.
+    pub fence_vertical_m: f64,
+    /// What a breach does [GF_ACTION]: 0 nothing, 1 warning, 2 hold, 3 return to launch,
+    /// 5 land (PX4's numbering; PX4's 4, flight termination, is not offered). Default 2.
+    pub fence_action: u8,
+}
+
+impl Default for Envelope {
+    fn default() -> Self {
+        Self {
+            max_xy_speed_m_s: 2.0,
+            max_up_speed_m_s: 1.0,
+            max_down_speed_m_s: 0.7,
+            max_accel_m_s2: 1.0,
+            fence_horizontal_m: 50.0,
+            fence_vertical_m: 20.0,
+            fence_action: 2,
+        }
+    }
+}
+
+impl Envelope {
+    /// Refuses limits that would not bound anything, and PX4's flight termination (4), which
+    /// a flight stack that keeps flying through failures does not offer.
+    pub fn validate(&self) -> Result<(), String> {
+        let speeds = [
+            ("xy speed", self.max_xy_speed_m_s),
+            ("climb rate", self.max_up_speed_m_s),
+            ("sink rate", self.max_down_speed_m_s),
+            ("acceleration", self.max_accel_m_s2),
+        ];
+        for (what, v) in speeds {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{what} limit {v} m/s must be positive"));
+            }
+        }
+        for (what, v) in [
+            ("horizontal", self.fence_horizontal_m),
+            ("vertical", self.fence_vertical_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{what} fence {v} m must be 0 (none) or positive"));
+            }
+        }
+        if !matches!(self.fence_action, 0 | 1 | 2 | 3 | 5) {
+            return Err(format!(
+                "geofence action {} is not offered (0 none, 1 warning, 2 hold, 3 return, 5 land)",
+                self.fence_action
+            ));
+        }
+        Ok(())
+    }
+
+    /// `p` moved into the fence around `home` (and above the ground).
+    pub fn fence_clamp(&self, home: [f64; 3], p: [f64; 3]) -> [f64; 3] {
+        let mut q = p;
+        if self.fence_horizontal_m > 0.0 {
+            let (dx, dy) = (p[0] - home[0], p[1] - home[1]);
+            let d = dx.hypot(dy);
+            if d > self.fence_horizontal_m {
+                let k = self.fence_horizontal_m / d;
+                q[0] = home[0] + dx * k;
+                q[1] = home[1] + dy * k;
+            }
+        }
+        q[2] = q[2].max(0.0);
+        if self.fence_vertical_m > 0.0 {
+            q[2] = q[2].min(home[2] + self.fence_vertical_m);
+        }
+        q
+    }
+
+    /// Whether `p` is outside the fence around `home`, with `margin` of slack, m.
+    pub fn outside(&self, home: [f64; 3], p: [f64; 3], margin: f64) -> bool {
+        let horizontal = self.fence_horizontal_m > 0.0
+            && (p[0] - home[0]).hypot(p[1] - home[1]) > self.fence_horizontal_m + margin;
+        let vertical =
+            self.fence_vertical_m > 0.0 && p[2] - home[2] > self.fence_vertical_m + margin;
+        horizontal || vertical
+    }
+
+    /// A velocity clamped to the speed limits (horizontal magnitude, climb and sink).
+    pub fn speed_clamp(&self, v: [f64; 3]) -> [f64; 3] {
+        let h = v[0].hypot(v[1]);
+        let k = if h > self.max_xy_speed_m_s {
+            self.max_xy_speed_m_s / h
+        } else {
+            1.0
+        };
+        // z is up in the estimate.
+        let vz = v[2].clamp(-self.max_down_speed_m_s, self.max_up_speed_m_s);
+        [v[0] * k, v[1] * k, vz]
+    }
 }
 
 impl Default for VehicleSettings {
@@ -60,6 +176,7 @@ impl Default for VehicleSettings {
             offboard_timeout_s: 1.0,
             trajectory: TrajectoryLimits::default(),
             descend_speed_m_s: 0.7,
+            envelope: Envelope::default(),
         }
     }
 }
@@ -92,6 +209,9 @@ const MAX_ARM_TILT_RAD: f64 = 0.35;
 const GROUND_ALTITUDE_M: f64 = LANDED_ALTITUDE_M;
 /// An emergency descent has touched down once on the ground and sinking slower than this, m/s.
 const DESCEND_LANDED_SPEED_M_S: f64 = 0.25;
+/// Slack beyond the fence before a breach is declared (estimate noise, overshoot of a clamped
+/// setpoint at the fence), m.
+const FENCE_MARGIN_M: f64 = 1.0;
 
 enum Guide {
     /// Hold this reference.
@@ -147,6 +267,10 @@ pub struct Supervisor {
     events: Vec<Event>,
     failsafe: Option<(Failsafe, f64)>,
     touchdown_s: Option<f64>,
+    /// An offboard setpoint was clamped to the envelope since offboard was entered (said once).
+    clamp_said: bool,
+    /// The vehicle is outside the fence and the breach action was taken.
+    fence_breached: bool,
 }
 
 fn wp(position_m: [f64; 3]) -> MissionItem {
@@ -182,6 +306,8 @@ impl Supervisor {
             events: Vec::with_capacity(16),
             failsafe: None,
             touchdown_s: None,
+            clamp_said: false,
+            fence_breached: false,
         }
     }
 
@@ -240,14 +366,19 @@ impl Supervisor {
         }
     }
 
-    /// Where to hold from now on: the current reference when flying, else the estimate.
+    /// Hold where the vehicle is (the estimate, never a commanded reference: an offboard
+    /// client's runaway setpoint must not be where Hold, RTL or Land start from).
     fn hold_here(&mut self) {
-        let p = if self.engaged {
-            self.current_reference().position
-        } else {
-            self.position
-        };
-        self.guide = Guide::Hold(Reference::hold(p));
+        self.guide = Guide::Hold(Reference::hold(self.measured()));
+    }
+
+    /// The estimated position, on or above the ground.
+    fn measured(&self) -> [f64; 3] {
+        [
+            self.position[0],
+            self.position[1],
+            self.position[2].max(0.0),
+        ]
     }
 
     fn limits(&self) -> TrajectoryLimits {
@@ -266,15 +397,7 @@ impl Supervisor {
         prefix: usize,
     ) -> Result<(), String> {
         let plan = MissionPlan::new(items, self.limits()).map_err(|e| e.to_string())?;
-        let start = if self.engaged {
-            self.current_reference().position
-        } else {
-            [
-                self.position[0],
-                self.position[1],
-                self.position[2].max(0.0),
-            ]
-        };
+        let start = self.measured();
         let follower = Box::new(MissionFollower::new(plan, start));
         self.guide = Guide::Follow {
             follower,
@@ -345,7 +468,7 @@ impl Supervisor {
         if !self.engaged {
             return Reply::Denied("return to launch refused: not flying".into());
         }
-        let p = self.current_reference().position;
+        let p = self.measured();
         let z = p[2].max(self.home[2] + self.settings.rtl_altitude_m);
         let mut items = Vec::with_capacity(3);
         if z > p[2] + 0.05 {
@@ -611,16 +734,8 @@ impl Supervisor {
                 if !self.armed {
                     return Reply::Denied("offboard refused: not armed".into());
                 }
-                let r = if self.engaged {
-                    self.current_reference()
-                } else {
-                    Reference::hold([
-                        self.position[0],
-                        self.position[1],
-                        self.position[2].max(0.0),
-                    ])
-                };
-                self.guide = Guide::Offboard(Reference::hold(r.position));
+                self.guide = Guide::Offboard(Reference::hold(self.measured()));
+                self.clamp_said = false;
                 self.mode = FlightMode::Offboard;
                 self.engaged = true;
                 self.landed_at = None;
@@ -687,26 +802,27 @@ impl Supervisor {
         if let Guide::Offboard(r) = &mut self.guide {
             match self.setpoint {
                 Some((sp, at)) if t - at <= self.settings.offboard_timeout_s => {
-                    let mut next = *r;
-                    next.acceleration = [0.0; 3];
-                    if let Some(v) = sp.velocity_m_s {
-                        next.velocity = v;
-                        if sp.position_m.is_none() {
-                            for k in 0..3 {
-                                next.position[k] += v[k] * dt;
-                            }
-                        }
-                    } else {
-                        next.velocity = [0.0; 3];
-                    }
-                    if let Some(p) = sp.position_m {
-                        next.position = p;
-                    }
-                    next.position[2] = next.position[2].max(0.0);
-                    if let Some(y) = sp.yaw_rad {
+                    let (next, clamped) =
+                        offboard_step(r, &sp, &self.settings.envelope, self.home, dt);
+                    *r = next;
+                    if let Some(y) = sp.yaw_rad.filter(|y| y.is_finite()) {
                         self.yaw_ref = y;
                     }
-                    *r = next;
+                    if clamped && !self.clamp_said {
+                        self.clamp_said = true;
+                        let e = self.settings.envelope;
+                        self.events.push(Event::Text(
+                            Severity::Warning,
+                            format!(
+                                "offboard setpoint outside the envelope: clamped (xy {:.1} m/s, up {:.1} / down {:.1} m/s, fence {:.0} m / {:.0} m)",
+                                e.max_xy_speed_m_s,
+                                e.max_up_speed_m_s,
+                                e.max_down_speed_m_s,
+                                e.fence_horizontal_m,
+                                e.fence_vertical_m
+                            ),
+                        ));
+                    }
                 }
                 _ => {
                     self.text(
@@ -718,6 +834,7 @@ impl Supervisor {
                 }
             }
         }
+        self.check_fence();
         let mut landed = false;
         if let Guide::Descend { z0, t0, reference } = &mut self.guide {
             let rate = self.settings.descend_speed_m_s;
@@ -784,8 +901,11 @@ impl Supervisor {
         if let Some((purpose, end_seq)) = finished {
             match purpose {
                 Purpose::Takeoff => {
+                    // The climb's own end point (not an external setpoint): holding it avoids
+                    // a step of the estimate's noise at the end of every takeoff.
                     self.mode = FlightMode::Hold;
-                    self.hold_here();
+                    let end = self.current_reference().position;
+                    self.guide = Guide::Hold(Reference::hold(end));
                 }
                 Purpose::Mission if self.mission_state == MissionState::Active => {
                     self.mission_state = MissionState::Complete;
@@ -823,6 +943,54 @@ impl Supervisor {
         }
     }
 
+    /// The geofence: outside it (with [`FENCE_MARGIN_M`] of slack) the breach action is
+    /// taken once, and again only after the vehicle came back inside. Not while landing or
+    /// descending, which already bring the vehicle down where it is.
+    fn check_fence(&mut self) {
+        let e = self.settings.envelope;
+        if !self.engaged {
+            self.fence_breached = false;
+            return;
+        }
+        let outside = e.outside(self.home, self.position, FENCE_MARGIN_M);
+        if !outside {
+            self.fence_breached = false;
+            return;
+        }
+        if self.fence_breached
+            || matches!(self.mode, FlightMode::Land | FlightMode::Descend)
+            || e.fence_action == 0
+        {
+            return;
+        }
+        self.fence_breached = true;
+        if self.mission_state == MissionState::Active {
+            self.mission_state = MissionState::Paused;
+        }
+        let action = match e.fence_action {
+            1 => "warning only",
+            2 => "holding",
+            3 => "returning to launch",
+            _ => "landing",
+        };
+        self.text(Severity::Critical, format!("geofence breached: {action}"));
+        match e.fence_action {
+            1 => {}
+            2 => {
+                self.mode = FlightMode::Hold;
+                // Back at the fence, not where the breach carried it.
+                let p = e.fence_clamp(self.home, self.measured());
+                self.guide = Guide::Hold(Reference::hold(p));
+            }
+            3 => {
+                let _ = self.start_rtl();
+            }
+            _ => {
+                let _ = self.start_land();
+            }
+        }
+    }
+
     /// Landed state for EXTENDED_SYS_STATE.
     pub fn landed_state(&self) -> LandedState {
         if !self.engaged {
@@ -854,6 +1022,74 @@ impl Supervisor {
             LandedState::InAir
         }
     }
+}
+
+/// One step of the offboard reference towards setpoint `sp`: the target (a position, or a
+/// velocity) is clamped into the fence and the speed limits, and the reference moves towards
+/// it with its velocity changing no faster than the acceleration limit, braking in time to
+/// stop at a position target. So a setpoint of any size is flown as a bounded, smooth motion.
+/// A setpoint with a non-finite component is ignored (the reference comes to a stop). Returns
+/// the next reference and whether the envelope changed what was asked.
+fn offboard_step(
+    r: &Reference,
+    sp: &Setpoint,
+    envelope: &Envelope,
+    home: [f64; 3],
+    dt: f64,
+) -> (Reference, bool) {
+    let finite = |v: &Option<[f64; 3]>| v.is_none_or(|v| v.iter().all(|c| c.is_finite()));
+    let sane = finite(&sp.position_m) && finite(&sp.velocity_m_s);
+    let mut clamped = !sane;
+    let a = envelope.max_accel_m_s2;
+    // The velocity wanted this step.
+    let wanted: [f64; 3] = match (sane, sp.position_m, sp.velocity_m_s) {
+        (true, Some(p), _) => {
+            let fenced = envelope.fence_clamp(home, p);
+            clamped |= fenced[0] != p[0]
+                || fenced[1] != p[1]
+                || fenced[2] < p[2] - 1e-9
+                || fenced[2] > p[2] + 1e-9;
+            // Towards the target, no faster than stops there at the acceleration limit.
+            let d: [f64; 3] = std::array::from_fn(|k| fenced[k] - r.position[k]);
+            let h = d[0].hypot(d[1]);
+            let vh = (2.0 * a * h).sqrt();
+            let vz = (2.0 * a * d[2].abs()).sqrt() * d[2].signum();
+            let k = if h > 1e-9 { vh / h } else { 0.0 };
+            envelope.speed_clamp([d[0] * k, d[1] * k, vz])
+        }
+        (true, None, Some(v)) => {
+            let c = envelope.speed_clamp(v);
+            clamped |= c != v;
+            c
+        }
+        _ => [0.0; 3],
+    };
+    let dv_max = a * dt;
+    let velocity: [f64; 3] =
+        std::array::from_fn(|k| r.velocity[k] + (wanted[k] - r.velocity[k]).clamp(-dv_max, dv_max));
+    let moved: [f64; 3] = std::array::from_fn(|k| r.position[k] + velocity[k] * dt);
+    let position = envelope.fence_clamp(home, moved);
+    // Where the fence (or the ground) stopped the motion, the velocity on that axis stops too.
+    let velocity: [f64; 3] = std::array::from_fn(|k| {
+        if (position[k] - moved[k]).abs() > 1e-12 {
+            0.0
+        } else {
+            velocity[k]
+        }
+    });
+    // The acceleration fed forward, so the position loop does not lag the speed-up and then
+    // overshoot the speed limit catching up.
+    // Within the limit, also where the fence stops the motion (that stop is not fed forward).
+    let acceleration: [f64; 3] =
+        std::array::from_fn(|k| ((velocity[k] - r.velocity[k]) / dt.max(1e-6)).clamp(-a, a));
+    (
+        Reference {
+            position,
+            velocity,
+            acceleration,
+        },
+        clamped,
+    )
 }
 
 #[cfg(test)]
@@ -1073,10 +1309,156 @@ mod tests {
             s.handle(Command::SetMode(FlightMode::Offboard), &ctx()),
             Reply::Accepted
         );
-        fly(&mut s, 0.0, 0.5, &mut pos);
-        assert_eq!(pos, [0.0, 0.0, 0.5]);
-        fly(&mut s, 0.5, 2.0, &mut pos);
+        // 0.5 m at the 1 m/s^2 acceleration limit (1.4 s), the setpoint streamed.
+        let sp = Setpoint {
+            position_m: Some([0.0, 0.0, 0.5]),
+            ..Default::default()
+        };
+        for k in 0..4 {
+            fly(&mut s, 0.6 * k as f64, 0.6 * (k + 1) as f64, &mut pos);
+            s.handle(Command::Setpoint(sp), &ctx());
+        }
+        assert!((pos[2] - 0.5).abs() < 1e-3 && pos[0] == 0.0, "{pos:?}");
+        fly(&mut s, 2.4, 4.0, &mut pos);
         assert_eq!(s.mode(), FlightMode::Hold);
+    }
+
+    /// Armed, 1 m up and in offboard, streaming `sp` every step for `seconds`; returns the
+    /// largest horizontal and vertical speeds flown, the events, and the final position.
+    fn runaway(sp: Setpoint, seconds: f64) -> (f64, f64, Vec<Event>, [f64; 3], Supervisor) {
+        let mut s = Supervisor::new(VehicleSettings::default());
+        let mut pos = [0.0; 3];
+        s.update(0.0, 0.01, pos, [0.0; 3]);
+        s.handle(Command::Arm { force: false }, &ctx());
+        s.handle(Command::Takeoff { altitude_m: None }, &ctx());
+        fly(&mut s, 0.0, 12.0, &mut pos);
+        s.handle(Command::Setpoint(sp), &ctx());
+        assert_eq!(
+            s.handle(Command::SetMode(FlightMode::Offboard), &ctx()),
+            Reply::Accepted
+        );
+        let dt = 0.01;
+        let (mut vxy, mut vz) = (0.0f64, 0.0f64);
+        let mut events = Vec::new();
+        let n = (seconds / dt).round() as usize;
+        for k in 1..=n {
+            let t = 12.0 + k as f64 * dt;
+            s.handle(Command::Setpoint(sp), &ctx());
+            let g = s.update(t, dt, pos, [0.0; 3]);
+            let r = g.reference;
+            vxy = vxy.max(r.velocity[0].hypot(r.velocity[1]));
+            vz = vz.max(r.velocity[2].abs());
+            let moved: [f64; 3] = std::array::from_fn(|i| (r.position[i] - pos[i]) / dt);
+            vxy = vxy.max(moved[0].hypot(moved[1]));
+            vz = vz.max(moved[2].abs());
+            pos = r.position;
+            events.extend(s.drain_events());
+        }
+        (vxy, vz, events, pos, s)
+    }
+
+    fn texts(events: &[Event]) -> Vec<String> {
+        events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Text(_, t) => Some(t.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn runaway_offboard_setpoints_fly_within_the_speed_limits_and_the_geofence() {
+        let e = Envelope::default();
+        let cases = [
+            ("z = 10 km up", Some([0.0, 0.0, 10_000.0]), None),
+            ("x = y = 1e30", Some([1e30, 1e30, 1.0]), None),
+            ("vx = 1e30", None, Some([1e30, 0.0, 0.0])),
+            ("vz = -1e30 (down)", None, Some([0.0, 0.0, -1e30])),
+            ("NaN position", Some([f64::NAN, 0.0, 1.0]), None),
+        ];
+        for (what, position_m, velocity_m_s) in cases {
+            let sp = Setpoint {
+                position_m,
+                velocity_m_s,
+                yaw_rad: None,
+            };
+            let (vxy, vz, events, pos, s) = runaway(sp, 60.0);
+            assert!(vxy <= e.max_xy_speed_m_s + 1e-9, "{what}: {vxy} m/s");
+            assert!(vz <= e.max_up_speed_m_s + 1e-9, "{what}: {vz} m/s");
+            assert!(!e.outside(s.home(), pos, 1e-9), "{what}: at {pos:?}");
+            assert!(pos[2] >= 0.0, "{what}: {pos:?}");
+            let said: Vec<_> = texts(&events)
+                .into_iter()
+                .filter(|t| t.contains("clamped"))
+                .collect();
+            assert_eq!(said.len(), 1, "{what}: said {said:?}");
+        }
+    }
+
+    #[test]
+    fn hold_after_a_runaway_setpoint_starts_from_where_the_vehicle_is() {
+        let sp = Setpoint {
+            position_m: Some([0.0, 0.0, 10_000.0]),
+            ..Default::default()
+        };
+        let (_, _, _, pos, mut s) = runaway(sp, 2.0);
+        // The vehicle lags its reference: it is measured 0.5 m below it.
+        let measured = [pos[0], pos[1], pos[2] - 0.5];
+        s.update(14.01, 0.01, measured, [0.0, 0.0, 1.0]);
+        s.handle(Command::SetMode(FlightMode::Hold), &ctx());
+        let g = s.update(14.02, 0.01, measured, [0.0, 0.0, 1.0]);
+        assert_eq!(g.reference.position, measured);
+        for command in [Command::ReturnToLaunch, Command::Land] {
+            let (_, _, _, pos, mut s) = runaway(sp, 2.0);
+            let measured = [pos[0], pos[1], pos[2] - 0.5];
+            s.update(14.01, 0.01, measured, [0.0; 3]);
+            assert_eq!(s.handle(command, &ctx()), Reply::Accepted);
+            let g = s.update(14.02, 0.01, measured, [0.0; 3]);
+            let d: f64 = (0..3)
+                .map(|k| (g.reference.position[k] - measured[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(d < 0.01, "starts {d} m from the vehicle");
+        }
+    }
+
+    #[test]
+    fn a_vehicle_carried_outside_the_geofence_holds_at_its_edge_and_says_so_once() {
+        let mut s = Supervisor::new(VehicleSettings::default());
+        let mut pos = [0.0; 3];
+        s.update(0.0, 0.01, pos, [0.0; 3]);
+        s.handle(Command::Arm { force: false }, &ctx());
+        s.handle(Command::Takeoff { altitude_m: None }, &ctx());
+        fly(&mut s, 0.0, 12.0, &mut pos);
+        // Blown 60 m away (the fence is 50 m): the breach action (hold) at the fence.
+        let mut events = Vec::new();
+        for k in 0..50 {
+            let p = [60.0 + 0.01 * k as f64, 0.0, 1.0];
+            s.update(12.01 + 0.01 * k as f64, 0.01, p, [0.0; 3]);
+            events.extend(s.drain_events());
+        }
+        let g = s.update(12.6, 0.01, [60.0, 0.0, 1.0], [0.0; 3]);
+        assert_eq!(s.mode(), FlightMode::Hold);
+        assert!((g.reference.position[0] - 50.0).abs() < 1e-9, "{g:?}");
+        let said: Vec<_> = texts(&events)
+            .into_iter()
+            .filter(|t| t.contains("geofence"))
+            .collect();
+        assert_eq!(said.len(), 1, "{said:?}");
+    }
+
+    #[test]
+    fn a_geofence_action_of_flight_termination_is_refused() {
+        let mut e = Envelope {
+            fence_action: 4,
+            ..Envelope::default()
+        };
+        assert!(e.validate().unwrap_err().contains("not offered"));
+        e.fence_action = 3;
+        assert!(e.validate().is_ok());
+        e.max_xy_speed_m_s = f64::NAN;
+        assert!(e.validate().is_err());
     }
 
     #[test]
