@@ -273,15 +273,17 @@ fn a_lost_propeller_first_blamed_on_its_partner_is_handed_back_within_a_quarter_
             .iter()
             .filter(|d| d.kind == DetectionKind::Failed)
             .collect();
-        // The first three losses are declared within 0.5 s. (After them the allocator all
+        // The first three losses are declared within 0.75 s. (After them the allocator all
         // but idles the last top rotor, to balance yaw: losing its propeller then loses no
-        // thrust, and there is nothing to see until it is asked for some.)
+        // thrust, and there is nothing to see until it is asked for some. The third may be
+        // chattering near idle too, asked for a few tenths of a newton, when it is lost: it is
+        // declared once it is asked for a real share, on seed 315 0.56 s after.)
         for (motor, t) in &PAPER_SEQUENCE[..3] {
             assert!(
                 failed
                     .iter()
-                    .any(|d| d.motor == *motor && (*t..*t + 0.5).contains(&d.time_s)),
-                "seed {seed}: motor {motor} not declared within 0.5 s: {failed:?}"
+                    .any(|d| d.motor == *motor && (*t..*t + 0.75).contains(&d.time_s)),
+                "seed {seed}: motor {motor} not declared within 0.75 s: {failed:?}"
             );
         }
         for d in failed
@@ -339,5 +341,49 @@ fn a_lost_propeller_is_put_on_the_rotor_that_spun_up_unloaded_rather_than_on_its
     assert!(
         by_signals < by_yaw,
         "healthy partners declared: {by_signals} with the rotors' signals, {by_yaw} by yaw alone"
+    );
+}
+
+#[test]
+fn a_top_rotor_left_chattering_near_idle_after_two_failures_is_not_declared() {
+    // After two top losses the saturated controller chatters the commands of the top rotors
+    // left near idle: their small forces leave torque residuals that are a large share of
+    // what they are asked for, and the ESC's unsigned current reads 0 while they regenerate
+    // and for a sensor time constant after. Neither is a thrust loss. Counted against the
+    // same flights with the torque-only decisions allowed down to 0.5 N (as before).
+    let declared = |min_force_n: f64| {
+        let mut healthy = Vec::new();
+        for failure in [MotorFailure::Brake, MotorFailure::Seize] {
+            for seed in 521..=540 {
+                let mut s = Setup::hover(seed, 30.0);
+                s.config.fdi.torque_only_min_force_n = min_force_n;
+                for (motor, t) in &PAPER_SEQUENCE[..2] {
+                    s = s.with_fault(
+                        *t,
+                        Fault::MotorFailure {
+                            motor: *motor,
+                            failure,
+                        },
+                    );
+                }
+                let o = fly(&s);
+                assert!(!o.crashed, "{failure:?} seed {seed}");
+                healthy.extend(
+                    o.detections
+                        .iter()
+                        .filter(|d| d.kind == DetectionKind::Failed)
+                        .filter(|d| !PAPER_SEQUENCE[..2].iter().any(|p| p.0 == d.motor))
+                        .map(|d| (failure, seed, d.motor, d.time_s)),
+                );
+            }
+        }
+        healthy
+    };
+    let now = declared(octoftc::fdi::FdiConfig::default().torque_only_min_force_n);
+    let before = declared(0.5);
+    assert!(now.is_empty(), "healthy motors declared: {now:?}");
+    assert!(
+        !before.is_empty(),
+        "the flights no longer exercise the case"
     );
 }

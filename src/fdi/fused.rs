@@ -102,6 +102,8 @@ struct MotorState {
     current_trusted: bool,
     rpm_trusted: bool,
     stale_reported: bool,
+    /// When the modelled motor last regenerated, s.
+    regenerated_at_s: f64,
     /// Class of a declared failure.
     failed_class: FaultClass,
     /// When it was declared failed, s.
@@ -129,6 +131,7 @@ impl Default for MotorState {
             current_trusted: true,
             rpm_trusted: true,
             stale_reported: false,
+            regenerated_at_s: f64::NEG_INFINITY,
             failed_class: FaultClass::RotorStopped,
             failed_at_s: f64::NEG_INFINITY,
         }
@@ -467,16 +470,29 @@ impl FusedFdi {
             let pair_says_me = score - partner_unloading > margin && arm_best;
             let pair_says_partner = partner_unloading - score > margin;
             let chosen = !pair_says_partner && (pair_says_me || best_fit && yaw_agrees);
+            // On the torque alone only a motor asked for a real share of the load: a motor
+            // asked for little (a top rotor chattering near idle after two failures, whose
+            // real lag differs from the model's) leaves residuals that are a large share of
+            // its small force, and its loss would cost little until it is asked for more.
+            let asked = m.force[0].min(m.force[1]) >= cfg.torque_only_min_force_n;
             let torque_failed = judged
                 && !relearning
                 && !partner_corroborates
+                && asked
                 && chosen
                 && missing >= cfg.torque_failed_ratio
                 && m.suspect_for <= cfg.torque_onset_s;
             // A second signal corroborates a thrust loss when the rotor turns slower than
             // commanded or its current is all but gone (the paper's 80 % drop): a merely low
             // current is what a damaged propeller draws too.
-            let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio && !regenerating;
+            // The ESC's unsigned current reads 0 while a motor regenerates, and its sensor's lag
+            // keeps it low for a time constant after: a current all but gone then is no second
+            // signal. (Tuning seeds 1011-1080, acceptance seeds 13 and 60: a top rotor
+            // chattering near idle after two failures was declared on this.)
+            let regenerated_lately = t - m.regenerated_at_s < cfg.current_sensor_time_constant_s;
+            let current_gone = current_ratio < 1.0 - cfg.current_drop_ratio
+                && !regenerating
+                && !regenerated_lately;
             corroborating[i] = speed_low || current_gone;
             // Yaw must point at this motor rather than its partner: the partner of a failing
             // motor is commanded up at once and lags behind its model too.
@@ -697,6 +713,9 @@ impl FusedFdi {
             }
             let [w0, w1] = m.speed;
             m.history[m.history_next] = (input.t, w0.min(w1), w0.max(w1), regenerating);
+            if regenerating {
+                m.regenerated_at_s = input.t;
+            }
             m.history_next = (m.history_next + 1) % HISTORY;
             // A declared partial loss draws less current as well.
             let l = self.status.effectiveness[i];

@@ -174,6 +174,15 @@ pub struct FdiConfig {
     /// sequences, 800 flights, all survived each way): healthy rotors declared 26 with the
     /// comparison off, 20 / 19 / 25 at 0.10 / 0.15 / 0.25; median decision 0.104 s -> 0.100 s.
     pub pair_unloading_margin: f64,
+    /// Fused detector: a failure on the torque alone (no speed or current agreeing) is declared
+    /// only on a motor whose modelled force is at least this, N (hover is about 2 N a motor).
+    /// Below it a corroborated decision is still taken. Default 1.0, chosen on tuning seeds
+    /// 1001-1100 (STSMC; stop, brake, seize, prop_loss, desync; both sequences; 2,000 flights,
+    /// all survived each way): at 0.5 (`min_judged_force_n`, before) 9 failures were missed
+    /// and 12 healthy motors declared (top rotors chattering near idle after two failures,
+    /// declared a lost propeller seconds later); at 1.0 none missed and 2 declared (both
+    /// handed back); at 1.5 none missed, 1 declared, the prop_loss p95 0.168 -> 0.180 s.
+    pub torque_only_min_force_n: f64,
 }
 
 impl Default for FdiConfig {
@@ -212,13 +221,14 @@ impl Default for FdiConfig {
             handback_confirmation_s: 0.05,
             regeneration_hold_s: 0.012,
             pair_unloading_margin: 0.15,
+            torque_only_min_force_n: 1.0,
         }
     }
 }
 
 impl FdiConfig {
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(&str, f64, f64, f64); 33] = [
+        let checks: [(&str, f64, f64, f64); 34] = [
             ("current_drop_ratio", self.current_drop_ratio, 0.0, 1.0),
             ("detection_delay_s", self.detection_delay_s, 0.0, 60.0),
             ("current_settle_s", self.current_settle_s, 0.0, 60.0),
@@ -336,6 +346,12 @@ impl FdiConfig {
                 self.pair_unloading_margin,
                 0.0,
                 10.0,
+            ),
+            (
+                "torque_only_min_force_n",
+                self.torque_only_min_force_n,
+                0.0,
+                100.0,
             ),
         ];
         for (name, v, lo, hi) in checks {
