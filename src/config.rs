@@ -232,6 +232,34 @@ pub enum ConfigError {
     Invalid { path: String, message: String },
 }
 
+/// Largest configuration file read, bytes: the full configuration is about 5 KiB; a file
+/// larger than this is not one (`/dev/zero`, a log given by mistake) and is refused unread.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// The text of a configuration file, at most [`MAX_CONFIG_BYTES`] read.
+fn read_bounded(path: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let read_error = |source| ConfigError::Read {
+        path: path.display().to_string(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(read_error)?;
+    let mut bytes = Vec::new();
+    file.take(MAX_CONFIG_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(read_error)?;
+    if bytes.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(ConfigError::Invalid {
+            path: path.display().to_string(),
+            message: format!("larger than {MAX_CONFIG_BYTES} bytes: not a configuration file"),
+        });
+    }
+    String::from_utf8(bytes).map_err(|_| ConfigError::Parse {
+        path: path.display().to_string(),
+        message: "not UTF-8 text".into(),
+    })
+}
+
 fn check(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
@@ -297,10 +325,7 @@ impl Config {
 
     /// [`Config::from_toml_str_in_world`] of a file.
     pub fn load_in_world(path: &Path, world: World) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = read_bounded(path)?;
         Self::from_toml_str_in_world(&text, &path.display().to_string(), world)
     }
 
@@ -317,10 +342,7 @@ impl Config {
     }
 
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = read_bounded(path)?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 

@@ -646,6 +646,32 @@ fn a_bad_config_is_a_usage_error_that_writes_nothing() {
 }
 
 #[test]
+fn an_endless_or_huge_config_file_is_refused_without_reading_it_all() {
+    // `--config /dev/zero` used to read until memory ran out.
+    let dir = scratch("hugeconfig");
+    let huge = dir.join("huge.toml");
+    std::fs::write(&huge, "#".repeat(2 << 20)).unwrap();
+    for path in ["/dev/zero", huge.to_str().unwrap()] {
+        let (code, err) = octoftc(
+            &[
+                "experiment",
+                "--trials",
+                "1",
+                "--config",
+                path,
+                "--out",
+                "exp",
+            ],
+            &dir,
+        );
+        assert_eq!(code, 2, "{path}: {err}");
+        assert!(err.contains("not a configuration file"), "{path}: {err}");
+    }
+    assert!(!dir.join("exp").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn an_unwritable_or_foreign_out_is_refused_before_flying_and_leaves_nothing() {
     let dir = scratch("badout");
     std::fs::write(dir.join("a-file"), "x").unwrap();

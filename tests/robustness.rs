@@ -60,7 +60,7 @@ fn tiny_spec(trials: usize, faults: FaultSet, sequences: Vec<SequenceKind>) -> R
 #[test]
 fn bad_robustness_options_are_refused_with_a_clear_message_and_exit_code_2() {
     let dir = scratch("badopts");
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 12] = [
         (&["--faults", "wobble"], "unknown fault class 'wobble'"),
         (&["--faults", "stop,stop"], "given twice"),
         (
@@ -81,6 +81,19 @@ fn bad_robustness_options_are_refused_with_a_clear_message_and_exit_code_2() {
         (
             &["--faults", "none", "--duration", "5"],
             "--duration must be in [20, 3600] s",
+        ),
+        // The resource abuse: each a clear refusal, not an abort or a run forever.
+        (
+            &["--faults", "stop", "--trials", "1000000000000"],
+            "--trials must be at most 100000",
+        ),
+        (
+            &["--trials", "1000000000000"],
+            "--trials must be at most 100000",
+        ),
+        (
+            &["--faults", "stop", "--jobs", "100000"],
+            "--jobs must be at most",
         ),
     ];
     for (args, message) in cases {

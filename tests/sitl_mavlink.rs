@@ -1093,3 +1093,20 @@ fn a_runaway_offboard_setpoint_stays_in_the_envelope_hold_stops_it_and_a_nan_dis
     );
     s.stop();
 }
+
+#[test]
+fn a_sitl_speed_too_slow_to_stop_or_too_fast_is_refused_with_exit_code_2() {
+    // `--speed 1e-300` used to start a loop whose first wait outlasted every signal.
+    for speed in ["1e-300", "0.001", "0", "-1", "NaN", "1e9"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_octoftc"))
+            .args(["sitl", "--no-logs", &format!("--speed={speed}")])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "--speed {speed}: {err}");
+        assert!(
+            err.contains("--speed must be in [0.01, 1000]"),
+            "--speed {speed}: {err}"
+        );
+    }
+}

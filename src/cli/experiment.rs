@@ -176,9 +176,15 @@ fn paper_figures(dir: &Option<PathBuf>) -> Result<Option<PaperFigures>, Usage> {
     Ok(found)
 }
 
+/// Largest `--jobs`: flights are CPU-bound, so threads beyond the cores only cost memory.
+const MAX_JOBS: usize = 1024;
+
 fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, Usage> {
     if jobs == Some(0) {
         return Err(Usage("--jobs must be at least 1".into()));
+    }
+    if let Some(j) = jobs.filter(|j| *j > MAX_JOBS) {
+        return Err(Usage(format!("--jobs must be at most {MAX_JOBS}, got {j}")));
     }
     rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.unwrap_or(0))

@@ -83,9 +83,11 @@ impl SitlArgs {
 pub fn run(args: SitlArgs) -> Result<Result<(), anyhow::Error>, Usage> {
     let config = load_config_in_world(&args.config, args.world)?;
     let _hal: HalKind = args.hal.parse().map_err(Usage)?;
-    if !(args.speed.is_finite() && args.speed > 0.0 && args.speed <= 1000.0) {
+    // Below 0.01 a control step would take 0.4 s of wall time or more, and the loop would
+    // sit in one wait long after a signal asked it to stop.
+    if !(args.speed.is_finite() && (0.01..=1000.0).contains(&args.speed)) {
         return Err(Usage(format!(
-            "--speed must be in (0, 1000], got {}",
+            "--speed must be in [0.01, 1000], got {}",
             args.speed
         )));
     }

@@ -115,6 +115,11 @@ impl CampaignSpec {
     }
 }
 
+/// Largest `--trials`: 100,000 trials of the robustness campaign's 168 flights per trial (all
+/// classes, both sequences) is 17 million flight records, a few GiB; beyond that a campaign
+/// would run out of memory or time rather than finish. Split larger runs with `--shard`.
+pub const MAX_TRIALS: usize = 100_000;
+
 /// The checks every campaign shares: something to fly, trials, trace rows and seeds in range.
 pub(crate) fn validate_runs(
     nothing_to_fly: bool,
@@ -127,6 +132,11 @@ pub(crate) fn validate_runs(
     }
     if trials == 0 {
         return Err("--trials must be at least 1".into());
+    }
+    if trials > MAX_TRIALS {
+        return Err(format!(
+            "--trials must be at most {MAX_TRIALS} (a campaign's records are kept in memory), got {trials}"
+        ));
     }
     if trace_every == 0 {
         return Err("--trace-every must be at least 1".into());
