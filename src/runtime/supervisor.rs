@@ -1326,12 +1326,7 @@ mod tests {
     /// Armed, 1 m up and in offboard, streaming `sp` every step for `seconds`; returns the
     /// largest horizontal and vertical speeds flown, the events, and the final position.
     fn runaway(sp: Setpoint, seconds: f64) -> (f64, f64, Vec<Event>, [f64; 3], Supervisor) {
-        let mut s = Supervisor::new(VehicleSettings::default());
-        let mut pos = [0.0; 3];
-        s.update(0.0, 0.01, pos, [0.0; 3]);
-        s.handle(Command::Arm { force: false }, &ctx());
-        s.handle(Command::Takeoff { altitude_m: None }, &ctx());
-        fly(&mut s, 0.0, 12.0, &mut pos);
+        let (mut s, mut pos) = hovering();
         s.handle(Command::Setpoint(sp), &ctx());
         assert_eq!(
             s.handle(Command::SetMode(FlightMode::Offboard), &ctx()),
@@ -1357,11 +1352,12 @@ mod tests {
         (vxy, vz, events, pos, s)
     }
 
-    fn texts(events: &[Event]) -> Vec<String> {
+    /// The texts among `events` that contain `needle`.
+    fn said(events: &[Event], needle: &str) -> Vec<String> {
         events
             .iter()
             .filter_map(|e| match e {
-                Event::Text(_, t) => Some(t.clone()),
+                Event::Text(_, t) if t.contains(needle) => Some(t.clone()),
                 _ => None,
             })
             .collect()
@@ -1388,11 +1384,8 @@ mod tests {
             assert!(vz <= e.max_up_speed_m_s + 1e-9, "{what}: {vz} m/s");
             assert!(!e.outside(s.home(), pos, 1e-9), "{what}: at {pos:?}");
             assert!(pos[2] >= 0.0, "{what}: {pos:?}");
-            let said: Vec<_> = texts(&events)
-                .into_iter()
-                .filter(|t| t.contains("clamped"))
-                .collect();
-            assert_eq!(said.len(), 1, "{what}: said {said:?}");
+            let clamped = said(&events, "clamped");
+            assert_eq!(clamped.len(), 1, "{what}: said {clamped:?}");
         }
     }
 
@@ -1425,12 +1418,7 @@ mod tests {
 
     #[test]
     fn a_vehicle_carried_outside_the_geofence_holds_at_its_edge_and_says_so_once() {
-        let mut s = Supervisor::new(VehicleSettings::default());
-        let mut pos = [0.0; 3];
-        s.update(0.0, 0.01, pos, [0.0; 3]);
-        s.handle(Command::Arm { force: false }, &ctx());
-        s.handle(Command::Takeoff { altitude_m: None }, &ctx());
-        fly(&mut s, 0.0, 12.0, &mut pos);
+        let (mut s, _) = hovering();
         // Blown 60 m away (the fence is 50 m): the breach action (hold) at the fence.
         let mut events = Vec::new();
         for k in 0..50 {
@@ -1441,11 +1429,8 @@ mod tests {
         let g = s.update(12.6, 0.01, [60.0, 0.0, 1.0], [0.0; 3]);
         assert_eq!(s.mode(), FlightMode::Hold);
         assert!((g.reference.position[0] - 50.0).abs() < 1e-9, "{g:?}");
-        let said: Vec<_> = texts(&events)
-            .into_iter()
-            .filter(|t| t.contains("geofence"))
-            .collect();
-        assert_eq!(said.len(), 1, "{said:?}");
+        let breach = said(&events, "geofence");
+        assert_eq!(breach.len(), 1, "{breach:?}");
     }
 
     #[test]
