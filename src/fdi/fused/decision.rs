@@ -229,6 +229,14 @@ impl Decision {
         out: &mut Vec<Verdict>,
     ) {
         let s = self.s;
+        let rules = Rules {
+            s,
+            dt,
+            iso,
+            body,
+            body_allowed,
+            pair_ok,
+        };
         // Members of the best set whose loss holds this step but is not confirmed yet: the
         // hypothesis is the set, so when one of them is confirmed the rest go with it (a
         // staggered reconfiguration, one motor of a symmetric set at a time, asks the others
@@ -242,116 +250,23 @@ impl Decision {
             }
             let r = inp.residual;
             let v = &mut self.motors[i];
-            // Telemetry lost: said once per outage.
-            if !r.fresh {
-                if !v.stale_reported {
-                    v.stale_reported = true;
-                    out.push(Verdict {
-                        motor: i,
-                        kind: DetectionKind::TelemetryLost,
-                        class: FaultClass::TelemetryLost,
-                        effectiveness: inp.effectiveness,
-                        share: f64::NAN,
-                    });
-                }
-            } else {
-                v.stale_reported = false;
-            }
-            let is_slow = slow(r, &s);
-            let is_low = current_low(r, &s);
-            let in_best = iso.alarm.then(|| iso.best.share_of(i)).flatten();
-            // Thrust loss.
-            let mut complete = false;
-            let mut partial = false;
-            let mut share = f64::NAN;
-            if let Some((theta, sd)) = in_best {
-                share = theta;
-                let lower = theta - 2.0 * sd;
-                // The body alone must not say the thrust is there (a wrong reading); for a
-                // propeller loss it must itself show the thrust missing (the telemetry says
-                // which motor, the body how much).
-                let (tb, sb) = body.share_of(i).unwrap_or((f64::NAN, f64::NAN));
-                // The body alone cannot explain what is missing with this set: some motor is
-                // left out of it, and the body alone cannot say this one is in.
-                let set_short = body.saturated.iter().take(body.set.len).any(|s| *s);
-                let body_says_ok = tb + 2.0 * sb < s.body_ok_share;
-                let body_lower = tb - 2.0 * sb;
-                let mut f = flags::IN_BEST;
-                f |= if inp.judged { flags::JUDGED } else { 0 };
-                f |= if body_says_ok { flags::BODY_SAYS_OK } else { 0 };
-                f |= if is_slow { flags::SLOW } else { 0 };
-                f |= if is_low { flags::LOW } else { 0 };
-                f |= if body_allowed { flags::BODY_ALLOWED } else { 0 };
-                if inp.judged && !body_says_ok {
-                    if is_slow {
-                        complete = lower >= s.loss_share_corroborated;
-                        f |= if complete { flags::LOWER } else { 0 };
-                    } else {
-                        let paired = pair_ok(i);
-                        f |= if paired { flags::PAIR_OK } else { 0 };
-                        // On the body alone only for a motor whose own telemetry cannot speak
-                        // (none fresh, or both readings declared faulty): one that can must
-                        // say so itself (a symmetric set leaves the body only a thrust
-                        // deficit any four motors could explain).
-                        let mute = !r.fresh || (!v.current_trusted && !v.rpm_trusted);
-                        // A damaged propeller's current falls by its share of the drag
-                        // current only: a smaller drop than a lost one's says it too.
-                        let current_says_partial = r.fresh
-                            && v.current_trusted
-                            && r.current_known
-                            && r.z_current_low >= s.suspect_z;
-                        if paired && (body_allowed || is_low) {
-                            let floor = if is_low {
-                                s.loss_share_corroborated
-                            } else {
-                                s.loss_share_body
-                            };
-                            // Complete: the body says so and the rotor has not been seen to
-                            // turn as a loaded one does (a damaged propeller still loads it),
-                            // or it runs unloaded, or its current is all but gone (the paper's
-                            // 80 % drop: a damaged propeller still draws its share of the drag
-                            // current).
-                            let whole = (theta >= s.complete_share && !r.loaded)
-                                || r.unloaded
-                                || current_gone(r, &s);
-                            f |= if lower >= floor { flags::LOWER } else { 0 };
-                            f |= if body_lower >= s.partial_min_share {
-                                flags::BODY_LOWER
-                            } else {
-                                0
-                            };
-                            f |= if whole { flags::WHOLE } else { 0 };
-                            let own_say = is_low || (mute && !set_short);
-                            complete = own_say
-                                && lower >= floor
-                                && body_lower >= s.partial_min_share
-                                && whole;
-                            partial = !complete
-                                && (is_low || current_says_partial || (mute && !set_short))
-                                && lower >= s.partial_min_share
-                                && body_lower >= s.partial_min_share;
-                        }
-                    }
-                }
-                f |= if complete { flags::COMPLETE } else { 0 };
-                f |= if partial { flags::PARTIAL } else { 0 };
-                v.flags = f;
-            } else {
-                v.flags = 0;
-            }
-            v.loss_for = if complete { v.loss_for + dt } else { 0.0 };
-            // A rotor that turns suspectly slower than its model is slowing (a stop or brake
-            // not yet corroborated: its current went first); a lost propeller's rotor is on the
-            // fast side (unloaded, it follows its command with the bell's inertia alone).
-            let class = if is_slow
-                || (r.fresh && r.speed_known && r.z_slow >= s.suspect_z && r.z_slow > r.z_fast)
-            {
-                FaultClass::RotorStopped
-            } else if r.fresh && r.speed_known {
-                FaultClass::PropLoss
-            } else {
-                FaultClass::ThrustLoss
+            rules.telemetry_lost(v, i, &inp, out);
+            let m = MotorStep {
+                i,
+                inp,
+                r,
+                is_slow: slow(r, &s),
+                is_low: current_low(r, &s),
+                in_best: iso.alarm.then(|| iso.best.share_of(i)).flatten(),
             };
+            // Thrust loss.
+            let Loss {
+                complete,
+                partial,
+                share,
+            } = rules.thrust_loss(v, &m);
+            v.loss_for = if complete { v.loss_for + dt } else { 0.0 };
+            let class = loss_class(r, m.is_slow, &s);
             if complete && v.loss_for < s.loss_confirmation_s {
                 pending[i] = Some((class, share));
             }
@@ -367,103 +282,37 @@ impl Decision {
                 v.partial_for = 0.0;
                 continue;
             }
-            if partial {
-                // Below the complete share: partial if it settles there.
-                if !v.partial_ref.is_finite() || (share - v.partial_ref).abs() > 0.1 {
-                    v.partial_ref = share;
-                    v.partial_for = 0.0;
-                }
-                v.partial_for += dt;
-                if v.partial_for >= s.partial_settle_s {
-                    v.partial_for = 0.0;
-                    v.partial_ref = f64::NAN;
-
-                    let left = (inp.effectiveness * (1.0 - share)).clamp(0.0, 1.0);
-                    // A loss that settles at the whole force is a complete one.
-                    let whole = share >= s.complete_share;
-                    out.push(Verdict {
-                        motor: i,
-                        kind: if whole {
-                            DetectionKind::Failed
-                        } else {
-                            DetectionKind::Partial
-                        },
-                        class: if whole { class } else { FaultClass::Partial },
-                        effectiveness: if whole { 0.0 } else { left },
-                        share,
-                    });
-                    continue;
-                }
-            } else {
-                v.partial_for = 0.0;
-                v.partial_ref = f64::NAN;
+            if rules.partial_loss(v, &m, partial, share, class, out) {
+                continue;
             }
-            // Sensor faults: a reading says failing, the body says the thrust is there.
-            let (single, single_sd) = iso.single[i];
-            let body_ok = inp.judged
-                && single.is_finite()
-                && single + 2.0 * single_sd < s.body_ok_share
-                && in_best.is_none_or(|(th, _)| th < s.body_ok_share);
-            let current_says = v.current_trusted
-                && r.fresh
-                && ((r.current_known && r.z_current_low > s.corroborated_z)
-                    || r.current_flat >= s.current_flatline_samples);
-            let speed_says = v.rpm_trusted
-                && r.fresh
-                && ((r.speed_known
-                    && (r.z_slow > s.corroborated_z || r.z_fast > s.corroborated_z))
-                    || r.speed_flat >= s.speed_flatline_samples);
-            v.current_fault_for = if r.regenerating && !current_says {
-                v.current_fault_for
-            } else if current_says && body_ok && !is_slow {
-                v.current_fault_for + dt
-            } else {
-                0.0
-            };
-            v.speed_fault_for = if speed_says && body_ok && !is_low {
-                v.speed_fault_for + dt
-            } else {
-                0.0
-            };
-            if v.current_fault_for >= s.sensor_fault_confirmation_s && v.current_fault_for > 0.0 {
-                v.current_trusted = false;
-                v.current_fault_for = 0.0;
-                out.push(Verdict {
-                    motor: i,
-                    kind: DetectionKind::CurrentSensorFault,
-                    class: FaultClass::CurrentSensorFault,
-                    effectiveness: inp.effectiveness,
-                    share: single,
-                });
-            } else if v.speed_fault_for >= s.sensor_fault_confirmation_s && v.speed_fault_for > 0.0
-            {
-                v.rpm_trusted = false;
-                v.speed_fault_for = 0.0;
-                out.push(Verdict {
-                    motor: i,
-                    kind: DetectionKind::RpmSensorFault,
-                    class: FaultClass::RpmSensorFault,
-                    effectiveness: inp.effectiveness,
-                    share: single,
-                });
-            }
+            rules.sensor_faults(v, &m, out);
         }
         if set_confirmed {
-            let first = out.len();
-            for (i, p) in pending.iter().enumerate() {
-                if let Some((class, share)) = *p {
-                    if out[..first].iter().any(|v| v.motor == i) {
-                        continue;
-                    }
-                    self.motors[i].partial_for = 0.0;
-                    out.push(Verdict {
-                        motor: i,
-                        kind: DetectionKind::Failed,
-                        class,
-                        effectiveness: 0.0,
-                        share,
-                    });
+            self.declare_the_rest_of_the_set(&pending, out);
+        }
+    }
+
+    /// The set's rule: once one member's loss is confirmed, the members whose loss held this
+    /// step but was not confirmed yet are declared with it (unless decided on this step).
+    fn declare_the_rest_of_the_set(
+        &mut self,
+        pending: &[Option<(FaultClass, f64)>; MOTORS],
+        out: &mut Vec<Verdict>,
+    ) {
+        let first = out.len();
+        for (i, p) in pending.iter().enumerate() {
+            if let Some((class, share)) = *p {
+                if out[..first].iter().any(|v| v.motor == i) {
+                    continue;
                 }
+                self.motors[i].partial_for = 0.0;
+                out.push(Verdict {
+                    motor: i,
+                    kind: DetectionKind::Failed,
+                    class,
+                    effectiveness: 0.0,
+                    share,
+                });
             }
         }
     }
@@ -474,6 +323,303 @@ impl Decision {
         v.loss_for = 0.0;
         v.partial_for = 0.0;
         v.partial_ref = f64::NAN;
+    }
+}
+
+/// Class of a loss: a rotor that turns suspectly slower than its model is slowing (a stop or
+/// brake not yet corroborated: its current went first); a lost propeller's rotor is on the
+/// fast side (unloaded, it follows its command with the bell's inertia alone).
+fn loss_class(r: &MotorResidual, is_slow: bool, s: &DecisionSettings) -> FaultClass {
+    if is_slow || (r.fresh && r.speed_known && r.z_slow >= s.suspect_z && r.z_slow > r.z_fast) {
+        FaultClass::RotorStopped
+    } else if r.fresh && r.speed_known {
+        FaultClass::PropLoss
+    } else {
+        FaultClass::ThrustLoss
+    }
+}
+
+/// What the rules of one step read for every motor.
+struct Rules<'a> {
+    s: DecisionSettings,
+    dt: f64,
+    iso: &'a Isolation,
+    body: &'a SetFit,
+    body_allowed: bool,
+    pair_ok: &'a dyn Fn(usize) -> bool,
+}
+
+/// What the rules read of one motor in one step.
+struct MotorStep<'a> {
+    i: usize,
+    inp: MotorInputs<'a>,
+    r: &'a MotorResidual,
+    /// Its telemetry says the rotor slows whatever its command ([`slow`]).
+    is_slow: bool,
+    /// Its current says the thrust is lost ([`current_low`]).
+    is_low: bool,
+    /// Its share and standard deviation in the best set, while the alarm is open.
+    in_best: Option<(f64, f64)>,
+}
+
+/// A member of the best set as the fits see it.
+#[derive(Debug, Clone, Copy)]
+struct MemberFit {
+    /// Its fitted share.
+    theta: f64,
+    /// The share less two standard deviations.
+    lower: f64,
+    /// The body-only fit's share less two standard deviations.
+    body_lower: f64,
+    /// The body alone cannot explain what is missing with this set.
+    set_short: bool,
+}
+
+/// The thrust-loss rule's outcome for one motor in one step.
+#[derive(Debug, Clone, Copy)]
+struct Loss {
+    complete: bool,
+    partial: bool,
+    /// Its share in the best set (NaN: not in it).
+    share: f64,
+}
+
+impl Rules<'_> {
+    /// Telemetry lost: said once per outage.
+    fn telemetry_lost(
+        &self,
+        v: &mut MotorVerdict,
+        i: usize,
+        inp: &MotorInputs,
+        out: &mut Vec<Verdict>,
+    ) {
+        let r = inp.residual;
+        if !r.fresh {
+            if !v.stale_reported {
+                v.stale_reported = true;
+                out.push(Verdict {
+                    motor: i,
+                    kind: DetectionKind::TelemetryLost,
+                    class: FaultClass::TelemetryLost,
+                    effectiveness: inp.effectiveness,
+                    share: f64::NAN,
+                });
+            }
+        } else {
+            v.stale_reported = false;
+        }
+    }
+
+    /// Thrust loss of a member of the best set: whether it holds this step, complete or
+    /// partial, and the conditions that held (into `v.flags`).
+    fn thrust_loss(&self, v: &mut MotorVerdict, m: &MotorStep) -> Loss {
+        let s = &self.s;
+        let mut complete = false;
+        let mut partial = false;
+        let mut share = f64::NAN;
+        if let Some((theta, sd)) = m.in_best {
+            share = theta;
+            let lower = theta - 2.0 * sd;
+            // The body alone must not say the thrust is there (a wrong reading); for a
+            // propeller loss it must itself show the thrust missing (the telemetry says
+            // which motor, the body how much).
+            let (tb, sb) = self.body.share_of(m.i).unwrap_or((f64::NAN, f64::NAN));
+            // The body alone cannot explain what is missing with this set: some motor is
+            // left out of it, and the body alone cannot say this one is in.
+            let set_short = self
+                .body
+                .saturated
+                .iter()
+                .take(self.body.set.len)
+                .any(|s| *s);
+            let body_says_ok = tb + 2.0 * sb < s.body_ok_share;
+            let body_lower = tb - 2.0 * sb;
+            let mut f = flags::IN_BEST;
+            f |= if m.inp.judged { flags::JUDGED } else { 0 };
+            f |= if body_says_ok { flags::BODY_SAYS_OK } else { 0 };
+            f |= if m.is_slow { flags::SLOW } else { 0 };
+            f |= if m.is_low { flags::LOW } else { 0 };
+            f |= if self.body_allowed {
+                flags::BODY_ALLOWED
+            } else {
+                0
+            };
+            if m.inp.judged && !body_says_ok {
+                if m.is_slow {
+                    complete = lower >= s.loss_share_corroborated;
+                    f |= if complete { flags::LOWER } else { 0 };
+                } else {
+                    let fit = MemberFit {
+                        theta,
+                        lower,
+                        body_lower,
+                        set_short,
+                    };
+                    let (c, p, pf) = self.propeller_loss(v, m, fit);
+                    complete = c;
+                    partial = p;
+                    f |= pf;
+                }
+            }
+            f |= if complete { flags::COMPLETE } else { 0 };
+            f |= if partial { flags::PARTIAL } else { 0 };
+            v.flags = f;
+        } else {
+            v.flags = 0;
+        }
+        Loss {
+            complete,
+            partial,
+            share,
+        }
+    }
+
+    /// Thrust loss of a member whose rotor does not slow (a propeller's class): complete,
+    /// partial, and the flags of the conditions that held.
+    fn propeller_loss(&self, v: &MotorVerdict, m: &MotorStep, fit: MemberFit) -> (bool, bool, u32) {
+        let s = &self.s;
+        let r = m.r;
+        let mut complete = false;
+        let mut partial = false;
+        let mut f = 0;
+        let paired = (self.pair_ok)(m.i);
+        f |= if paired { flags::PAIR_OK } else { 0 };
+        // On the body alone only for a motor whose own telemetry cannot speak
+        // (none fresh, or both readings declared faulty): one that can must
+        // say so itself (a symmetric set leaves the body only a thrust
+        // deficit any four motors could explain).
+        let mute = !r.fresh || (!v.current_trusted && !v.rpm_trusted);
+        // A damaged propeller's current falls by its share of the drag
+        // current only: a smaller drop than a lost one's says it too.
+        let current_says_partial =
+            r.fresh && v.current_trusted && r.current_known && r.z_current_low >= s.suspect_z;
+        if paired && (self.body_allowed || m.is_low) {
+            let floor = if m.is_low {
+                s.loss_share_corroborated
+            } else {
+                s.loss_share_body
+            };
+            // Complete: the body says so and the rotor has not been seen to
+            // turn as a loaded one does (a damaged propeller still loads it),
+            // or it runs unloaded, or its current is all but gone (the paper's
+            // 80 % drop: a damaged propeller still draws its share of the drag
+            // current).
+            let whole =
+                (fit.theta >= s.complete_share && !r.loaded) || r.unloaded || current_gone(r, s);
+            f |= if fit.lower >= floor { flags::LOWER } else { 0 };
+            f |= if fit.body_lower >= s.partial_min_share {
+                flags::BODY_LOWER
+            } else {
+                0
+            };
+            f |= if whole { flags::WHOLE } else { 0 };
+            let own_say = m.is_low || (mute && !fit.set_short);
+            complete =
+                own_say && fit.lower >= floor && fit.body_lower >= s.partial_min_share && whole;
+            partial = !complete
+                && (m.is_low || current_says_partial || (mute && !fit.set_short))
+                && fit.lower >= s.partial_min_share
+                && fit.body_lower >= s.partial_min_share;
+        }
+        (complete, partial, f)
+    }
+
+    /// Partial loss: a share below the complete one that settles for `fdi.partial_settle_s`
+    /// is declared (complete if it settled at the whole force). True when a verdict was given.
+    fn partial_loss(
+        &self,
+        v: &mut MotorVerdict,
+        m: &MotorStep,
+        partial: bool,
+        share: f64,
+        class: FaultClass,
+        out: &mut Vec<Verdict>,
+    ) -> bool {
+        let s = &self.s;
+        if partial {
+            // Below the complete share: partial if it settles there.
+            if !v.partial_ref.is_finite() || (share - v.partial_ref).abs() > 0.1 {
+                v.partial_ref = share;
+                v.partial_for = 0.0;
+            }
+            v.partial_for += self.dt;
+            if v.partial_for >= s.partial_settle_s {
+                v.partial_for = 0.0;
+                v.partial_ref = f64::NAN;
+
+                let left = (m.inp.effectiveness * (1.0 - share)).clamp(0.0, 1.0);
+                // A loss that settles at the whole force is a complete one.
+                let whole = share >= s.complete_share;
+                out.push(Verdict {
+                    motor: m.i,
+                    kind: if whole {
+                        DetectionKind::Failed
+                    } else {
+                        DetectionKind::Partial
+                    },
+                    class: if whole { class } else { FaultClass::Partial },
+                    effectiveness: if whole { 0.0 } else { left },
+                    share,
+                });
+                return true;
+            }
+        } else {
+            v.partial_for = 0.0;
+            v.partial_ref = f64::NAN;
+        }
+        false
+    }
+
+    /// Sensor faults: a reading says failing, the body says the thrust is there.
+    fn sensor_faults(&self, v: &mut MotorVerdict, m: &MotorStep, out: &mut Vec<Verdict>) {
+        let s = &self.s;
+        let (r, inp, dt) = (m.r, &m.inp, self.dt);
+        let (single, single_sd) = self.iso.single[m.i];
+        let body_ok = inp.judged
+            && single.is_finite()
+            && single + 2.0 * single_sd < s.body_ok_share
+            && m.in_best.is_none_or(|(th, _)| th < s.body_ok_share);
+        let current_says = v.current_trusted
+            && r.fresh
+            && ((r.current_known && r.z_current_low > s.corroborated_z)
+                || r.current_flat >= s.current_flatline_samples);
+        let speed_says = v.rpm_trusted
+            && r.fresh
+            && ((r.speed_known && (r.z_slow > s.corroborated_z || r.z_fast > s.corroborated_z))
+                || r.speed_flat >= s.speed_flatline_samples);
+        v.current_fault_for = if r.regenerating && !current_says {
+            v.current_fault_for
+        } else if current_says && body_ok && !m.is_slow {
+            v.current_fault_for + dt
+        } else {
+            0.0
+        };
+        v.speed_fault_for = if speed_says && body_ok && !m.is_low {
+            v.speed_fault_for + dt
+        } else {
+            0.0
+        };
+        if v.current_fault_for >= s.sensor_fault_confirmation_s && v.current_fault_for > 0.0 {
+            v.current_trusted = false;
+            v.current_fault_for = 0.0;
+            out.push(Verdict {
+                motor: m.i,
+                kind: DetectionKind::CurrentSensorFault,
+                class: FaultClass::CurrentSensorFault,
+                effectiveness: inp.effectiveness,
+                share: single,
+            });
+        } else if v.speed_fault_for >= s.sensor_fault_confirmation_s && v.speed_fault_for > 0.0 {
+            v.rpm_trusted = false;
+            v.speed_fault_for = 0.0;
+            out.push(Verdict {
+                motor: m.i,
+                kind: DetectionKind::RpmSensorFault,
+                class: FaultClass::RpmSensorFault,
+                effectiveness: inp.effectiveness,
+                share: single,
+            });
+        }
     }
 }
 
