@@ -202,13 +202,36 @@ impl FusedFdi {
 
     /// One control step; returns the decisions taken in it.
     pub fn update(&mut self, input: &FdiInput) -> Vec<Detection> {
-        let t = input.t;
-        let dt = input.dt;
-        let cfg = &self.config;
         // 1. The nominal motors under the commands sent.
+        let stepped = self.advance_models(input);
+        let motor = self.telemetry_residuals(input);
+        // Forces and signatures.
+        let (forces, expected, sig) = self.forces(&motor);
+        let warming = self.track_airborne(input);
+        let body = self.observe_body(input, &motor, &forces, &expected, &sig, stepped);
+        let res = Residuals {
+            motor,
+            body,
+            forces,
+            sig,
+        };
+        // 2. Isolation.
+        let scored = self.isolate(input, &res);
+        self.learn_body_bias(input, &res.body, &scored.iso, warming);
+        self.track_peak_share(input.t, &scored.iso, warming);
+        // 3. Decision.
+        let verdicts = self.decide(input, &res, &scored, warming);
+        // 4. Publication of the health.
+        self.publish(input.t, &verdicts, res, scored.iso)
+    }
+
+    /// Advances the nominal motor models under the commands sent; returns the loop steps
+    /// they advanced by (more than one: the loop skipped steps).
+    fn advance_models(&mut self, input: &FdiInput) -> usize {
+        let t = input.t;
         let stepped = self.models.advance(
             t,
-            dt,
+            input.dt,
             &input.command.speed_rad_s,
             &self.status.effectiveness,
         );
@@ -216,8 +239,14 @@ impl FusedFdi {
             // The loop skipped steps (a stall on real devices): the body observer starts afresh
             // and warms up as it does leaving the ground; meanwhile only thrust losses the
             // telemetry corroborates are declared.
-            self.settle_until_s = self.settle_until_s.max(t + cfg.torque_warmup_s);
+            self.settle_until_s = self.settle_until_s.max(t + self.config.torque_warmup_s);
         }
+        stepped
+    }
+
+    /// Each motor's telemetry against its model (its current gain learnt only while the bank
+    /// is quiet and the motor airborne and whole).
+    fn telemetry_residuals(&mut self, input: &FdiInput) -> [MotorResidual; MOTORS] {
         let trusted: [(bool, bool); MOTORS] = std::array::from_fn(|i| {
             (
                 self.decision.motors[i].current_trusted,
@@ -228,20 +257,59 @@ impl FusedFdi {
         let learn: [bool; MOTORS] = std::array::from_fn(|i| {
             input.airborne && quiet && !self.status.failed[i] && self.status.effectiveness[i] >= 1.0
         });
-        let motor = self
-            .telemetry
-            .update(t, dt, input.esc, &self.models, &trusted, &learn);
-        // Forces and signatures.
-        let (forces, expected, sig) = self.forces(&motor);
+        self.telemetry
+            .update(input.t, input.dt, input.esc, &self.models, &trusted, &learn)
+    }
+
+    /// Keeps when the vehicle got airborne; returns whether the body observer is still
+    /// warming up after it.
+    fn track_airborne(&mut self, input: &FdiInput) -> bool {
+        let t = input.t;
         if !input.airborne {
             self.airborne_since_s = None;
         } else if self.airborne_since_s.is_none() {
             self.airborne_since_s = Some(t);
         }
-        let warming = self
-            .airborne_since_s
-            .is_none_or(|s| t - s < cfg.torque_warmup_s);
-        let reaction: f64 = (0..MOTORS)
+        self.airborne_since_s
+            .is_none_or(|s| t - s < self.config.torque_warmup_s)
+    }
+
+    /// The body residual: the measured motion against the wrench the modelled forces give,
+    /// with the rotors' reactions, and its uncertainty where the model is unsure.
+    fn observe_body(
+        &mut self,
+        input: &FdiInput,
+        motor: &[MotorResidual; MOTORS],
+        forces: &[[f64; MOTORS]; LAGS],
+        expected: &[Wrench; LAGS],
+        sig: &Signatures,
+        stepped: usize,
+    ) -> BodyResidual {
+        let reaction = self.modelled_reaction();
+        // A rotor that slows whatever its command (declared stopped, or slowing now) puts the
+        // reaction of its deceleration on the body: an ESC braking at its current limit, a
+        // seized rotor's momentum, ten times a drag torque. Its telemetry measures it.
+        self.measure_rotor_accel(input, motor);
+        let braking = self.braking_reaction(motor);
+        let lone = self.lone_rotor_variance(forces);
+        let mut body = self.body.update(
+            input.imu,
+            expected,
+            reaction,
+            braking,
+            input.airborne,
+            stepped > 1,
+        );
+        for k in 0..3 {
+            body.sigma[k] = (body.sigma[k].powi(2) + lone[k]).sqrt();
+        }
+        widen_yaw_beyond_drag(&mut body, sig);
+        body
+    }
+
+    /// The yaw reaction of the healthy rotors' modelled accelerations, N m.
+    fn modelled_reaction(&self) -> f64 {
+        (0..MOTORS)
             .filter(|&i| !self.status.failed[i])
             .map(|i| {
                 let m = &self.models.motors[i];
@@ -250,10 +318,11 @@ impl FusedFdi {
                     * 0.5
                     * (m.accel[0] + m.accel[1])
             })
-            .sum();
-        // A rotor that slows whatever its command (declared stopped, or slowing now) puts the
-        // reaction of its deceleration on the body: an ESC braking at its current limit, a
-        // seized rotor's momentum, ten times a drag torque. Its telemetry measures it.
+            .sum()
+    }
+
+    /// Each rotor's measured acceleration between its last two fresh speed samples.
+    fn measure_rotor_accel(&mut self, input: &FdiInput, motor: &[MotorResidual; MOTORS]) {
         for i in 0..MOTORS {
             let r = &motor[i];
             if r.new_sample && r.speed_rad_s.is_finite() {
@@ -267,56 +336,87 @@ impl FusedFdi {
                 self.last_speed[i] = (input.esc[i].time_s, r.speed_rad_s);
             }
         }
-        let braking: f64 = (0..MOTORS)
+    }
+
+    /// The yaw reaction of the rotors that slow whatever their command, from their measured
+    /// deceleration, N m.
+    fn braking_reaction(&self, motor: &[MotorResidual; MOTORS]) -> f64 {
+        (0..MOTORS)
             .filter(|&i| {
                 (self.status.failed[i]
                     && self.decision.motors[i].failed_class == FaultClass::RotorStopped)
-                    || decision::rotor_slows(&motor[i], cfg.suspect_z)
+                    || decision::rotor_slows(&motor[i], self.config.suspect_z)
             })
             .map(|i| {
                 self.airframe.motors[i].spin.yaw_sign()
                     * self.airframe.rotor_inertia_kg_m2
                     * self.measured_accel[i].min(0.0)
             })
-            .sum();
+            .sum()
+    }
+
+    /// The variance (thrust, roll, pitch) of the lone rotors' uncertain share of force.
+    fn lone_rotor_variance(&self, forces: &[[f64; MOTORS]; LAGS]) -> Wrench {
         // A rotor whose partner is declared works in clean air; how much more it gives than
         // with its partner turning (the partner still spinning down, the lower rotor's larger
         // loss) the model does not know: that share of its force is uncertain.
         let mut lone = Wrench::zeros();
         for j in 0..MOTORS {
             if !self.status.failed[j] && self.status.failed[self.airframe.pair_of(j)] {
-                let f = cfg.lone_rotor_share * 0.5 * (forces[0][j] + forces[1][j]);
+                let f = self.config.lone_rotor_share * 0.5 * (forces[0][j] + forces[1][j]);
                 let c = self.columns[j] / self.airframe.coaxial_efficiency;
                 for k in 0..3 {
                     lone[k] += (c[k] * f).powi(2);
                 }
             }
         }
-        let mut body = self.body.update(
-            input.imu,
-            &expected,
-            reaction,
-            braking,
-            input.airborne,
-            stepped > 1,
-        );
-        for k in 0..3 {
-            body.sigma[k] = (body.sigma[k].powi(2) + lone[k]).sqrt();
+        lone
+    }
+
+    /// Stage 2: the bank of hypotheses scored against the body residual (reset on the
+    /// ground); an alarm that opens restarts the telemetry's load tests.
+    fn isolate(&mut self, input: &FdiInput, res: &Residuals) -> Scored {
+        let body = &res.body;
+        let judged = self.judged_motors(input, &res.forces);
+        let (suspect_list, n_suspects) = self.ranked_suspects(&res.motor);
+        let rows = self.motor_rows(&res.motor);
+        let was_alarmed = self.bank.alarmed();
+        let iso = if input.airborne {
+            self.bank.update(
+                input.t,
+                input.dt,
+                &body.e,
+                &body.sigma,
+                if body.advanced { body.h } else { 0.0 },
+                &res.sig,
+                &rows,
+                &judged,
+                &suspect_list[..n_suspects],
+                &self.status.failed,
+            )
+        } else {
+            self.bank.reset();
+            Isolation::default()
+        };
+        if iso.alarm && !was_alarmed {
+            self.telemetry.restart_load_tests();
         }
-        // Yaw beyond what losing any four motors' drag could explain is a reaction the model
-        // does not have (a seized rotor's momentum dumped into the body, an ESC braking at its
-        // current limit): the excess is yaw's uncertainty, not evidence against a set.
-        let mut drags: [f64; MOTORS] = std::array::from_fn(|i| sig.alone[i][3].abs());
-        drags.sort_by(|a, b| b.total_cmp(a));
-        let explainable: f64 = drags[..isolation::MAX_SET].iter().sum();
-        let excess = (body.e[3].abs() - explainable).max(0.0);
-        body.sigma[3] = rss(body.sigma[3], excess);
-        // 2. Isolation.
+        Scored { iso, rows, judged }
+    }
+
+    /// The motors the body may blame: airborne, healthy, asked for enough force.
+    fn judged_motors(&self, input: &FdiInput, forces: &[[f64; MOTORS]; LAGS]) -> [bool; MOTORS] {
         let mean_force: [f64; MOTORS] =
             std::array::from_fn(|i| 0.5 * (forces[0][i] + forces[1][i]));
-        let judged: [bool; MOTORS] = std::array::from_fn(|i| {
-            input.airborne && !self.status.failed[i] && mean_force[i] >= cfg.min_judged_force_n
-        });
+        std::array::from_fn(|i| {
+            input.airborne
+                && !self.status.failed[i]
+                && mean_force[i] >= self.config.min_judged_force_n
+        })
+    }
+
+    /// The healthy motors whose telemetry says failing, most suspect first, and their number.
+    fn ranked_suspects(&self, motor: &[MotorResidual; MOTORS]) -> ([usize; MOTORS], usize) {
         let mut suspects: [(f64, usize); MOTORS] = [(f64::NEG_INFINITY, 0); MOTORS];
         let mut n_suspects = 0;
         for i in 0..MOTORS {
@@ -326,11 +426,16 @@ impl FusedFdi {
             }
         }
         suspects[..n_suspects].sort_by(|a, b| b.0.total_cmp(&a.0));
-        let suspect_list: [usize; MOTORS] = std::array::from_fn(|k| suspects[k].1);
-        let rows: [MotorRows; MOTORS] = std::array::from_fn(|i| {
+        (std::array::from_fn(|k| suspects[k].1), n_suspects)
+    }
+
+    /// What the isolation reads of each motor's telemetry.
+    fn motor_rows(&self, motor: &[MotorResidual; MOTORS]) -> [MotorRows; MOTORS] {
+        let suspect_z = self.config.suspect_z;
+        std::array::from_fn(|i| {
             let r = &motor[i];
             MotorRows {
-                rotor_class: decision::rotor_slows(r, cfg.suspect_z),
+                rotor_class: decision::rotor_slows(r, suspect_z),
                 unloaded: r.fresh && r.speed_known && r.unloaded,
                 speed_share: if r.speed_known {
                     r.speed_share
@@ -347,28 +452,18 @@ impl FusedFdi {
                 sample_s: r.sample_s,
                 drag_current_a: self.telemetry_gain(i) * self.models.motors[i].drag_current_a(),
             }
-        });
-        let was_alarmed = self.bank.alarmed();
-        let iso = if input.airborne {
-            self.bank.update(
-                t,
-                dt,
-                &body.e,
-                &body.sigma,
-                if body.advanced { body.h } else { 0.0 },
-                &sig,
-                &rows,
-                &judged,
-                &suspect_list[..n_suspects],
-                &self.status.failed,
-            )
-        } else {
-            self.bank.reset();
-            Isolation::default()
-        };
-        if iso.alarm && !was_alarmed {
-            self.telemetry.restart_load_tests();
-        }
+        })
+    }
+
+    /// The body observer learns its bias while airborne and quiet (faster while warming up).
+    fn learn_body_bias(
+        &mut self,
+        input: &FdiInput,
+        body: &BodyResidual,
+        iso: &Isolation,
+        warming: bool,
+    ) {
+        let cfg = &self.config;
         if input.airborne && (warming || !iso.alarm) && body.advanced {
             let tau = if warming {
                 0.1 * cfg.torque_bias_time_constant_s
@@ -377,6 +472,10 @@ impl FusedFdi {
             };
             self.body.learn_bias(body.h, tau);
         }
+    }
+
+    /// Keeps the largest share any motor alone was fitted outside the warm-up and settling.
+    fn track_peak_share(&mut self, t: f64, iso: &Isolation, warming: bool) {
         if !warming {
             for i in 0..MOTORS {
                 let (s, _) = iso.single[i];
@@ -385,7 +484,19 @@ impl FusedFdi {
                 }
             }
         }
-        // 3. Decision.
+    }
+
+    /// Stage 3: the decision's rules on the step's residuals and isolation; the verdicts.
+    fn decide(
+        &mut self,
+        input: &FdiInput,
+        res: &Residuals,
+        scored: &Scored,
+        warming: bool,
+    ) -> Vec<Verdict> {
+        let (t, dt) = (input.t, input.dt);
+        let (motor, body, iso) = (&res.motor, &res.body, &scored.iso);
+        let (rows, judged) = (&scored.rows, &scored.judged);
         let inputs: [MotorInputs; MOTORS] = std::array::from_fn(|i| MotorInputs {
             residual: &motor[i],
             failed: self.status.failed[i],
@@ -398,22 +509,8 @@ impl FusedFdi {
         let caught_up = (0..MOTORS)
             .all(|i| self.status.failed[i] || !motor[i].fresh || motor[i].sample_s >= iso.opened_s);
         let body_allowed = !warming && t >= self.settle_until_s && caught_up;
-        // A margin that one step's noise could give is no isolation; the same margin held
-        // over steps is (the residual's filters make the steps' margins correlated, hence the
-        // drift each step must beat).
-        for i in 0..MOTORS {
-            let margin = if iso.alarm && iso.best.set.contains(i) {
-                iso.best.score - iso.best_without[i]
-            } else {
-                0.0
-            };
-            let steps = dt / 0.004;
-            self.pair_evidence[i] =
-                (self.pair_evidence[i] + (margin - cfg.pair_drift) * steps).max(0.0);
-            if !iso.alarm {
-                self.pair_evidence[i] = 0.0;
-            }
-        }
+        self.accumulate_pair_evidence(dt, iso);
+        let cfg = &self.config;
         let pair_evidence = self.pair_evidence;
         let pair_margin = cfg.pair_margin;
         let bank = &self.bank;
@@ -433,7 +530,7 @@ impl FusedFdi {
             let mut without = iso.best_without[i];
             if !failed[j] && judged[j] && !iso.best.set.contains(j) && !iso.candidates.contains(j) {
                 let swapped =
-                    bank.fit_swapped(&iso.best.set, i, j, &body.e, &body.sigma, &rows, &failed);
+                    bank.fit_swapped(&iso.best.set, i, j, &body.e, &body.sigma, rows, &failed);
                 without = without.max(swapped.score);
             }
             iso.best.score - without >= pair_margin || pair_evidence[i] >= cfg.pair_cusum
@@ -443,15 +540,48 @@ impl FusedFdi {
         self.decision.update(
             dt,
             &inputs,
-            &iso,
+            iso,
             &body_fit,
             body_allowed,
             &pair_ok,
             &mut verdicts,
         );
-        let out = self.apply(t, &verdicts, &motor, &body, &iso);
-        self.last_motor = motor;
-        self.last_body = body;
+        verdicts
+    }
+
+    /// Each motor's evidence that the best set needs it rather than its partner.
+    fn accumulate_pair_evidence(&mut self, dt: f64, iso: &Isolation) {
+        let cfg = &self.config;
+        // A margin that one step's noise could give is no isolation; the same margin held
+        // over steps is (the residual's filters make the steps' margins correlated, hence the
+        // drift each step must beat).
+        for i in 0..MOTORS {
+            let margin = if iso.alarm && iso.best.set.contains(i) {
+                iso.best.score - iso.best_without[i]
+            } else {
+                0.0
+            };
+            let steps = dt / 0.004;
+            self.pair_evidence[i] =
+                (self.pair_evidence[i] + (margin - cfg.pair_drift) * steps).max(0.0);
+            if !iso.alarm {
+                self.pair_evidence[i] = 0.0;
+            }
+        }
+    }
+
+    /// Publication of the health: the verdicts written into the status, and the step's
+    /// residuals and isolation kept for diagnostics.
+    fn publish(
+        &mut self,
+        t: f64,
+        verdicts: &[Verdict],
+        res: Residuals,
+        iso: Isolation,
+    ) -> Vec<Detection> {
+        let out = self.apply(t, verdicts, &res.motor, &res.body, &iso);
+        self.last_motor = res.motor;
+        self.last_body = res.body;
         self.last_isolation = iso;
         out
     }
@@ -634,6 +764,33 @@ impl FusedFdi {
         }
         (forces, expected, sig)
     }
+}
+
+/// One step's residuals, handed from stage 1 to the isolation and the decision.
+struct Residuals {
+    motor: [MotorResidual; MOTORS],
+    body: BodyResidual,
+    /// Each motor's modelled force under each lag hypothesis, N.
+    forces: [[f64; MOTORS]; LAGS],
+    sig: Signatures,
+}
+
+/// The isolation of one step and what it was scored with that the decision reads again.
+struct Scored {
+    iso: Isolation,
+    rows: [MotorRows; MOTORS],
+    judged: [bool; MOTORS],
+}
+
+/// Yaw beyond what losing any four motors' drag could explain is a reaction the model does
+/// not have (a seized rotor's momentum dumped into the body, an ESC braking at its current
+/// limit): the excess is yaw's uncertainty, not evidence against a set.
+fn widen_yaw_beyond_drag(body: &mut BodyResidual, sig: &Signatures) {
+    let mut drags: [f64; MOTORS] = std::array::from_fn(|i| sig.alone[i][3].abs());
+    drags.sort_by(|a, b| b.total_cmp(a));
+    let explainable: f64 = drags[..isolation::MAX_SET].iter().sum();
+    let excess = (body.e[3].abs() - explainable).max(0.0);
+    body.sigma[3] = rss(body.sigma[3], excess);
 }
 
 /// `sqrt(a^2 + b^2)`, the root sum of squares of two standard deviations; infinite when
