@@ -175,32 +175,81 @@ impl MissionFollower {
         let Some(&item) = self.plan.items().get(self.index) else {
             return false;
         };
-        match (item, self.phase) {
-            (MissionItem::Takeoff { altitude_m }, Phase::Start) => {
+        match item {
+            MissionItem::Takeoff { altitude_m } => self.progress_takeoff(altitude_m, t, pos),
+            MissionItem::Waypoint {
+                position_m,
+                hold_s,
+                acceptance_radius_m,
+                ..
+            } => self.progress_waypoint(position_m, hold_s, acceptance_radius_m, t, pos),
+            MissionItem::ChangeSpeed { speed_m_s } => {
+                // Validated by the plan; re-checked so a bad value can never reach a generator.
+                if check_speed(speed_m_s).is_ok() {
+                    self.limits.max_speed_m_s = speed_m_s;
+                }
+                self.complete(t);
+                true
+            }
+            MissionItem::Delay { seconds } => self.progress_delay(seconds, t),
+            MissionItem::HoldUntil { time_s } => self.complete_if(t + TIME_SLACK_S >= time_s, t),
+            MissionItem::Land => self.progress_land(t, pos),
+            MissionItem::ReturnToLaunch => self.progress_return(t, pos),
+            MissionItem::Skip => {
+                self.complete(t);
+                true
+            }
+            MissionItem::Jump { target, repeat } => {
+                self.jump(target, repeat);
+                true
+            }
+        }
+    }
+
+    /// Completes the current item at `t` if `done`; whether it did.
+    fn complete_if(&mut self, done: bool, t: f64) -> bool {
+        if done {
+            self.complete(t);
+        }
+        done
+    }
+
+    /// Moves on past a phase the item cannot be in (e.g. a Takeoff holding) rather than stall.
+    fn skip_impossible_phase(&mut self) -> bool {
+        self.next();
+        true
+    }
+
+    /// A `Takeoff`: climbs straight up to `altitude_m`, done once there.
+    fn progress_takeoff(&mut self, altitude_m: f64, t: f64, pos: [f64; 3]) -> bool {
+        match self.phase {
+            Phase::Start => {
                 let p = self.reference_now().position;
                 self.start_segment([p[0], p[1], altitude_m], t);
                 true
             }
-            (MissionItem::Takeoff { .. }, Phase::Moving { .. }) => {
-                if self.segment_reached(pos, DEFAULT_ACCEPTANCE_RADIUS_M) {
-                    self.complete(t);
-                    true
-                } else {
-                    false
-                }
+            Phase::Moving { .. } => {
+                self.complete_if(self.segment_reached(pos, DEFAULT_ACCEPTANCE_RADIUS_M), t)
             }
-            (MissionItem::Waypoint { position_m, .. }, Phase::Start) => {
+            Phase::Holding { .. } => self.skip_impossible_phase(),
+        }
+    }
+
+    /// A `Waypoint`: flies to `position_m`, is reached once accepted there, then holds `hold_s`.
+    fn progress_waypoint(
+        &mut self,
+        position_m: [f64; 3],
+        hold_s: f64,
+        acceptance_radius_m: f64,
+        t: f64,
+        pos: [f64; 3],
+    ) -> bool {
+        match self.phase {
+            Phase::Start => {
                 self.start_segment(position_m, t);
                 true
             }
-            (
-                MissionItem::Waypoint {
-                    hold_s,
-                    acceptance_radius_m,
-                    ..
-                },
-                Phase::Moving { .. },
-            ) => {
+            Phase::Moving { .. } => {
                 if self.segment_reached(pos, acceptance_radius_m) {
                     self.reached.push(ItemReached {
                         index: self.index,
@@ -214,7 +263,7 @@ impl MissionFollower {
                     false
                 }
             }
-            (MissionItem::Waypoint { .. }, Phase::Holding { until_s }) => {
+            Phase::Holding { until_s } => {
                 if t + TIME_SLACK_S >= until_s {
                     self.next();
                     true
@@ -222,79 +271,51 @@ impl MissionFollower {
                     false
                 }
             }
-            (MissionItem::ChangeSpeed { speed_m_s }, _) => {
-                // Validated by the plan; re-checked so a bad value can never reach a generator.
-                if check_speed(speed_m_s).is_ok() {
-                    self.limits.max_speed_m_s = speed_m_s;
-                }
-                self.complete(t);
-                true
-            }
-            (MissionItem::Delay { seconds }, Phase::Start) => {
+        }
+    }
+
+    /// A `Delay`: holds for `seconds`, done when the time is up.
+    fn progress_delay(&mut self, seconds: f64, t: f64) -> bool {
+        match self.phase {
+            Phase::Start => {
                 self.phase = Phase::Holding {
                     until_s: t + seconds,
                 };
                 true
             }
-            (MissionItem::Delay { .. }, Phase::Holding { until_s }) => {
-                if t + TIME_SLACK_S >= until_s {
-                    self.complete(t);
-                    true
-                } else {
-                    false
-                }
-            }
-            (MissionItem::HoldUntil { time_s }, _) => {
-                if t + TIME_SLACK_S >= time_s {
-                    self.complete(t);
-                    true
-                } else {
-                    false
-                }
-            }
-            (MissionItem::Land, Phase::Start) => {
+            Phase::Holding { until_s } => self.complete_if(t + TIME_SLACK_S >= until_s, t),
+            Phase::Moving { .. } => self.skip_impossible_phase(),
+        }
+    }
+
+    /// A `Land`: descends straight down, done once landed.
+    fn progress_land(&mut self, t: f64, pos: [f64; 3]) -> bool {
+        match self.phase {
+            Phase::Start => {
                 let p = self.reference_now().position;
                 self.start_segment([p[0], p[1], 0.0], t);
                 true
             }
-            (MissionItem::Land, Phase::Moving { .. })
-            | (MissionItem::ReturnToLaunch, Phase::Moving { leg: 1 }) => {
-                if self.segment_landed(pos) {
-                    self.landed = true;
-                    self.complete(t);
-                    true
-                } else {
-                    false
-                }
-            }
-            (MissionItem::ReturnToLaunch, Phase::Start) if self.stop_at_return => {
+            Phase::Moving { .. } => self.complete_if_landed(t, pos),
+            Phase::Holding { .. } => self.skip_impossible_phase(),
+        }
+    }
+
+    /// A `ReturnToLaunch`: flies level to above the launch point (leg 0), then descends (leg 1),
+    /// done once landed; or stops the plan here if it was made to.
+    fn progress_return(&mut self, t: f64, pos: [f64; 3]) -> bool {
+        match self.phase {
+            Phase::Start if self.stop_at_return => {
                 self.stopped = true;
                 false
             }
-            (MissionItem::Skip, _) => {
-                self.complete(t);
-                true
-            }
-            (MissionItem::Jump { target, repeat }, _) => {
-                // PX4: jump while the item's count is below its repeat count, then go past it.
-                let count = self.jumps.get(self.index).copied().unwrap_or(u16::MAX);
-                if count < repeat && target < self.plan.len() {
-                    if let Some(c) = self.jumps.get_mut(self.index) {
-                        *c += 1;
-                    }
-                    self.index = target;
-                    self.phase = Phase::Start;
-                } else {
-                    self.next();
-                }
-                true
-            }
-            (MissionItem::ReturnToLaunch, Phase::Start) => {
+            Phase::Start => {
                 let p = self.reference_now().position;
                 self.start_segment([self.launch[0], self.launch[1], p[2]], t);
                 true
             }
-            (MissionItem::ReturnToLaunch, Phase::Moving { .. }) => {
+            Phase::Moving { leg: 1 } => self.complete_if_landed(t, pos),
+            Phase::Moving { .. } => {
                 if self.segment_reached(pos, DEFAULT_ACCEPTANCE_RADIUS_M) {
                     let p = self.reference_now().position;
                     self.start_segment([p[0], p[1], 0.0], t);
@@ -304,11 +325,33 @@ impl MissionFollower {
                     false
                 }
             }
-            // Combinations that cannot occur (e.g. a Takeoff holding): move on rather than stall.
-            _ => {
-                self.next();
-                true
+            Phase::Holding { .. } => self.skip_impossible_phase(),
+        }
+    }
+
+    /// The descent of a `Land` or `ReturnToLaunch`: completes the item once it has landed.
+    fn complete_if_landed(&mut self, t: f64, pos: [f64; 3]) -> bool {
+        if self.segment_landed(pos) {
+            self.landed = true;
+            self.complete(t);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// A `Jump` to `target`: taken while the item's count is below `repeat`, then passed.
+    fn jump(&mut self, target: usize, repeat: u16) {
+        // PX4: jump while the item's count is below its repeat count, then go past it.
+        let count = self.jumps.get(self.index).copied().unwrap_or(u16::MAX);
+        if count < repeat && target < self.plan.len() {
+            if let Some(c) = self.jumps.get_mut(self.index) {
+                *c += 1;
             }
+            self.index = target;
+            self.phase = Phase::Start;
+        } else {
+            self.next();
         }
     }
 
