@@ -257,6 +257,41 @@ impl Receiver {
 
     /// Takes one frame received at `now_s`; returns the transfer it completes, if any.
     pub fn accept(&mut self, frame: &CanFrame, now_s: f64) -> Option<Transfer> {
+        let f = self.message_frame(frame)?;
+        let tail = f.tail;
+        let key = (f.source_node, f.data_type_id);
+        let fresh = !self.states.contains_key(&key);
+        let state = self.states.entry(key).or_default();
+        if !follow_transfer(state, &mut self.stats, tail, fresh, now_s) {
+            return None;
+        }
+        let single = tail.start_of_transfer && tail.end_of_transfer;
+        if !append_frame(state, &mut self.stats, tail, f.data, f.sub.max_payload) {
+            return None;
+        }
+        if !tail.end_of_transfer {
+            return None;
+        }
+
+        let assembled = std::mem::take(&mut state.payload);
+        let transfer_id = state.transfer_id;
+        let timestamp_s = state.timestamp_s;
+        restart(state);
+        let payload = self.checked_payload(f.sub, assembled, single)?;
+        self.stats.transfers += 1;
+        Some(Transfer {
+            priority: f.priority,
+            data_type_id: f.data_type_id,
+            source_node: f.source_node,
+            transfer_id,
+            payload,
+            timestamp_s,
+        })
+    }
+
+    /// The ID fields, tail byte and data of a frame of a subscribed message type, with its
+    /// subscription; `None` (counted malformed, or ignored) for anything else.
+    fn message_frame<'a>(&mut self, frame: &'a CanFrame) -> Option<MessageFrame<'a>> {
         let (&tail_byte, data) = match frame.data().split_last() {
             Some(split) => split,
             None => {
@@ -279,59 +314,24 @@ impl Receiver {
             self.stats.ignored += 1;
             return None;
         };
-        let tail = TailByte::from_byte(tail_byte);
-        let key = (source_node, data_type_id);
-        let fresh = !self.states.contains_key(&key);
-        let state = self.states.entry(key).or_default();
+        Some(MessageFrame {
+            priority,
+            data_type_id,
+            source_node,
+            tail: TailByte::from_byte(tail_byte),
+            data,
+            sub,
+        })
+    }
 
-        let timed_out = now_s - state.timestamp_s > TRANSFER_ID_TIMEOUT_S;
-        let not_previous = forward_distance(tail.transfer_id, state.transfer_id) > 1;
-        if fresh || timed_out || (tail.start_of_transfer && not_previous) {
-            state.transfer_id = tail.transfer_id;
-            state.payload.clear();
-            state.toggle = false;
-            if fresh {
-                state.timestamp_s = now_s;
-            }
-            if !tail.start_of_transfer {
-                state.transfer_id = (tail.transfer_id + 1) & 0x1F;
-                self.stats.missed_start += 1;
-                return None;
-            }
-        }
-        if tail.toggle != state.toggle {
-            self.stats.toggle_errors += 1;
-            return None;
-        }
-        if tail.transfer_id != state.transfer_id {
-            self.stats.transfer_id_errors += 1;
-            return None;
-        }
-        if tail.start_of_transfer {
-            state.timestamp_s = now_s;
-            state.payload.clear();
-        }
-        let single = tail.start_of_transfer && tail.end_of_transfer;
-        // Every frame of a multi-frame transfer but the last is full; no transfer outgrows its
-        // type (its CRC included).
-        if (!tail.end_of_transfer && data.len() != FRAME_PAYLOAD)
-            || state.payload.len() + data.len() > sub.max_payload + 2
-        {
-            self.stats.malformed += 1;
-            restart(state);
-            return None;
-        }
-        state.payload.extend_from_slice(data);
-        state.toggle = !state.toggle;
-        self.stats.frames += 1;
-        if !tail.end_of_transfer {
-            return None;
-        }
-
-        let assembled = std::mem::take(&mut state.payload);
-        let transfer_id = state.transfer_id;
-        let timestamp_s = state.timestamp_s;
-        restart(state);
+    /// The payload of a finished transfer, a multi-frame one's CRC checked and taken off; `None`
+    /// (counted) when it is too short, its CRC does not match or it outgrows its type.
+    fn checked_payload(
+        &mut self,
+        sub: Subscription,
+        assembled: Vec<u8>,
+        single: bool,
+    ) -> Option<Vec<u8>> {
         let payload = if single {
             assembled
         } else {
@@ -352,16 +352,84 @@ impl Receiver {
             self.stats.malformed += 1;
             return None;
         }
-        self.stats.transfers += 1;
-        Some(Transfer {
-            priority,
-            data_type_id,
-            source_node,
-            transfer_id,
-            payload,
-            timestamp_s,
-        })
+        Some(payload)
     }
+}
+
+/// A frame of a subscribed message type, taken apart.
+struct MessageFrame<'a> {
+    priority: u8,
+    data_type_id: u16,
+    source_node: u8,
+    tail: TailByte,
+    /// The frame's data without the tail byte.
+    data: &'a [u8],
+    sub: Subscription,
+}
+
+/// The specification's state update for a frame with `tail` (`fresh`: the first of its
+/// descriptor): starts over on a new transfer ID or after the timeout, and drops (and counts)
+/// a frame out of sequence; whether the frame belongs to the transfer in progress.
+fn follow_transfer(
+    state: &mut RxState,
+    stats: &mut RxStats,
+    tail: TailByte,
+    fresh: bool,
+    now_s: f64,
+) -> bool {
+    let timed_out = now_s - state.timestamp_s > TRANSFER_ID_TIMEOUT_S;
+    let not_previous = forward_distance(tail.transfer_id, state.transfer_id) > 1;
+    if fresh || timed_out || (tail.start_of_transfer && not_previous) {
+        state.transfer_id = tail.transfer_id;
+        state.payload.clear();
+        state.toggle = false;
+        if fresh {
+            state.timestamp_s = now_s;
+        }
+        if !tail.start_of_transfer {
+            state.transfer_id = (tail.transfer_id + 1) & 0x1F;
+            stats.missed_start += 1;
+            return false;
+        }
+    }
+    if tail.toggle != state.toggle {
+        stats.toggle_errors += 1;
+        return false;
+    }
+    if tail.transfer_id != state.transfer_id {
+        stats.transfer_id_errors += 1;
+        return false;
+    }
+    if tail.start_of_transfer {
+        state.timestamp_s = now_s;
+        state.payload.clear();
+    }
+    true
+}
+
+/// Appends a frame's `data` to the transfer in progress; a short non-final frame, or a
+/// transfer outgrowing `max_payload` (and its CRC), is counted malformed and the transfer
+/// dropped instead. Whether it was appended.
+fn append_frame(
+    state: &mut RxState,
+    stats: &mut RxStats,
+    tail: TailByte,
+    data: &[u8],
+    max_payload: usize,
+) -> bool {
+    // Every frame of a multi-frame transfer but the last is full; no transfer outgrows its
+    // type (its CRC included).
+    if (!tail.end_of_transfer && data.len() != FRAME_PAYLOAD)
+        || state.payload.len() + data.len() > max_payload + 2
+    {
+        stats.malformed += 1;
+        restart(state);
+        return false;
+    }
+    state.payload.extend_from_slice(data);
+    state.toggle = !state.toggle;
+    stats.frames += 1;
+    true
 }
 
 /// After a finished (or abandoned) transfer: expect the next transfer ID from its first frame.
