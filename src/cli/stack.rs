@@ -5,12 +5,15 @@
 use super::{parse_strategy, Usage};
 use anyhow::Context;
 use octoftc::bridge::frames::GeoOrigin;
-use octoftc::bridge::link::{self, LinkAddress};
+use octoftc::bridge::link::{self, LinkAddress, LinkEvent};
 use octoftc::bridge::{self, tlog::Tlog, Bridge, BridgeChannels, BridgeConfig};
 use octoftc::ftc::StrategyKind;
-use octoftc::params::ParamStore;
-use octoftc::runtime::{self, FlightHal, PacedClock, Vehicle, VehicleLinks};
-use std::path::PathBuf;
+use octoftc::params::{Model, ParamStore};
+use octoftc::runtime::{
+    self, FlightHal, LogSample, PacedClock, TimingSummary, Vehicle, VehicleLinks,
+};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -209,7 +212,7 @@ pub fn run<H: FlightHal + 'static>(
     addresses: Vec<LinkAddress>,
     vehicle: Vehicle<H>,
     vlinks: VehicleLinks,
-    mut clock: PacedClock,
+    clock: PacedClock,
     facts: VehicleFacts,
 ) -> anyhow::Result<()> {
     let Prepared {
@@ -226,58 +229,28 @@ pub fn run<H: FlightHal + 'static>(
         max_speed_rad_s: max_speed,
         hover_speed_rad_s: hover_speed,
     } = facts;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .thread_name("octoftc-io")
-        .build()?;
+    let rt = io_runtime()?;
     let stop = Arc::new(AtomicBool::new(false));
-    let stop_loop = stop.clone();
-    let duration = args.duration;
-    let control = std::thread::Builder::new()
-        .name("control".into())
-        .spawn(move || {
-            raise_loop_priority();
-            let (timing, _hal) = vehicle.run(&mut clock, &stop_loop, duration);
-            timing
-        })?;
+    let control = spawn_control_loop(vehicle, clock, stop.clone(), args.duration)?;
 
     let result: anyhow::Result<()> = rt.block_on(async {
         let (link_tx, link_rx) = tokio::sync::mpsc::channel(bridge::LINK_EVENT_CAPACITY);
-        let mut opened = Vec::new();
-        for a in &addresses {
-            let local = link::open(a, link_tx.clone()).await.with_context(|| format!("opening MAVLink link {a}"))?;
-            opened.push((a.clone(), local));
-        }
-        drop(link_tx);
-        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        let opened = open_links(&addresses, link_tx).await?;
         let log_dir = args.state_dir.join("logs");
-        let (tlog, tlog_task, csv_task, tlog_path, csv_path) = if args.no_logs {
-            drop(vlinks.log);
-            (None, None, None, None, None)
-        } else {
-            let tp = log_dir.join(format!("{stamp}-{}.tlog", std::process::id()));
-            let cp = log_dir.join(format!("{stamp}-{}.csv", std::process::id()));
-            let max_bytes = (model.tlog_max_mb * 1e6) as u64;
-            let (t, task) = Tlog::create(&tp, max_bytes).with_context(|| format!("creating {}", tp.display()))?;
-            let csv = runtime::flightlog::spawn_writer(&cp, vlinks.log).with_context(|| format!("creating {}", cp.display()))?;
-            (Some(t), Some(task), Some(csv), Some(tp), Some(cp))
-        };
-        println!("{banner}");
-        for (a, local) in &opened {
-            match local {
-                Some(l) => println!("  MAVLink link {a} (local {l})"),
-                None => println!("  MAVLink link {a}"),
-            }
-        }
-        println!("  connect: QGroundControl listens on UDP 14550 by default; pymavlink: mavutil.mavlink_connection('udpin:0.0.0.0:14550'); MAVSDK: add_any_connection('udpin://0.0.0.0:14540')");
-        println!("  parameters: {}", params_path.display());
-        if let (Some(t), Some(c)) = (&tlog_path, &csv_path) {
-            println!("  logs: {} and {}", t.display(), c.display());
-        }
-        println!("  Ctrl-C stops");
-        use std::io::Write;
-        let _ = std::io::stdout().flush();
+        let RunLogs {
+            tlog,
+            tlog_task,
+            csv_task,
+            tlog_path,
+            csv_path,
+        } = open_logs(args.no_logs, &log_dir, &model, vlinks.log)?;
+        print_banner(
+            &banner,
+            &opened,
+            &params_path,
+            tlog_path.as_deref(),
+            csv_path.as_deref(),
+        );
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let store_cfg = BridgeConfig {
             origin,
@@ -295,51 +268,195 @@ pub fn run<H: FlightHal + 'static>(
         let bridge = Bridge::new(
             store_cfg,
             store,
-            BridgeChannels { requests: vlinks.requests, telemetry: vlinks.telemetry, events: vlinks.events, links: link_rx },
+            BridgeChannels {
+                requests: vlinks.requests,
+                telemetry: vlinks.telemetry,
+                events: vlinks.events,
+                links: link_rx,
+            },
             tlog,
         );
         let bridge_task = tokio::spawn(bridge.run(stop_rx));
-        tokio::select! {
-            _ = tokio::signal::ctrl_c() => tracing::info!("Ctrl-C: stopping"),
-            _ = terminate() => tracing::info!("SIGTERM: stopping"),
-            _ = async { while !stop.load(Ordering::Relaxed) && !control_finished(&control) { tokio::time::sleep(std::time::Duration::from_millis(20)).await } } => {}
-        }
+        wait_for_stop(&stop, &control).await;
         stop.store(true, Ordering::Relaxed);
-        // A second signal, or a shutdown that hangs, still ends the process.
-        tokio::spawn(async {
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = terminate() => {}
-            }
-            eprintln!("second signal: exiting at once");
-            std::process::exit(130);
-        });
-        std::thread::spawn(|| {
-            std::thread::sleep(SHUTDOWN_GRACE);
-            eprintln!("shutdown took more than {} s: exiting", SHUTDOWN_GRACE.as_secs());
-            std::process::exit(1);
-        });
-        let _ = stop_tx.send(true);
-        let _ = bridge_task.await;
-        if let Some(t) = tlog_task {
-            let _ = t.await;
-        }
-        if let Some(c) = csv_task {
-            let _ = c.await;
-        }
+        arm_shutdown_backstops();
+        stop_io(stop_tx, bridge_task, tlog_task, csv_task).await;
         Ok(())
     });
     stop.store(true, Ordering::Relaxed);
     let timing = control
         .join()
         .map_err(|_| anyhow::anyhow!("the control loop panicked"))?;
+    print_timing(&timing)?;
+    rt.shutdown_timeout(std::time::Duration::from_millis(200));
+    result
+}
+
+/// The runtime of the links, the bridge and the logs: two worker threads.
+fn io_runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .thread_name("octoftc-io")
+        .build()
+}
+
+/// Starts the control loop on its own thread at real-time priority; it runs until `stop` or
+/// `duration` and hands back its timing.
+fn spawn_control_loop<H: FlightHal + 'static>(
+    vehicle: Vehicle<H>,
+    mut clock: PacedClock,
+    stop_loop: Arc<AtomicBool>,
+    duration: Option<f64>,
+) -> std::io::Result<std::thread::JoinHandle<TimingSummary>> {
+    std::thread::Builder::new()
+        .name("control".into())
+        .spawn(move || {
+            raise_loop_priority();
+            let (timing, _hal) = vehicle.run(&mut clock, &stop_loop, duration);
+            timing
+        })
+}
+
+/// Opens every MAVLink link of `addresses`, their events going to `link_tx`; each address with
+/// its local socket address (where it has one).
+async fn open_links(
+    addresses: &[LinkAddress],
+    link_tx: tokio::sync::mpsc::Sender<LinkEvent>,
+) -> anyhow::Result<Vec<(LinkAddress, Option<SocketAddr>)>> {
+    let mut opened = Vec::new();
+    for a in addresses {
+        let local = link::open(a, link_tx.clone())
+            .await
+            .with_context(|| format!("opening MAVLink link {a}"))?;
+        opened.push((a.clone(), local));
+    }
+    drop(link_tx);
+    Ok(opened)
+}
+
+/// This run's .tlog and flight CSV: the tlog for the bridge, the writer tasks to await at the
+/// end and the paths (all `None` with `--no-logs`).
+struct RunLogs {
+    tlog: Option<Tlog>,
+    tlog_task: Option<tokio::task::JoinHandle<()>>,
+    csv_task: Option<tokio::task::JoinHandle<()>>,
+    tlog_path: Option<PathBuf>,
+    csv_path: Option<PathBuf>,
+}
+
+/// Creates the .tlog and the flight CSV (fed from `log`) in `log_dir`, named after the time
+/// (Unix, s) and the process id; with `no_logs` just drops `log`.
+fn open_logs(
+    no_logs: bool,
+    log_dir: &Path,
+    model: &Model,
+    log: tokio::sync::mpsc::Receiver<LogSample>,
+) -> anyhow::Result<RunLogs> {
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (tlog, tlog_task, csv_task, tlog_path, csv_path) = if no_logs {
+        drop(log);
+        (None, None, None, None, None)
+    } else {
+        let tp = log_dir.join(format!("{stamp}-{}.tlog", std::process::id()));
+        let cp = log_dir.join(format!("{stamp}-{}.csv", std::process::id()));
+        let max_bytes = (model.tlog_max_mb * 1e6) as u64;
+        let (t, task) =
+            Tlog::create(&tp, max_bytes).with_context(|| format!("creating {}", tp.display()))?;
+        let csv = runtime::flightlog::spawn_writer(&cp, log)
+            .with_context(|| format!("creating {}", cp.display()))?;
+        (Some(t), Some(task), Some(csv), Some(tp), Some(cp))
+    };
+    Ok(RunLogs {
+        tlog,
+        tlog_task,
+        csv_task,
+        tlog_path,
+        csv_path,
+    })
+}
+
+/// Prints the banner: the links, how to connect, where the parameters and logs are.
+fn print_banner(
+    banner: &str,
+    opened: &[(LinkAddress, Option<SocketAddr>)],
+    params_path: &Path,
+    tlog_path: Option<&Path>,
+    csv_path: Option<&Path>,
+) {
+    println!("{banner}");
+    for (a, local) in opened {
+        match local {
+            Some(l) => println!("  MAVLink link {a} (local {l})"),
+            None => println!("  MAVLink link {a}"),
+        }
+    }
+    println!("  connect: QGroundControl listens on UDP 14550 by default; pymavlink: mavutil.mavlink_connection('udpin:0.0.0.0:14550'); MAVSDK: add_any_connection('udpin://0.0.0.0:14540')");
+    println!("  parameters: {}", params_path.display());
+    if let (Some(t), Some(c)) = (tlog_path, csv_path) {
+        println!("  logs: {} and {}", t.display(), c.display());
+    }
+    println!("  Ctrl-C stops");
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+}
+
+/// Waits for Ctrl-C, SIGTERM, a stop (a shutdown command) or the end of the control loop.
+async fn wait_for_stop<T>(stop: &AtomicBool, control: &std::thread::JoinHandle<T>) {
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => tracing::info!("Ctrl-C: stopping"),
+        _ = terminate() => tracing::info!("SIGTERM: stopping"),
+        _ = async { while !stop.load(Ordering::Relaxed) && !control_finished(control) { tokio::time::sleep(std::time::Duration::from_millis(20)).await } } => {}
+    }
+}
+
+/// Once stopping: a second signal, or a shutdown that hangs, still ends the process.
+fn arm_shutdown_backstops() {
+    tokio::spawn(async {
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = terminate() => {}
+        }
+        eprintln!("second signal: exiting at once");
+        std::process::exit(130);
+    });
+    std::thread::spawn(|| {
+        std::thread::sleep(SHUTDOWN_GRACE);
+        eprintln!(
+            "shutdown took more than {} s: exiting",
+            SHUTDOWN_GRACE.as_secs()
+        );
+        std::process::exit(1);
+    });
+}
+
+/// Tells the bridge to stop and waits for it and for the log writers to finish.
+async fn stop_io<T>(
+    stop_tx: tokio::sync::watch::Sender<bool>,
+    bridge_task: tokio::task::JoinHandle<T>,
+    tlog_task: Option<tokio::task::JoinHandle<()>>,
+    csv_task: Option<tokio::task::JoinHandle<()>>,
+) {
+    let _ = stop_tx.send(true);
+    let _ = bridge_task.await;
+    if let Some(t) = tlog_task {
+        let _ = t.await;
+    }
+    if let Some(c) = csv_task {
+        let _ = c.await;
+    }
+}
+
+/// Prints the control loop's timing, in words and as JSON.
+fn print_timing(timing: &TimingSummary) -> anyhow::Result<()> {
     println!(
         "loop timing: {} steps at {:.0} us, jitter p50 {:.0} us p99 {:.0} us max {:.0} us, compute p99 {:.0} us, overruns {}, skipped {}",
         timing.steps, timing.period_us, timing.jitter_p50_us, timing.jitter_p99_us, timing.jitter_max_us, timing.compute_p99_us, timing.overruns, timing.skipped
     );
-    println!("loop timing json: {}", serde_json::to_string(&timing)?);
-    rt.shutdown_timeout(std::time::Duration::from_millis(200));
-    result
+    println!("loop timing json: {}", serde_json::to_string(timing)?);
+    Ok(())
 }
 
 /// How long a stop may take (logs flushed, the loop joined) before the process just exits.
