@@ -7,6 +7,7 @@ use super::Usage;
 use octoftc::config::Config;
 use octoftc::fdi::FdiMode;
 use octoftc::flight::FlightController;
+use octoftc::ftc::StrategyKind;
 use octoftc::runtime::{self, DeviceHal, NoBattery, PacedClock, Vehicle};
 use octoftc_hal::can::{open_esc, EscConfig, EscDevice};
 use octoftc_hal::mavlink_source::{
@@ -97,50 +98,14 @@ fn serve(
     // One clock origin for every device and for the loop's paced clock.
     let start = Instant::now();
     let device_clock: Arc<dyn SampleClock> = Arc::new(MonotonicClock::starting_at(start));
-    let esc_clock: Box<dyn FnMut() -> f64 + Send> = {
-        let c = device_clock.clone();
-        Box::new(move || c.now_s())
-    };
-    let esc = open_esc(
-        &devices.esc,
-        EscConfig::for_airframe(&config.airframe),
-        esc_clock,
-    )
-    .map_err(|e| anyhow::anyhow!("--esc {}: {e}", devices.esc))?;
     let options = LinkOptions::default();
-    let imu = MavlinkImu::spawn(
-        &devices.imu,
-        Receiver::new(ImuParser::new(RateSource::Auto)),
-        device_clock.clone(),
-        options,
-    )
-    .map_err(|e| anyhow::anyhow!("--imu {}: {e}", devices.imu))?;
-    let position = MavlinkPosition::spawn(
-        &devices.position,
-        Receiver::new(PositionParser::default()),
-        device_clock.clone(),
-        options,
-    )
-    .map_err(|e| anyhow::anyhow!("--position {}: {e}", devices.position))?;
+    let OpenedDevices { esc, imu, position } =
+        open_devices(&devices, &config, &device_clock, options)?;
     let controller = FlightController::new(&config, model.strategy, FdiMode::default(), Vec::new());
     let period_s = controller.period_s();
     // Real devices: a late loop skips the steps it missed (runtime::clock).
     let clock = PacedClock::for_devices(start);
-    let facts = |kind: &str| {
-        VehicleFacts {
-        banner: format!(
-            "octoftc: coaxial octorotor on {kind}, strategy {}, loop {:.0} Hz\n  ESCs {}\n  IMU {}\n  position {}",
-            model.strategy.paper_name(),
-            1.0 / period_s,
-            devices.esc,
-            devices.imu,
-            devices.position
-        ),
-        simulation: false,
-        max_speed_rad_s: config.airframe.max_motor_speed_rad_s(),
-        hover_speed_rad_s: config.airframe.hover_speed_rad_s(),
-    }
-    };
+    let facts = |kind: &str| vehicle_facts(kind, model.strategy, period_s, &devices, &config);
     let (vch, vlinks) = runtime::vehicle::channels(Vehicle::<
         DeviceHal<Esc, MavlinkImu, MavlinkPosition, NoBattery>,
     >::initial_telemetry(&controller));
@@ -182,5 +147,70 @@ fn serve(
                 facts("devices (no battery monitor)"),
             )
         }
+    }
+}
+
+/// The devices opened, every one stamping its samples with the same clock.
+struct OpenedDevices {
+    esc: Esc,
+    imu: MavlinkImu,
+    position: MavlinkPosition,
+}
+
+/// Opens the ESCs, the IMU and the position source of `devices` (the battery monitor is
+/// opened with the vehicle); an error names the option.
+fn open_devices(
+    devices: &Devices,
+    config: &Config,
+    device_clock: &Arc<dyn SampleClock>,
+    options: LinkOptions,
+) -> anyhow::Result<OpenedDevices> {
+    let esc_clock: Box<dyn FnMut() -> f64 + Send> = {
+        let c = device_clock.clone();
+        Box::new(move || c.now_s())
+    };
+    let esc = open_esc(
+        &devices.esc,
+        EscConfig::for_airframe(&config.airframe),
+        esc_clock,
+    )
+    .map_err(|e| anyhow::anyhow!("--esc {}: {e}", devices.esc))?;
+    let imu = MavlinkImu::spawn(
+        &devices.imu,
+        Receiver::new(ImuParser::new(RateSource::Auto)),
+        device_clock.clone(),
+        options,
+    )
+    .map_err(|e| anyhow::anyhow!("--imu {}: {e}", devices.imu))?;
+    let position = MavlinkPosition::spawn(
+        &devices.position,
+        Receiver::new(PositionParser::default()),
+        device_clock.clone(),
+        options,
+    )
+    .map_err(|e| anyhow::anyhow!("--position {}: {e}", devices.position))?;
+    Ok(OpenedDevices { esc, imu, position })
+}
+
+/// What the bridge says of the vehicle, flying on `kind` of devices.
+fn vehicle_facts(
+    kind: &str,
+    strategy: StrategyKind,
+    period_s: f64,
+    devices: &Devices,
+    config: &Config,
+) -> VehicleFacts {
+    VehicleFacts {
+        banner: format!(
+            "octoftc: coaxial octorotor on {kind}, strategy {}, loop {:.0} Hz\n  ESCs {}\n  IMU {}\n  position {}",
+            strategy.paper_name(),
+            1.0 / period_s,
+            devices.esc,
+            devices.imu,
+            devices.position
+        ),
+        simulation: false,
+        max_speed_rad_s: config.airframe.max_motor_speed_rad_s(),
+        hover_speed_rad_s: config.airframe.hover_speed_rad_s(),
     }
 }
