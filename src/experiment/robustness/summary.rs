@@ -329,140 +329,219 @@ fn max_nan(a: f64, b: f64) -> f64 {
     }
 }
 
-impl GroupStats {
-    /// The figures of a group's records (given in canonical order).
-    pub fn of(key: GroupKey, records: &[&RobustRecord]) -> Self {
-        let mut outcomes = Outcomes::default();
-        let mut beyond_land = Outcomes::default();
-        let mut beyond_uncontrollable = Outcomes::default();
-        let mut latencies = Vec::new();
-        let mut estimate_errors = Vec::new();
-        let (mut injected, mut missed, mut with_miss, mut fa, mut with_fa) = (0, 0, 0, 0, 0);
-        let (mut thrust_losses, mut missed_idled, mut healthy, mut handed_back) = (0, 0, 0, 0);
-        let (mut sensor_faults, mut sensor_read, mut reconfigured) = (0, 0, 0);
-        let mut sizes: Vec<SetSizeStats> = Vec::new();
-        let mut missed_survived = 0;
-        let mut beyond = 0;
-        let mut max = [f64::NAN; 3];
-        let mut rms_sum = [0.0; 3];
-        let mut yaw = f64::NAN;
-        let mut survived = 0;
-        let (mut sat_sum, mut sat_max) = (0.0, f64::NAN);
-        for r in records {
-            outcomes.add(r.outcome);
-            injected += r.injections.len();
-            thrust_losses += r.injections.iter().filter(|i| i.thrust_loss).count();
-            missed += r.missed;
-            missed_idled += r.missed_idled;
-            healthy += r.healthy_declared;
-            handed_back += r.handed_back;
-            sensor_faults += r.injections.iter().filter(|i| !i.thrust_loss).count();
-            sensor_read += r.injections.iter().filter(|i| i.read_as_sensor).count();
-            reconfigured += usize::from(r.reconfigured);
-            if key.sequence == SequenceKind::Simultaneous {
-                let size = r.injections.len();
-                let at = match sizes.binary_search_by_key(&size, |s| s.size) {
-                    Ok(at) => at,
-                    Err(at) => {
-                        sizes.insert(
-                            at,
-                            SetSizeStats {
-                                size,
-                                flights: 0,
-                                survived: 0,
-                                outcomes: Outcomes::default(),
-                            },
-                        );
-                        at
-                    }
-                };
-                let s = &mut sizes[at];
-                s.flights += 1;
-                s.survived += usize::from(r.survived);
-                s.outcomes.add(r.outcome);
-            }
-            with_miss += usize::from(r.missed > 0);
-            fa += r.false_alarms;
-            with_fa += usize::from(r.false_alarms > 0);
-            latencies.extend(r.injections.iter().filter_map(|i| i.latency_s));
-            // Partial losses: how far the declared effectiveness is from the truth 1 s on.
-            estimate_errors.extend(
-                r.injections
-                    .iter()
-                    .filter(|i| i.class == "partial")
-                    .filter_map(|i| i.declared_after_1s.map(|d| (d - i.effectiveness).abs())),
-            );
-            match r.injections.last().map(|i| i.set_decision.as_str()) {
-                Some("land") => {
-                    beyond += 1;
-                    beyond_land.add(r.outcome);
-                }
-                Some("uncontrollable") => {
-                    beyond += 1;
-                    beyond_uncontrollable.add(r.outcome);
-                }
-                _ => {}
-            }
-            if r.survived {
-                survived += 1;
-                missed_survived += r.missed;
-                let m = r.max.to_array();
-                let s = r.rms.to_array();
-                for i in 0..3 {
-                    max[i] = max_nan(max[i], m[i]);
-                    rms_sum[i] += s[i];
-                }
-                yaw = max_nan(yaw, r.max_yaw_error_deg);
-            }
-            sat_sum += r.saturated_time_s;
-            sat_max = max_nan(sat_max, r.saturated_time_s);
+/// Running totals over a group's records, in the order they come (what [`GroupStats::of`]
+/// sums up).
+struct GroupTally {
+    outcomes: Outcomes,
+    beyond_land: Outcomes,
+    beyond_uncontrollable: Outcomes,
+    latencies: Vec<f64>,
+    estimate_errors: Vec<f64>,
+    injected: usize,
+    missed: usize,
+    with_miss: usize,
+    fa: usize,
+    with_fa: usize,
+    thrust_losses: usize,
+    missed_idled: usize,
+    healthy: usize,
+    handed_back: usize,
+    sensor_faults: usize,
+    sensor_read: usize,
+    reconfigured: usize,
+    sizes: Vec<SetSizeStats>,
+    missed_survived: usize,
+    beyond: usize,
+    max: [f64; 3],
+    rms_sum: [f64; 3],
+    yaw: f64,
+    survived: usize,
+    sat_sum: f64,
+    sat_max: f64,
+}
+
+impl GroupTally {
+    /// Nothing counted yet (the largest errors NaN until a flight survives).
+    fn new() -> Self {
+        Self {
+            outcomes: Outcomes::default(),
+            beyond_land: Outcomes::default(),
+            beyond_uncontrollable: Outcomes::default(),
+            latencies: Vec::new(),
+            estimate_errors: Vec::new(),
+            injected: 0,
+            missed: 0,
+            with_miss: 0,
+            fa: 0,
+            with_fa: 0,
+            thrust_losses: 0,
+            missed_idled: 0,
+            healthy: 0,
+            handed_back: 0,
+            sensor_faults: 0,
+            sensor_read: 0,
+            reconfigured: 0,
+            sizes: Vec::new(),
+            missed_survived: 0,
+            beyond: 0,
+            max: [f64::NAN; 3],
+            rms_sum: [0.0; 3],
+            yaw: f64::NAN,
+            survived: 0,
+            sat_sum: 0.0,
+            sat_max: f64::NAN,
         }
+    }
+
+    /// Counts one flight (`simultaneous`: also by the size of its failed set).
+    fn add(&mut self, r: &RobustRecord, simultaneous: bool) {
+        self.outcomes.add(r.outcome);
+        self.injected += r.injections.len();
+        self.thrust_losses += r.injections.iter().filter(|i| i.thrust_loss).count();
+        self.missed += r.missed;
+        self.missed_idled += r.missed_idled;
+        self.healthy += r.healthy_declared;
+        self.handed_back += r.handed_back;
+        self.sensor_faults += r.injections.iter().filter(|i| !i.thrust_loss).count();
+        self.sensor_read += r.injections.iter().filter(|i| i.read_as_sensor).count();
+        self.reconfigured += usize::from(r.reconfigured);
+        if simultaneous {
+            self.add_set_size(r);
+        }
+        self.with_miss += usize::from(r.missed > 0);
+        self.fa += r.false_alarms;
+        self.with_fa += usize::from(r.false_alarms > 0);
+        self.latencies
+            .extend(r.injections.iter().filter_map(|i| i.latency_s));
+        // Partial losses: how far the declared effectiveness is from the truth 1 s on.
+        self.estimate_errors.extend(
+            r.injections
+                .iter()
+                .filter(|i| i.class == "partial")
+                .filter_map(|i| i.declared_after_1s.map(|d| (d - i.effectiveness).abs())),
+        );
+        self.add_beyond(r);
+        if r.survived {
+            self.add_survived(r);
+        }
+        self.sat_sum += r.saturated_time_s;
+        self.sat_max = max_nan(self.sat_max, r.saturated_time_s);
+    }
+
+    /// Counts a `simultaneous` flight under the size of its set (sizes kept in order).
+    fn add_set_size(&mut self, r: &RobustRecord) {
+        let size = r.injections.len();
+        let at = match self.sizes.binary_search_by_key(&size, |s| s.size) {
+            Ok(at) => at,
+            Err(at) => {
+                self.sizes.insert(
+                    at,
+                    SetSizeStats {
+                        size,
+                        flights: 0,
+                        survived: 0,
+                        outcomes: Outcomes::default(),
+                    },
+                );
+                at
+            }
+        };
+        let s = &mut self.sizes[at];
+        s.flights += 1;
+        s.survived += usize::from(r.survived);
+        s.outcomes.add(r.outcome);
+    }
+
+    /// Counts a flight whose last failure set is one the policy lands on or calls
+    /// uncontrollable.
+    fn add_beyond(&mut self, r: &RobustRecord) {
+        match r.injections.last().map(|i| i.set_decision.as_str()) {
+            Some("land") => {
+                self.beyond += 1;
+                self.beyond_land.add(r.outcome);
+            }
+            Some("uncontrollable") => {
+                self.beyond += 1;
+                self.beyond_uncontrollable.add(r.outcome);
+            }
+            _ => {}
+        }
+    }
+
+    /// Counts a survived flight: its misses and tracking errors.
+    fn add_survived(&mut self, r: &RobustRecord) {
+        self.survived += 1;
+        self.missed_survived += r.missed;
+        let m = r.max.to_array();
+        let s = r.rms.to_array();
+        for i in 0..3 {
+            self.max[i] = max_nan(self.max[i], m[i]);
+            self.rms_sum[i] += s[i];
+        }
+        self.yaw = max_nan(self.yaw, r.max_yaw_error_deg);
+    }
+
+    /// The group's figures from the totals over all its `records`.
+    fn into_stats(self, key: GroupKey, records: &[&RobustRecord]) -> GroupStats {
+        let survived = self.survived;
         let rms = if survived > 0 {
-            rms_sum.map(|s| s / survived as f64)
+            self.rms_sum.map(|s| s / survived as f64)
         } else {
             [f64::NAN; 3]
         };
-        Self {
+        let (injected, healthy) = (self.injected, self.healthy);
+        GroupStats {
             key,
             flights: records.len(),
             survived,
-            outcomes,
+            outcomes: self.outcomes,
             injected,
-            thrust_losses,
-            missed,
-            missed_idled,
-            missed_in_survived: missed_survived,
-            flights_with_miss: with_miss,
-            false_alarms: fa,
-            flights_with_false_alarm: with_fa,
+            thrust_losses: self.thrust_losses,
+            missed: self.missed,
+            missed_idled: self.missed_idled,
+            missed_in_survived: self.missed_survived,
+            flights_with_miss: self.with_miss,
+            false_alarms: self.fa,
+            flights_with_false_alarm: self.with_fa,
             healthy_declared: healthy,
             healthy_declared_per_1000: if injected > 0 {
                 1000.0 * healthy as f64 / injected as f64
             } else {
                 f64::NAN
             },
-            healthy_handed_back: handed_back,
-            sensor_faults,
-            sensor_read,
-            flights_reconfigured: reconfigured,
-            latency_s: Latency::of(&latencies),
-            estimate_error_1s: Latency::of(&estimate_errors),
-            estimate_within_0_1: estimate_errors.iter().filter(|e| **e <= 0.1).count(),
-            max: Axes::from_array(max),
+            healthy_handed_back: self.handed_back,
+            sensor_faults: self.sensor_faults,
+            sensor_read: self.sensor_read,
+            flights_reconfigured: self.reconfigured,
+            latency_s: Latency::of(&self.latencies),
+            estimate_error_1s: Latency::of(&self.estimate_errors),
+            estimate_within_0_1: self.estimate_errors.iter().filter(|e| **e <= 0.1).count(),
+            max: Axes::from_array(self.max),
             rms: Axes::from_array(rms),
-            max_yaw_error_deg: yaw,
+            max_yaw_error_deg: self.yaw,
             saturated_mean_s: if records.is_empty() {
                 f64::NAN
             } else {
-                sat_sum / records.len() as f64
+                self.sat_sum / records.len() as f64
             },
-            saturated_max_s: sat_max,
-            beyond_flights: beyond,
-            beyond_land,
-            beyond_uncontrollable,
-            by_set_size: sizes,
+            saturated_max_s: self.sat_max,
+            beyond_flights: self.beyond,
+            beyond_land: self.beyond_land,
+            beyond_uncontrollable: self.beyond_uncontrollable,
+            by_set_size: self.sizes,
             confusion: confusion(records.iter().copied(), false),
         }
+    }
+}
+
+impl GroupStats {
+    /// The figures of a group's records (given in canonical order).
+    pub fn of(key: GroupKey, records: &[&RobustRecord]) -> Self {
+        let mut tally = GroupTally::new();
+        for r in records {
+            tally.add(r, key.sequence == SequenceKind::Simultaneous);
+        }
+        tally.into_stats(key, records)
     }
 }
 
