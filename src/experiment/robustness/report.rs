@@ -4,7 +4,7 @@
 
 use super::super::report::{ranges, table};
 use super::spec::{FaultSet, SequenceKind};
-use super::summary::{GroupStats, RobustSummary, DECIDED_CLASSES};
+use super::summary::{GroupStats, RobustInfo, RobustSummary, DECIDED_CLASSES};
 use std::fmt::Write;
 
 fn num(v: f64, digits: usize) -> String {
@@ -328,6 +328,53 @@ pub fn report(s: &RobustSummary) -> String {
     let c = &s.campaign;
     let mut out = String::new();
     let _ = writeln!(out, "# Robustness campaign\n");
+    write_campaign(&mut out, c);
+    write_columns(&mut out, c);
+    for &f in &c.faults {
+        write_class(&mut out, s, f);
+    }
+    if let Some(t) = set_size_table(s) {
+        let _ = writeln!(
+            out,
+            "## Simultaneous failures by set size\n\nThe `simultaneous` flights by the number of motors failed \
+             together.\n"
+        );
+        out += &t;
+        out.push('\n');
+    }
+    if let Some(t) = heading_table(s) {
+        let _ = writeln!(
+            out,
+            "## Largest heading error per fault class and sequence\n\nDegrees, over the survived flights of every \
+             scenario and strategy (survived / flights in brackets).\n"
+        );
+        out += &t;
+        out.push('\n');
+    }
+    if let Some(t) = confusion_table(s) {
+        let _ = writeln!(
+            out,
+            "## What the FDI first decided\n\nEvery injection by its true class (rows) and the class of the FDI's first \
+             decision on its motor at or after it, of any kind (columns; `none`: never decided).\n"
+        );
+        out += &t;
+        out.push('\n');
+    }
+    if let Some(t) = beyond_table(s) {
+        let _ = writeln!(
+            out,
+            "## Sets the health policy does not continue on\n\nFlights whose final failure set (the true failures) the \
+             health policy lands on (`land`: hover holds with little margin, or two axes are tied) or calls \
+             `uncontrollable` (hover impossible within the motor limits), and how they ended.\n"
+        );
+        out += &t;
+        out.push('\n');
+    }
+    out
+}
+
+/// What the campaign flew: world, FDI, classes, sequences, trials, and how failures are drawn.
+fn write_campaign(out: &mut String, c: &RobustInfo) {
     let names = |v: Vec<&str>| v.join(", ");
     let _ = writeln!(
         out,
@@ -368,6 +415,10 @@ pub fn report(s: &RobustSummary) -> String {
         c.partial_effectiveness[0],
         c.partial_effectiveness[1],
     );
+}
+
+/// What the columns of the per-class tables mean.
+fn write_columns(out: &mut String, c: &RobustInfo) {
     let _ = writeln!(
         out,
         "Columns: outcomes from the flight report (`survived`: no crash, within 1 m of the reference and above 0.3 m \
@@ -383,67 +434,32 @@ pub fn report(s: &RobustSummary) -> String {
          largest over all flights.\n",
         c.metrics_window_s
     );
-    for &f in &c.faults {
-        let _ = writeln!(out, "## Fault class `{}`\n", f.name());
-        out += &class_table(s, f);
-        out.push('\n');
-        if let Some(t) = sensor_table(s, f) {
-            let _ = writeln!(
-                out,
-                "Telemetry faults: `read as sensor`: those some decision on their motor called a sensor or telemetry \
-                 fault; `flights reconfigured`: flights with some thrust-loss decision (`failed` or `partial`), the \
-                 allocation changed for a motor that lost nothing (or another); `healthy declared`: thrust-loss \
-                 decisions on motors with nothing injected.\n"
-            );
-            out += &t;
-            out.push('\n');
-        }
-        if let Some(t) = estimate_table(s, f) {
-            let _ = writeln!(
-                out,
-                "Partial losses: the FDI's declared effectiveness of the motor 1 s after the failure against the \
-                 truth (`|declared - true|`; a motor not declared at all then counts as 1, healthy).\n"
-            );
-            out += &t;
-            out.push('\n');
-        }
-    }
-    if let Some(t) = set_size_table(s) {
+}
+
+/// The section of one fault class: its table, and its telemetry-fault and estimate tables
+/// where it has those.
+fn write_class(out: &mut String, s: &RobustSummary, f: FaultSet) {
+    let _ = writeln!(out, "## Fault class `{}`\n", f.name());
+    *out += &class_table(s, f);
+    out.push('\n');
+    if let Some(t) = sensor_table(s, f) {
         let _ = writeln!(
             out,
-            "## Simultaneous failures by set size\n\nThe `simultaneous` flights by the number of motors failed \
-             together.\n"
+            "Telemetry faults: `read as sensor`: those some decision on their motor called a sensor or telemetry \
+             fault; `flights reconfigured`: flights with some thrust-loss decision (`failed` or `partial`), the \
+             allocation changed for a motor that lost nothing (or another); `healthy declared`: thrust-loss \
+             decisions on motors with nothing injected.\n"
         );
-        out += &t;
+        *out += &t;
         out.push('\n');
     }
-    if let Some(t) = heading_table(s) {
+    if let Some(t) = estimate_table(s, f) {
         let _ = writeln!(
             out,
-            "## Largest heading error per fault class and sequence\n\nDegrees, over the survived flights of every \
-             scenario and strategy (survived / flights in brackets).\n"
+            "Partial losses: the FDI's declared effectiveness of the motor 1 s after the failure against the \
+             truth (`|declared - true|`; a motor not declared at all then counts as 1, healthy).\n"
         );
-        out += &t;
+        *out += &t;
         out.push('\n');
     }
-    if let Some(t) = confusion_table(s) {
-        let _ = writeln!(
-            out,
-            "## What the FDI first decided\n\nEvery injection by its true class (rows) and the class of the FDI's first \
-             decision on its motor at or after it, of any kind (columns; `none`: never decided).\n"
-        );
-        out += &t;
-        out.push('\n');
-    }
-    if let Some(t) = beyond_table(s) {
-        let _ = writeln!(
-            out,
-            "## Sets the health policy does not continue on\n\nFlights whose final failure set (the true failures) the \
-             health policy lands on (`land`: hover holds with little margin, or two axes are tied) or calls \
-             `uncontrollable` (hover impossible within the motor limits), and how they ended.\n"
-        );
-        out += &t;
-        out.push('\n');
-    }
-    out
 }
