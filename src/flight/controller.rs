@@ -177,25 +177,13 @@ impl FlightController {
         active: bool,
         tilt: Option<[f64; 2]>,
     ) -> StepOutput {
-        let a = &self.airframe;
         let dt = self.dt;
-        // Estimation: propagate with the thrust the motors should be giving, then fuse the fix.
         let att = m.imu.attitude_rad;
         let trig = AttitudeTrig::new(att);
-        let accel = if active || self.engaged {
-            thrust_acceleration(&trig, self.model_thrust, a.mass_kg, a.gravity_m_s2)
-        } else {
-            [0.0; 3]
-        };
-        self.estimator.predict(accel, dt);
-        if let Some(fix) = m.position {
-            self.estimator.correct(fix.position_m, fix.time_s);
-        }
-        let pos = self.estimator.position();
-        let vel = self.estimator.velocity();
+        let (pos, vel) = self.estimate_state(&trig, m, active);
         // The FDI judges the command sent over the last step against what the devices and the
         // body show now; off the ground only is the body's motion evidence.
-        let mut detections = self.fdi.update(&FdiInput {
+        let detections = self.fdi.update(&FdiInput {
             t,
             dt,
             command: &self.last_command,
@@ -205,39 +193,14 @@ impl FlightController {
         });
 
         if !active {
-            self.engaged = false;
-            self.core.reset();
-            self.position_loop.reset();
-            self.model_thrust = 0.0;
-            self.last_command = MotorCommand::default();
-            let zero = self.strategy_step_idle();
-            return StepOutput {
-                command: self.last_command,
-                demand: Vector4::zeros(),
-                allocation: zero,
-                tilt: TiltReference::default(),
-                core: CoreOutput::default(),
-                detections: std::mem::take(&mut detections),
-                position: pos,
-                velocity: vel,
-            };
+            return self.step_inactive(detections, pos, vel);
         }
         self.engaged = true;
 
         let heading = (trig.sin[2], trig.cos[2]);
         let airborne = pos[2] > AIRBORNE_ABOVE_M;
         let tilt = match tilt.filter(|t| t.iter().all(|a| a.is_finite())) {
-            Some([roll, pitch]) => {
-                // Its integrators would otherwise hold what they wound before, and kick when
-                // position control comes back.
-                self.position_loop.reset();
-                let max = self.position_loop.max_tilt_rad();
-                TiltReference {
-                    roll: roll.clamp(-max, max),
-                    pitch: pitch.clamp(-max, max),
-                    accel: [0.0; 2],
-                }
-            }
+            Some(tilt) => self.commanded_tilt(tilt),
             None => self
                 .position_loop
                 .update(&pos, &vel, reference, heading, dt, airborne),
@@ -248,25 +211,7 @@ impl FlightController {
             angles: att,
             angle_rates: euler_rates(&trig, m.imu.gyro_rad_s),
         };
-        let refs = [
-            AxisReference {
-                x: reference.position[2],
-                dx: reference.velocity[2],
-                ddx: reference.acceleration[2],
-            },
-            AxisReference {
-                x: tilt.roll,
-                ..Default::default()
-            },
-            AxisReference {
-                x: tilt.pitch,
-                ..Default::default()
-            },
-            AxisReference {
-                x: yaw_ref,
-                ..Default::default()
-            },
-        ];
+        let refs = axis_references(reference, &tilt, yaw_ref);
         let core = self
             .core
             .update(&state, &refs, dt, self.integrate, airborne);
@@ -285,6 +230,68 @@ impl FlightController {
             detections,
             position: pos,
             velocity: vel,
+        }
+    }
+
+    /// Estimation: propagates with the thrust the motors should be giving (none while the
+    /// vehicle is inactive and not engaged), then fuses the fix; the estimated position and
+    /// velocity.
+    fn estimate_state(
+        &mut self,
+        trig: &AttitudeTrig,
+        m: &Measurements,
+        active: bool,
+    ) -> ([f64; 3], [f64; 3]) {
+        let a = &self.airframe;
+        let accel = if active || self.engaged {
+            thrust_acceleration(trig, self.model_thrust, a.mass_kg, a.gravity_m_s2)
+        } else {
+            [0.0; 3]
+        };
+        self.estimator.predict(accel, self.dt);
+        if let Some(fix) = m.position {
+            self.estimator.correct(fix.position_m, fix.time_s);
+        }
+        (self.estimator.position(), self.estimator.velocity())
+    }
+
+    /// The step when not active (on the ground, disarmed): the motors stopped, the loops and
+    /// the modelled thrust at rest; the FDI's `detections` still reported.
+    fn step_inactive(
+        &mut self,
+        detections: Vec<Detection>,
+        pos: [f64; 3],
+        vel: [f64; 3],
+    ) -> StepOutput {
+        self.engaged = false;
+        self.core.reset();
+        self.position_loop.reset();
+        self.model_thrust = 0.0;
+        self.last_command = MotorCommand::default();
+        let zero = self.strategy_step_idle();
+        StepOutput {
+            command: self.last_command,
+            demand: Vector4::zeros(),
+            allocation: zero,
+            tilt: TiltReference::default(),
+            core: CoreOutput::default(),
+            detections,
+            position: pos,
+            velocity: vel,
+        }
+    }
+
+    /// The attitude of an offboard tilt command ([roll, pitch], rad, finite), each angle
+    /// limited as the position loop's own output is; the position loop is put at rest.
+    fn commanded_tilt(&mut self, [roll, pitch]: [f64; 2]) -> TiltReference {
+        // Its integrators would otherwise hold what they wound before, and kick when
+        // position control comes back.
+        self.position_loop.reset();
+        let max = self.position_loop.max_tilt_rad();
+        TiltReference {
+            roll: roll.clamp(-max, max),
+            pitch: pitch.clamp(-max, max),
+            accel: [0.0; 2],
         }
     }
 
@@ -352,4 +359,32 @@ impl FlightController {
             saturated: false,
         }
     }
+}
+
+/// The references of the four subsystems: the altitude (with its velocity and acceleration)
+/// from `reference`, roll and pitch from `tilt`, and `yaw_ref`.
+fn axis_references(
+    reference: &PositionReference,
+    tilt: &TiltReference,
+    yaw_ref: f64,
+) -> [AxisReference; AXES] {
+    [
+        AxisReference {
+            x: reference.position[2],
+            dx: reference.velocity[2],
+            ddx: reference.acceleration[2],
+        },
+        AxisReference {
+            x: tilt.roll,
+            ..Default::default()
+        },
+        AxisReference {
+            x: tilt.pitch,
+            ..Default::default()
+        },
+        AxisReference {
+            x: yaw_ref,
+            ..Default::default()
+        },
+    ]
 }
