@@ -149,6 +149,17 @@ pub struct IsolationSettings {
     pub max_alarm_s: f64,
 }
 
+/// What one alarm step's scoring reads: the residual the sets are fitted to, its weights,
+/// each motor's telemetry rows, which motors may be blamed, the suspects and the dead.
+struct Scoring<'a> {
+    e: &'a Wrench,
+    w: &'a Wrench,
+    rows: &'a [MotorRows; MOTORS],
+    judged: &'a [bool; MOTORS],
+    suspects: &'a [usize],
+    dead: &'a [bool; MOTORS],
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Replayed {
     h: f64,
@@ -344,50 +355,14 @@ impl Bank {
     ) -> Isolation {
         let w = weights(sigma);
         if h > 0.0 {
-            self.history[self.next] = Replayed { h, sig: *sig };
-            self.next = (self.next + 1) % REPLAY;
-            self.stored = (self.stored + 1).min(REPLAY);
-            if self.alarm {
-                self.step_filters(sig, h);
-                let (k, tau) = (self.s.bandwidth_rad_s, self.s.filter_time_constant_s);
-                for f in self.frozen.iter_mut().flatten() {
-                    f.step(&Wrench::zeros(), k, tau, h);
-                }
-            }
+            self.advance_signatures(sig, h);
         }
         let explained: Wrench = self.frozen.iter().flatten().map(|f| f.out).sum();
         let e = &(e - explained);
         let chi2_none = e.component_mul(&w).dot(e);
         let suspect = suspects.iter().any(|&i| judged[i]);
         if !self.alarm && (chi2_none >= self.s.alarm_chi2 || suspect) {
-            // Onset: replay the signatures under each onset hypothesis.
-            self.alarm = true;
-            self.quiet_for = 0.0;
-            self.unsupported_for = 0.0;
-            self.onset_s = t - self.s.onset_lead_s;
-            self.opened_s = t;
-            self.since_open = 0;
-            self.frozen = [None; MOTORS];
-            self.aligned = [Aligned::default(); ONSETS];
-            let (k, tau) = (self.s.bandwidth_rad_s, self.s.filter_time_constant_s);
-            for (o, a) in self.aligned.iter_mut().enumerate() {
-                let steps = (o * ONSET_STEP).min(self.stored.saturating_sub(1));
-                for back in (0..=steps).rev() {
-                    let r = self.history[(self.next + REPLAY - 1 - back) % REPLAY];
-                    a.step(&r.sig, k, tau, r.h);
-                }
-            }
-            let mut back = 0.0;
-            let mut steps = 0;
-            while steps < self.stored && back < self.s.onset_lead_s - 1e-9 {
-                back += self.history[(self.next + REPLAY - 1 - steps) % REPLAY].h;
-                steps += 1;
-            }
-            // The currents have fallen for as long.
-            let a = (back / self.s.current_lag_s).min(1.0);
-            for i in 0..MOTORS {
-                self.drop[i] = rows[i].drag_current_a * a;
-            }
+            self.open_alarm(t, rows);
         }
         let mut out = Isolation {
             alarm: self.alarm,
@@ -402,138 +377,30 @@ impl Bank {
         if !self.alarm {
             return out;
         }
-        let a = (dt / self.s.current_lag_s).min(1.0);
-        for i in 0..MOTORS {
-            self.drop[i] += (rows[i].drag_current_a - self.drop[i]) * a;
-        }
-        self.drop_history[self.drop_next] = (t, self.drop);
-        self.drop_next = (self.drop_next + 1) % REPLAY;
-        if chi2_none < 0.25 * self.s.alarm_chi2 && !suspect {
-            self.quiet_for += dt;
-        } else {
-            self.quiet_for = 0.0;
-        }
-        if self.quiet_for >= self.s.quiet_s || self.unsupported_for >= self.s.max_alarm_s {
-            self.alarm = false;
-            self.frozen = [None; MOTORS];
+        self.step_current_drops(t, dt, rows);
+        if self.closes_quiet(chi2_none, suspect, dt) {
             out.alarm = false;
             return out;
         }
-        for i in 0..MOTORS {
-            let r = &rows[i];
-            if r.current_residual_a.is_finite() && !r.rotor_class {
-                let d = self.drop_at(i, r.sample_s);
-                if d > 0.0 && d >= r.drag_current_a / 3.0 {
-                    out.current_share[i] = -r.current_residual_a / d;
-                }
-            }
-        }
-        // The onset under which one motor alone explains the most of the residual.
-        let mut best_onset = (f64::NEG_INFINITY, self.chosen);
-        let choosing = self.since_open < ONSET_CHOICE_STEPS;
-        self.since_open += 1;
-        for (o, a) in self.aligned.iter().enumerate().filter(|_| choosing) {
-            for i in 0..MOTORS {
-                if !judged[i] {
-                    continue;
-                }
-                let phi = if dead[self.pair[i]] {
-                    a.alone[i].out
-                } else {
-                    a.with_partner[i].out
-                };
-                let (_, _, red) = fit_shares(&[phi], e, &w, &[[None; 2]]);
-                if red > best_onset.0 {
-                    best_onset = (red, o);
-                }
-            }
-        }
-        self.chosen = best_onset.1;
-        // Each motor alone: on the body only (what the decision stage reads to tell a wrong
-        // reading from a loss), and with its own row (to rank the candidates).
-        let mut ranked: [(f64, usize); MOTORS] = [(f64::NEG_INFINITY, 0); MOTORS];
-        for i in 0..MOTORS {
-            ranked[i].1 = i;
-            if !judged[i] {
-                continue;
-            }
-            let phi = self.column(i, false, dead);
-            let (th, sd, _) = fit_shares(&[phi], e, &w, &[[None; 2]]);
-            out.single[i] = (th[0], sd[0]);
-            let (_, _, red) = fit_shares(&[phi], e, &w, &[self.rows(i, rows)]);
-            ranked[i].0 = red;
-        }
-        let mut cand = MotorSet6::default();
-        for &i in suspects {
-            if judged[i] {
-                cand.add(i);
-            }
-        }
-        ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
-        for &(red, i) in &ranked {
-            if red > self.s.penalty && judged[i] {
-                cand.add(i);
-            }
-        }
+        out.current_share = self.current_shares(rows);
+        let scoring = Scoring {
+            e,
+            w: &w,
+            rows,
+            judged,
+            suspects,
+            dead,
+        };
+        let choosing = self.choose_onset_by_single(&scoring);
+        let ranked = self.fit_singles(&scoring, &mut out.single);
+        let cand = Self::candidates(&scoring, ranked, self.s.penalty);
         out.candidates = cand;
-        let mut best = SetFit::default();
-        // "None lost" scores 0 and holds no motor.
-        out.best_without = [0.0; MOTORS];
-        let n = cand.len;
-        for mask in 1u32..(1 << n) {
-            if mask.count_ones() as usize > MAX_SET {
-                continue;
-            }
-            let mut set = MotorSet::default();
-            let mut pairs_ok = true;
-            for k in 0..n {
-                if mask & (1 << k) != 0 {
-                    let i = cand.motors[k];
-                    // Both rotors of a coaxial pair share their thrust and arm torques and
-                    // differ in yaw only: a set holds both only where each one's own
-                    // telemetry says so.
-                    if set.contains(self.pair[i])
-                        && !(suspects.contains(&i) && suspects.contains(&self.pair[i]))
-                    {
-                        pairs_ok = false;
-                    }
-                    set.push(i);
-                }
-            }
-            if !pairs_ok {
-                continue;
-            }
-            let fit = self.fit(&set, e, &w, rows, dead);
-            for k in 0..n {
-                let i = cand.motors[k];
-                if !set.contains(i) && fit.score > out.best_without[i] {
-                    out.best_without[i] = fit.score;
-                }
-            }
-            if fit.score > best.score {
-                best = fit;
-            }
-        }
-        // While the onset is being chosen, the best set's own fit picks it among the onsets
-        // (the single-motor fits above picked the one its scoring started from).
-        if choosing && best.set.len > 0 {
-            let keep = self.chosen;
-            let mut top = (best.score, keep);
-            for o in 0..ONSETS {
-                if o == keep {
-                    continue;
-                }
-                self.chosen = o;
-                let f = self.fit(&best.set, e, &w, rows, dead);
-                if f.score > top.0 {
-                    top = (f.score, o);
-                }
-            }
-            self.chosen = top.1;
-            if top.1 != keep {
-                best = self.fit(&best.set, e, &w, rows, dead);
-            }
-        }
+        let best = self.score_subsets(&scoring, &cand, &mut out.best_without);
+        let best = if choosing && best.set.len > 0 {
+            self.choose_onset_by_best(&scoring, best)
+        } else {
+            best
+        };
         // An alarm that neither telemetry nor any set of motors explains is the airframe's
         // (its bias learns it once the alarm closes); one a set explains stays open, with its
         // onset, until it is decided.
@@ -544,6 +411,246 @@ impl Bank {
         };
         out.best = best;
         out
+    }
+
+    /// Keeps this step's signatures for a replay from an onset and, in an alarm, steps the
+    /// onset-aligned signatures and the declared motors' decaying parts through the filters.
+    fn advance_signatures(&mut self, sig: &Signatures, h: f64) {
+        self.history[self.next] = Replayed { h, sig: *sig };
+        self.next = (self.next + 1) % REPLAY;
+        self.stored = (self.stored + 1).min(REPLAY);
+        if self.alarm {
+            self.step_filters(sig, h);
+            let (k, tau) = (self.s.bandwidth_rad_s, self.s.filter_time_constant_s);
+            for f in self.frozen.iter_mut().flatten() {
+                f.step(&Wrench::zeros(), k, tau, h);
+            }
+        }
+    }
+
+    /// Opens an alarm at `t`: its onset a lead before, the signatures replayed under each
+    /// onset hypothesis, and the currents' drops as if they had fallen since the onset.
+    fn open_alarm(&mut self, t: f64, rows: &[MotorRows; MOTORS]) {
+        // Onset: replay the signatures under each onset hypothesis.
+        self.alarm = true;
+        self.quiet_for = 0.0;
+        self.unsupported_for = 0.0;
+        self.onset_s = t - self.s.onset_lead_s;
+        self.opened_s = t;
+        self.since_open = 0;
+        self.frozen = [None; MOTORS];
+        self.aligned = [Aligned::default(); ONSETS];
+        let (k, tau) = (self.s.bandwidth_rad_s, self.s.filter_time_constant_s);
+        for (o, a) in self.aligned.iter_mut().enumerate() {
+            let steps = (o * ONSET_STEP).min(self.stored.saturating_sub(1));
+            for back in (0..=steps).rev() {
+                let r = self.history[(self.next + REPLAY - 1 - back) % REPLAY];
+                a.step(&r.sig, k, tau, r.h);
+            }
+        }
+        let mut back = 0.0;
+        let mut steps = 0;
+        while steps < self.stored && back < self.s.onset_lead_s - 1e-9 {
+            back += self.history[(self.next + REPLAY - 1 - steps) % REPLAY].h;
+            steps += 1;
+        }
+        // The currents have fallen for as long.
+        let a = (back / self.s.current_lag_s).min(1.0);
+        for i in 0..MOTORS {
+            self.drop[i] = rows[i].drag_current_a * a;
+        }
+    }
+
+    /// Steps each motor's drag current through the current sensor's lag over `dt` and keeps
+    /// it, stamped `t`, for the telemetry samples that are a latency old.
+    fn step_current_drops(&mut self, t: f64, dt: f64, rows: &[MotorRows; MOTORS]) {
+        let a = (dt / self.s.current_lag_s).min(1.0);
+        for i in 0..MOTORS {
+            self.drop[i] += (rows[i].drag_current_a - self.drop[i]) * a;
+        }
+        self.drop_history[self.drop_next] = (t, self.drop);
+        self.drop_next = (self.drop_next + 1) % REPLAY;
+    }
+
+    /// Counts how long the residual has stayed quiet and closes the alarm once it has stayed
+    /// so long enough, or once nothing has supported it for too long; true if it closed.
+    fn closes_quiet(&mut self, chi2_none: f64, suspect: bool, dt: f64) -> bool {
+        if chi2_none < 0.25 * self.s.alarm_chi2 && !suspect {
+            self.quiet_for += dt;
+        } else {
+            self.quiet_for = 0.0;
+        }
+        if self.quiet_for >= self.s.quiet_s || self.unsupported_for >= self.s.max_alarm_s {
+            self.alarm = false;
+            self.frozen = [None; MOTORS];
+            return true;
+        }
+        false
+    }
+
+    /// Each propeller-class motor's share from its current alone (NaN until its drop is a
+    /// third of its drag current).
+    fn current_shares(&self, rows: &[MotorRows; MOTORS]) -> [f64; MOTORS] {
+        let mut share = [f64::NAN; MOTORS];
+        for i in 0..MOTORS {
+            let r = &rows[i];
+            if r.current_residual_a.is_finite() && !r.rotor_class {
+                let d = self.drop_at(i, r.sample_s);
+                if d > 0.0 && d >= r.drag_current_a / 3.0 {
+                    share[i] = -r.current_residual_a / d;
+                }
+            }
+        }
+        share
+    }
+
+    /// While the onset is being chosen (the first steps of the alarm), picks the onset under
+    /// which one motor alone explains the most of the residual; true while choosing.
+    fn choose_onset_by_single(&mut self, st: &Scoring) -> bool {
+        // The onset under which one motor alone explains the most of the residual.
+        let mut best_onset = (f64::NEG_INFINITY, self.chosen);
+        let choosing = self.since_open < ONSET_CHOICE_STEPS;
+        self.since_open += 1;
+        for (o, a) in self.aligned.iter().enumerate().filter(|_| choosing) {
+            for i in 0..MOTORS {
+                if !st.judged[i] {
+                    continue;
+                }
+                let phi = if st.dead[self.pair[i]] {
+                    a.alone[i].out
+                } else {
+                    a.with_partner[i].out
+                };
+                let (_, _, red) = fit_shares(&[phi], st.e, st.w, &[[None; 2]]);
+                if red > best_onset.0 {
+                    best_onset = (red, o);
+                }
+            }
+        }
+        self.chosen = best_onset.1;
+        choosing
+    }
+
+    /// Fits each judged motor alone: its share on the body only into `single`, and its
+    /// reduction with its own rows (returned with the motor, to rank the candidates).
+    fn fit_singles(
+        &self,
+        st: &Scoring,
+        single: &mut [(f64, f64); MOTORS],
+    ) -> [(f64, usize); MOTORS] {
+        // Each motor alone: on the body only (what the decision stage reads to tell a wrong
+        // reading from a loss), and with its own row (to rank the candidates).
+        let mut ranked: [(f64, usize); MOTORS] = [(f64::NEG_INFINITY, 0); MOTORS];
+        for i in 0..MOTORS {
+            ranked[i].1 = i;
+            if !st.judged[i] {
+                continue;
+            }
+            let phi = self.column(i, false, st.dead);
+            let (th, sd, _) = fit_shares(&[phi], st.e, st.w, &[[None; 2]]);
+            single[i] = (th[0], sd[0]);
+            let (_, _, red) = fit_shares(&[phi], st.e, st.w, &[self.rows(i, st.rows)]);
+            ranked[i].0 = red;
+        }
+        ranked
+    }
+
+    /// The candidates: the judged suspects, then the judged motors whose fit alone beats the
+    /// penalty, best first.
+    fn candidates(st: &Scoring, mut ranked: [(f64, usize); MOTORS], penalty: f64) -> MotorSet6 {
+        let mut cand = MotorSet6::default();
+        for &i in st.suspects {
+            if st.judged[i] {
+                cand.add(i);
+            }
+        }
+        ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
+        for &(red, i) in &ranked {
+            if red > penalty && st.judged[i] {
+                cand.add(i);
+            }
+        }
+        cand
+    }
+
+    /// Scores every subset of up to [`MAX_SET`] candidates and returns the best; for each
+    /// candidate, the best score of the sets without it goes into `best_without`.
+    fn score_subsets(
+        &self,
+        st: &Scoring,
+        cand: &MotorSet6,
+        best_without: &mut [f64; MOTORS],
+    ) -> SetFit {
+        let mut best = SetFit::default();
+        // "None lost" scores 0 and holds no motor.
+        *best_without = [0.0; MOTORS];
+        let n = cand.len;
+        for mask in 1u32..(1 << n) {
+            if mask.count_ones() as usize > MAX_SET {
+                continue;
+            }
+            let Some(set) = self.subset(cand, mask, st.suspects) else {
+                continue;
+            };
+            let fit = self.fit(&set, st.e, st.w, st.rows, st.dead);
+            for k in 0..n {
+                let i = cand.motors[k];
+                if !set.contains(i) && fit.score > best_without[i] {
+                    best_without[i] = fit.score;
+                }
+            }
+            if fit.score > best.score {
+                best = fit;
+            }
+        }
+        best
+    }
+
+    /// The candidates of `mask`, or None where it holds both rotors of a coaxial pair and
+    /// their telemetry does not say both are suspect.
+    fn subset(&self, cand: &MotorSet6, mask: u32, suspects: &[usize]) -> Option<MotorSet> {
+        let mut set = MotorSet::default();
+        let mut pairs_ok = true;
+        for k in 0..cand.len {
+            if mask & (1 << k) != 0 {
+                let i = cand.motors[k];
+                // Both rotors of a coaxial pair share their thrust and arm torques and
+                // differ in yaw only: a set holds both only where each one's own
+                // telemetry says so.
+                if set.contains(self.pair[i])
+                    && !(suspects.contains(&i) && suspects.contains(&self.pair[i]))
+                {
+                    pairs_ok = false;
+                }
+                set.push(i);
+            }
+        }
+        pairs_ok.then_some(set)
+    }
+
+    /// Re-chooses the onset as the one under which the best set fits best, and returns that
+    /// set's fit under it.
+    fn choose_onset_by_best(&mut self, st: &Scoring, best: SetFit) -> SetFit {
+        // While the onset is being chosen, the best set's own fit picks it among the onsets
+        // (the single-motor fits above picked the one its scoring started from).
+        let keep = self.chosen;
+        let mut top = (best.score, keep);
+        for o in 0..ONSETS {
+            if o == keep {
+                continue;
+            }
+            self.chosen = o;
+            let f = self.fit(&best.set, st.e, st.w, st.rows, st.dead);
+            if f.score > top.0 {
+                top = (f.score, o);
+            }
+        }
+        self.chosen = top.1;
+        if top.1 != keep {
+            self.fit(&best.set, st.e, st.w, st.rows, st.dead)
+        } else {
+            best
+        }
     }
 
     /// The onset-aligned filtered signature of motor `i`, the partner's clean air included
