@@ -22,10 +22,12 @@
 //! Both motor hypotheses give a residual; their mean is the residual, half their difference is
 //! added to its uncertainty (a command transient through a motor of unknown lag).
 
+use std::ops::ControlFlow;
+
 use nalgebra::{Vector3, Vector4};
 use octoftc_hal::{EscSample, ImuSample, MOTORS};
 
-use super::model::{MotorModels, HISTORY, LAGS};
+use super::model::{MotorModels, MotorState, HISTORY, LAGS};
 
 /// One motor's telemetry residuals in this step.
 #[derive(Debug, Clone, Copy, Default)]
@@ -172,140 +174,232 @@ impl Telemetry {
         learn: &[bool; MOTORS],
     ) -> [MotorResidual; MOTORS] {
         let s = self.scales;
-        let a_gain = (dt / s.gain_time_constant_s).min(1.0);
-        let floor = 0.1 * models.max_speed();
+        let step = TelemetryStep {
+            t,
+            dt,
+            scales: s,
+            a_gain: (dt / s.gain_time_constant_s).min(1.0),
+            floor: 0.1 * models.max_speed(),
+        };
         std::array::from_fn(|i| {
-            let e = esc[i];
-            let m = &models.motors[i];
-            let tr = &mut self.track[i];
-            let fresh = e.time_s.is_finite() && t - e.time_s <= s.timeout_s;
-            let new_sample = fresh && (!tr.have_last || e.time_s > tr.last.time_s);
-            let mut r = MotorResidual {
-                fresh,
-                new_sample,
-                speed_share: f64::NAN,
-                current_residual_a: f64::NAN,
-                sample_s: e.time_s,
-                ..Default::default()
-            };
-            if !fresh {
-                tr.cached = None;
-                return r;
-            }
-            // The same sample as last step, old enough that no newer model step falls within
-            // a step of its time, young enough that the history still holds those around it:
-            // its residuals are the ones computed then (ESC telemetry comes at 100 Hz, the
-            // loop runs at 250 Hz).
-            let age = t - e.time_s;
-            if !new_sample && age > 2.0 * dt && age < (HISTORY as f64 - 4.0) * dt {
-                if let Some((c, tr_at)) = tr.cached {
-                    if tr_at == trusted[i] {
-                        return MotorResidual {
-                            new_sample: false,
-                            ..c
-                        };
-                    }
-                }
-            }
-            // A sample stamped on receipt may be older than its stamp: the band over that.
-            let older = if e.age_bound_s.is_finite() {
-                e.age_bound_s.clamp(0.0, 0.25 * HISTORY as f64 * dt)
-            } else {
-                0.0
-            };
-            let (lo, hi) = m.speed_band_within(e.time_s, older, dt);
-            r.model_lo = lo;
-            r.model_hi = hi;
-            r.speed_rad_s = e.speed_rad_s;
-            let (current_ok, speed_ok) = trusted[i];
-            if speed_ok && e.speed_rad_s.is_finite() && lo > floor {
-                let sigma = super::rss(s.speed_noise_rad_s, s.speed_share * hi);
-                r.speed_known = true;
-                r.z_slow = (lo - e.speed_rad_s) / sigma;
-                r.z_fast = (e.speed_rad_s - hi) / sigma;
-                let bell = m.bell_at(e.time_s - 0.5 * older, dt);
-                let z_bell = (e.speed_rad_s - bell) / sigma;
-                r.z_below_bell = -z_bell;
-                if new_sample {
-                    // Each sample's log-likelihood ratio of the bell's model against the band
-                    // (a Gaussian of the distance outside it), bounded so one odd sample
-                    // cannot decide.
-                    let off = r.z_slow.max(r.z_fast).max(0.0);
-                    let llr = (0.5 * (off * off - z_bell * z_bell)).clamp(-8.0, 8.0);
-                    // Each capped just above its threshold, so that it turns within a sample or
-                    // two of the evidence turning (a rotor loaded for minutes and unloaded now).
-                    let cap = 1.5 * s.unloaded_cusum;
-                    tr.unloaded_sum = (tr.unloaded_sum + llr).clamp(0.0, cap);
-                    tr.loaded_sum = (tr.loaded_sum - llr).clamp(0.0, cap);
-                }
-                r.unloaded = tr.unloaded_sum >= s.unloaded_cusum;
-                r.loaded = tr.loaded_sum >= s.unloaded_cusum;
-                let mid = 0.5 * (lo + hi);
-                let ratio = e.speed_rad_s.max(0.0) / mid;
-                r.speed_share = 1.0 - ratio * ratio;
-                // A ratio this far from 1 changes fast (a braking rotor loses a third of its
-                // speed in 20 ms): the sample's age is part of the uncertainty.
-                r.speed_share_std = super::rss(2.0 * sigma / mid, 0.15 * r.speed_share.abs());
-            }
-            r.regenerating = m.regenerating_within(e.time_s, older, s.regeneration_hold_s, dt);
-            let (i_lo, i_hi) = m.current_band_within(e.time_s, older, dt);
-            let mid = 0.5 * (i_lo + i_hi);
-            if current_ok && e.current_a.is_finite() && mid * tr.gain >= s.min_expected_current_a {
-                let g = tr.gain;
-                let sigma = super::rss(s.current_noise_a, s.current_share * g * i_hi);
-                r.current_known = true;
-                r.current_a = e.current_a;
-                r.current_lo = g * i_lo;
-                r.current_hi = g * i_hi;
-                r.current_ratio = e.current_a / (g * mid);
-                r.current_residual_a = e.current_a - g * mid;
-
-                r.current_residual_std_a = super::rss(sigma, 0.5 * g * (i_hi - i_lo));
-                r.z_current_low = (g * i_lo - e.current_a) / sigma;
-                // Learn the gain where the band is narrow (no transient) and nothing is amiss.
-                if learn[i] && new_sample && i_hi - i_lo < 0.1 * mid {
-                    let ratio = (e.current_a / mid).clamp(0.5, 2.0);
-                    tr.gain += (ratio - tr.gain) * a_gain;
-                }
-            }
-            if new_sample && tr.have_last {
-                // A repeat counts only where the model gives the reading room to move (a stopped
-                // rotor reads 0 again and again, and so does its current).
-                let moving = m.mean_speed() > floor;
-                tr.current_flat = if moving && e.current_a == tr.last.current_a {
-                    tr.current_flat + 1
-                } else {
-                    0
-                };
-                tr.speed_flat = if moving && e.speed_rad_s == tr.last.speed_rad_s {
-                    tr.speed_flat + 1
-                } else {
-                    0
-                };
-            }
-            if new_sample {
-                tr.last = e;
-                tr.have_last = true;
-            }
-            r.current_flat = tr.current_flat;
-            r.speed_flat = tr.speed_flat;
-            // A speed reading repeating itself exactly at a running speed is a stuck sensor (a
-            // live eRPM reading moves by its noise; only a stopped rotor's 0 repeats): it says
-            // nothing of the rotor's thrust, so it is no speed evidence for the isolation or
-            // the decision, only the flat line the sensor-fault verdict reads.
-            if tr.speed_flat >= s.speed_flatline_samples && e.speed_rad_s > floor {
-                r.speed_known = false;
-                r.z_slow = 0.0;
-                r.z_fast = 0.0;
-                r.z_below_bell = 0.0;
-                r.unloaded = false;
-                r.loaded = false;
-                r.speed_share = f64::NAN;
-                r.speed_share_std = 0.0;
-            }
-            tr.cached = Some((r, trusted[i]));
-            r
+            self.track[i].residual(&step, esc[i], &models.motors[i], trusted[i], learn[i])
         })
+    }
+}
+
+/// What every motor's residuals of one step are computed with.
+struct TelemetryStep {
+    t: f64,
+    dt: f64,
+    scales: TelemetryScales,
+    /// The current gain's learning rate over the step.
+    a_gain: f64,
+    /// Speed below which the model is taken as not turning, rad/s.
+    floor: f64,
+}
+
+/// One motor's telemetry sample, with its model and how much older than its stamp it may be.
+struct Sample<'a> {
+    e: EscSample,
+    m: &'a MotorState,
+    /// How much older than its stamp the sample may be, s.
+    older: f64,
+    new_sample: bool,
+}
+
+impl MotorTrack {
+    /// The residuals of one motor's sample `e` against its model `m` (`trusted`: its
+    /// (current, speed) channels not declared faulty; `learn`: it may update its current gain).
+    fn residual(
+        &mut self,
+        step: &TelemetryStep,
+        e: EscSample,
+        m: &MotorState,
+        trusted: (bool, bool),
+        learn: bool,
+    ) -> MotorResidual {
+        let (t, dt, s) = (step.t, step.dt, step.scales);
+        let fresh = e.time_s.is_finite() && t - e.time_s <= s.timeout_s;
+        let new_sample = fresh && (!self.have_last || e.time_s > self.last.time_s);
+        let mut r = MotorResidual {
+            fresh,
+            new_sample,
+            speed_share: f64::NAN,
+            current_residual_a: f64::NAN,
+            sample_s: e.time_s,
+            ..Default::default()
+        };
+        if !fresh {
+            self.cached = None;
+            return r;
+        }
+        // The same sample as last step, old enough that no newer model step falls within
+        // a step of its time, young enough that the history still holds those around it:
+        // its residuals are the ones computed then (ESC telemetry comes at 100 Hz, the
+        // loop runs at 250 Hz).
+        let age = t - e.time_s;
+        if !new_sample && age > 2.0 * dt && age < (HISTORY as f64 - 4.0) * dt {
+            if let Some((c, tr_at)) = self.cached {
+                if tr_at == trusted {
+                    return MotorResidual {
+                        new_sample: false,
+                        ..c
+                    };
+                }
+            }
+        }
+        // A sample stamped on receipt may be older than its stamp: the band over that.
+        let older = if e.age_bound_s.is_finite() {
+            e.age_bound_s.clamp(0.0, 0.25 * HISTORY as f64 * dt)
+        } else {
+            0.0
+        };
+        let sample = Sample {
+            e,
+            m,
+            older,
+            new_sample,
+        };
+        let (current_ok, speed_ok) = trusted;
+        self.speed_residual(&mut r, step, &sample, speed_ok);
+        r.regenerating = m.regenerating_within(e.time_s, older, s.regeneration_hold_s, dt);
+        self.current_residual(&mut r, step, &sample, current_ok, learn);
+        self.count_repeats(step, &sample);
+        r.current_flat = self.current_flat;
+        r.speed_flat = self.speed_flat;
+        // A speed reading repeating itself exactly at a running speed is a stuck sensor (a
+        // live eRPM reading moves by its noise; only a stopped rotor's 0 repeats): it says
+        // nothing of the rotor's thrust, so it is no speed evidence for the isolation or
+        // the decision, only the flat line the sensor-fault verdict reads.
+        if self.speed_flat >= s.speed_flatline_samples && e.speed_rad_s > step.floor {
+            r.forget_speed_evidence();
+        }
+        self.cached = Some((r, trusted));
+        r
+    }
+
+    /// The speed residuals (`speed_ok`: the speed channel is trusted): the model's band, and
+    /// where the reading is judged its distances from the band and the bell, the load tests
+    /// and the share of thrust its speed gives up.
+    fn speed_residual(
+        &mut self,
+        r: &mut MotorResidual,
+        step: &TelemetryStep,
+        sample: &Sample,
+        speed_ok: bool,
+    ) {
+        let (s, dt) = (step.scales, step.dt);
+        let (e, m, older) = (sample.e, sample.m, sample.older);
+        let (lo, hi) = m.speed_band_within(e.time_s, older, dt);
+        r.model_lo = lo;
+        r.model_hi = hi;
+        r.speed_rad_s = e.speed_rad_s;
+        if !(speed_ok && e.speed_rad_s.is_finite() && lo > step.floor) {
+            return;
+        }
+        let sigma = super::rss(s.speed_noise_rad_s, s.speed_share * hi);
+        r.speed_known = true;
+        r.z_slow = (lo - e.speed_rad_s) / sigma;
+        r.z_fast = (e.speed_rad_s - hi) / sigma;
+        let bell = m.bell_at(e.time_s - 0.5 * older, dt);
+        let z_bell = (e.speed_rad_s - bell) / sigma;
+        r.z_below_bell = -z_bell;
+        if sample.new_sample {
+            // Each sample's log-likelihood ratio of the bell's model against the band
+            // (a Gaussian of the distance outside it), bounded so one odd sample
+            // cannot decide.
+            let off = r.z_slow.max(r.z_fast).max(0.0);
+            let llr = (0.5 * (off * off - z_bell * z_bell)).clamp(-8.0, 8.0);
+            // Each capped just above its threshold, so that it turns within a sample or
+            // two of the evidence turning (a rotor loaded for minutes and unloaded now).
+            let cap = 1.5 * s.unloaded_cusum;
+            self.unloaded_sum = (self.unloaded_sum + llr).clamp(0.0, cap);
+            self.loaded_sum = (self.loaded_sum - llr).clamp(0.0, cap);
+        }
+        r.unloaded = self.unloaded_sum >= s.unloaded_cusum;
+        r.loaded = self.loaded_sum >= s.unloaded_cusum;
+        let mid = 0.5 * (lo + hi);
+        let ratio = e.speed_rad_s.max(0.0) / mid;
+        r.speed_share = 1.0 - ratio * ratio;
+        // A ratio this far from 1 changes fast (a braking rotor loses a third of its
+        // speed in 20 ms): the sample's age is part of the uncertainty.
+        r.speed_share_std = super::rss(2.0 * sigma / mid, 0.15 * r.speed_share.abs());
+    }
+
+    /// The current residuals against the gain-corrected band, where the reading is judged
+    /// (`current_ok`: the channel is trusted; enough current expected), and the gain learnt
+    /// from it where `learn` and the band is narrow.
+    fn current_residual(
+        &mut self,
+        r: &mut MotorResidual,
+        step: &TelemetryStep,
+        sample: &Sample,
+        current_ok: bool,
+        learn: bool,
+    ) {
+        let s = step.scales;
+        let e = sample.e;
+        let (i_lo, i_hi) = sample
+            .m
+            .current_band_within(e.time_s, sample.older, step.dt);
+        let mid = 0.5 * (i_lo + i_hi);
+        if current_ok && e.current_a.is_finite() && mid * self.gain >= s.min_expected_current_a {
+            let g = self.gain;
+            let sigma = super::rss(s.current_noise_a, s.current_share * g * i_hi);
+            r.current_known = true;
+            r.current_a = e.current_a;
+            r.current_lo = g * i_lo;
+            r.current_hi = g * i_hi;
+            r.current_ratio = e.current_a / (g * mid);
+            r.current_residual_a = e.current_a - g * mid;
+
+            r.current_residual_std_a = super::rss(sigma, 0.5 * g * (i_hi - i_lo));
+            r.z_current_low = (g * i_lo - e.current_a) / sigma;
+            // Learn the gain where the band is narrow (no transient) and nothing is amiss.
+            if learn && sample.new_sample && i_hi - i_lo < 0.1 * mid {
+                let ratio = (e.current_a / mid).clamp(0.5, 2.0);
+                self.gain += (ratio - self.gain) * step.a_gain;
+            }
+        }
+    }
+
+    /// On a new sample: counts the readings that repeat the last exactly, and keeps it.
+    fn count_repeats(&mut self, step: &TelemetryStep, sample: &Sample) {
+        let e = sample.e;
+        if sample.new_sample && self.have_last {
+            // A repeat counts only where the model gives the reading room to move (a stopped
+            // rotor reads 0 again and again, and so does its current).
+            let moving = sample.m.mean_speed() > step.floor;
+            self.current_flat = if moving && e.current_a == self.last.current_a {
+                self.current_flat + 1
+            } else {
+                0
+            };
+            self.speed_flat = if moving && e.speed_rad_s == self.last.speed_rad_s {
+                self.speed_flat + 1
+            } else {
+                0
+            };
+        }
+        if sample.new_sample {
+            self.last = e;
+            self.have_last = true;
+        }
+    }
+}
+
+impl MotorResidual {
+    /// Drops what the speed reading says (a stuck speed sensor): not judged, no distances,
+    /// no load test, no share.
+    fn forget_speed_evidence(&mut self) {
+        self.speed_known = false;
+        self.z_slow = 0.0;
+        self.z_fast = 0.0;
+        self.z_below_bell = 0.0;
+        self.unloaded = false;
+        self.loaded = false;
+        self.speed_share = f64::NAN;
+        self.speed_share_std = 0.0;
     }
 }
 
@@ -447,11 +541,41 @@ impl BodyObserver {
         airborne: bool,
         skipped: bool,
     ) -> BodyResidual {
-        let s = self.scales;
         let w = Vector3::from(imu.gyro_rad_s);
+        let p = self.inertia.component_mul(&w);
+        let h = match self.filter_step(imu, &w, p, airborne, skipped) {
+            ControlFlow::Continue(h) => h,
+            ControlFlow::Break(r) => return r,
+        };
+        let thrust = imu
+            .accel_m_s2
+            .filter(|f| f.iter().all(|v| v.is_finite()))
+            .map(|f| self.mass * f[2]);
+        let out = self.step_hypotheses(expected, &w, &p, thrust, h);
+        let centre = (out[0] + out[1]) * 0.5;
+        let sigma = self.uncertainty(&out, reaction, braking, h, thrust.is_some());
+        self.last = BodyResidual {
+            e: centre - self.bias,
+            sigma,
+            advanced: true,
+            h,
+        };
+        self.last
+    }
+
+    /// The step the filters advance by on `imu` (gyro `w`, body momentum `p`), or the residual
+    /// to return now: on the ground or without a valid sample (the observer held at the
+    /// body's momentum), on the first sample, on no new sample, and after a gap (afresh).
+    fn filter_step(
+        &mut self,
+        imu: &ImuSample,
+        w: &Vector3<f64>,
+        p: Vector3<f64>,
+        airborne: bool,
+        skipped: bool,
+    ) -> ControlFlow<BodyResidual, f64> {
         let t_imu = imu.time_s;
         let valid = w.iter().all(|v| v.is_finite()) && t_imu.is_finite();
-        let p = self.inertia.component_mul(&w);
         if !airborne || !valid {
             let p = if valid { p } else { Vector3::zeros() };
             self.hyp = [Hypothesis {
@@ -460,33 +584,43 @@ impl BodyObserver {
             }; LAGS];
             self.last_imu_s = valid.then_some(t_imu);
             self.last = BodyResidual::default();
-            return self.last;
+            return ControlFlow::Break(self.last);
         }
         let Some(last) = self.last_imu_s else {
             for hy in &mut self.hyp {
                 hy.momentum = p;
             }
             self.last_imu_s = Some(t_imu);
-            return self.last;
+            return ControlFlow::Break(self.last);
         };
         let h = t_imu - last;
         if h <= 0.0 {
             let mut r = self.last;
             r.advanced = false;
             r.h = 0.0;
-            return r;
+            return ControlFlow::Break(r);
         }
         self.last_imu_s = Some(t_imu);
         if h > 0.1 || skipped {
             // A gap of many samples (a frozen IMU, a stalled loop): start afresh.
             self.restart(imu);
-            return self.last;
+            return ControlFlow::Break(self.last);
         }
-        let thrust = imu
-            .accel_m_s2
-            .filter(|f| f.iter().all(|v| v.is_finite()))
-            .map(|f| self.mass * f[2]);
-        let euler = w.cross(&p);
+        ControlFlow::Continue(h)
+    }
+
+    /// Steps each motor hypothesis's observer and filters by `h` (gyro `w`, body momentum
+    /// `p`, the accelerometers' `m f_z` if measured) and returns their filtered residuals.
+    fn step_hypotheses(
+        &mut self,
+        expected: &[Wrench; LAGS],
+        w: &Vector3<f64>,
+        p: &Vector3<f64>,
+        thrust: Option<f64>,
+        h: f64,
+    ) -> [Wrench; LAGS] {
+        let s = self.scales;
+        let euler = w.cross(p);
         let k = s.bandwidth_rad_s;
         let mut out = [Wrench::zeros(); LAGS];
         for (hy, (exp, o)) in self.hyp.iter_mut().zip(expected.iter().zip(&mut out)) {
@@ -512,13 +646,28 @@ impl BodyObserver {
             hy.filter.out += (hy.filter.first - hy.filter.out) * a;
             *o = hy.filter.out;
         }
+        out
+    }
+
+    /// The residual's uncertainty per axis: noise and the hypotheses' spread (`out`), yaw's
+    /// reaction torques stepped through the filters by `h`, and no thrust axis without the
+    /// accelerometers (`thrust_measured`).
+    fn uncertainty(
+        &mut self,
+        out: &[Wrench; LAGS],
+        reaction: f64,
+        braking: f64,
+        h: f64,
+        thrust_measured: bool,
+    ) -> Wrench {
+        let s = self.scales;
+        let k = s.bandwidth_rad_s;
         self.reaction.step(
             &Wrench::new(0.0, 0.0, 0.0, reaction),
             k,
             s.filter_time_constant_s,
             h,
         );
-        let centre = (out[0] + out[1]) * 0.5;
         let spread = (out[0] - out[1]).abs() * 0.5;
         let mut sigma = Wrench::from_fn(|j, _| super::rss(s.sigma[j], spread[j]));
         self.braking.step(
@@ -531,16 +680,10 @@ impl BodyObserver {
             super::rss(sigma[3], s.reaction_share * self.reaction.out[3].abs()),
             self.braking.out[3].abs(),
         );
-        if thrust.is_none() {
+        if !thrust_measured {
             sigma[0] = f64::INFINITY;
         }
-        self.last = BodyResidual {
-            e: centre - self.bias,
-            sigma,
-            advanced: true,
-            h,
-        };
-        self.last
+        sigma
     }
 
     /// Moves the bias towards the present residual with time constant `tau_s` over `h` s
