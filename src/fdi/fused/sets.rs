@@ -110,6 +110,10 @@ pub struct MotorRows {
     pub unloaded: bool,
 }
 
+/// The normal equations' matrix of the shares (and its right-hand side).
+type Gram = SMatrix<f64, MAX_SET, MAX_SET>;
+type Rhs = SVector<f64, MAX_SET>;
+
 /// Weighted bounded least squares for up to four shares: minimise `|W^(1/2) (e - Phi theta)|^2`
 /// plus each share's own row, over `0 <= theta <= 1`. `phi[k]` are the body columns, `w` the
 /// body weights (1/sigma^2 per axis), `rows[k]` share k's own row. Returns (theta, std of each,
@@ -121,34 +125,9 @@ pub fn fit_shares(
     rows: &[[Option<Row>; 2]],
 ) -> ([f64; MAX_SET], [f64; MAX_SET], f64) {
     let n = phi.len().min(MAX_SET);
-    let mut g = SMatrix::<f64, MAX_SET, MAX_SET>::zeros();
-    let mut b = SVector::<f64, MAX_SET>::zeros();
-    for a in 0..n {
-        let wa = phi[a].component_mul(w);
-        b[a] = wa.dot(e);
-        for c in 0..n {
-            g[(a, c)] = wa.dot(&phi[c]);
-        }
-        for r in rows.get(a).into_iter().flatten().flatten() {
-            b[a] += r.coef * r.y * r.w;
-            g[(a, a)] += r.coef * r.coef * r.w;
-        }
-    }
+    let (g, b) = normal_equations(&phi[..n], e, w, rows);
     if n == 1 {
-        // One motor (the onset choice, the ranking, each motor alone): the scalar case of
-        // what follows, without the matrix inverses.
-        let (g0, b0) = (g[(0, 0)], b[0]);
-        let mut theta = [0.0; MAX_SET];
-        let mut std = [f64::INFINITY; MAX_SET];
-        if g0 > 0.0 {
-            theta[0] = (b0 / (g0 + 1e-9 * (1.0 + g0))).clamp(0.0, 1.0);
-            std[0] = (1.0 / g0).sqrt();
-            if theta[0] > 1e-9 && theta[0] < 1.0 - 1e-9 {
-                std[0] = (1.0 / (g0 + 1e-9 * (1.0 + g0))).sqrt();
-            }
-        }
-        let red = 2.0 * theta[0] * b0 - theta[0] * g0 * theta[0];
-        return (theta, std, red);
+        return fit_one_share(g[(0, 0)], b[0]);
     }
     // Unconstrained first; if a share leaves [0, 1], projected Gauss-Seidel from the clamped
     // solution (the objective is convex: it converges, slowly only along directions the data
@@ -171,26 +150,87 @@ pub fn fit_shares(
         }
     }
     if !inside {
-        for _ in 0..40 {
-            for a in 0..n {
-                if g[(a, a)] <= 0.0 {
-                    theta[a] = 0.0;
-                    continue;
-                }
-                let mut r = b[a];
-                for c in 0..n {
-                    if c != a {
-                        r -= g[(a, c)] * theta[c];
-                    }
-                }
-                theta[a] = (r / g[(a, a)]).clamp(0.0, 1.0);
-            }
+        project_gauss_seidel(&g, &b, n, &mut theta);
+    }
+    // Every share free: the free set's information is the whole (already inverted).
+    let whole_inv = inside.then_some(inv).flatten();
+    let std = share_std(&theta, &g, &reg, whole_inv, n);
+    (theta, std, reduction(&theta, &g, &b, n))
+}
+
+/// The normal equations of the shares of the columns `phi`, each share's own rows included.
+fn normal_equations(
+    phi: &[Wrench],
+    e: &Wrench,
+    w: &Wrench,
+    rows: &[[Option<Row>; 2]],
+) -> (Gram, Rhs) {
+    let n = phi.len();
+    let mut g = Gram::zeros();
+    let mut b = Rhs::zeros();
+    for a in 0..n {
+        let wa = phi[a].component_mul(w);
+        b[a] = wa.dot(e);
+        for c in 0..n {
+            g[(a, c)] = wa.dot(&phi[c]);
+        }
+        for r in rows.get(a).into_iter().flatten().flatten() {
+            b[a] += r.coef * r.y * r.w;
+            g[(a, a)] += r.coef * r.coef * r.w;
         }
     }
+    (g, b)
+}
+
+/// One motor (the onset choice, the ranking, each motor alone): the scalar case of the fit,
+/// without the matrix inverses.
+fn fit_one_share(g0: f64, b0: f64) -> ([f64; MAX_SET], [f64; MAX_SET], f64) {
+    let mut theta = [0.0; MAX_SET];
+    let mut std = [f64::INFINITY; MAX_SET];
+    if g0 > 0.0 {
+        theta[0] = (b0 / (g0 + 1e-9 * (1.0 + g0))).clamp(0.0, 1.0);
+        std[0] = (1.0 / g0).sqrt();
+        if theta[0] > 1e-9 && theta[0] < 1.0 - 1e-9 {
+            std[0] = (1.0 / (g0 + 1e-9 * (1.0 + g0))).sqrt();
+        }
+    }
+    let red = 2.0 * theta[0] * b0 - theta[0] * g0 * theta[0];
+    (theta, std, red)
+}
+
+/// Projected Gauss-Seidel on the first `n` shares, from `theta`, each held within [0, 1].
+fn project_gauss_seidel(g: &Gram, b: &Rhs, n: usize, theta: &mut [f64; MAX_SET]) {
+    for _ in 0..40 {
+        for a in 0..n {
+            if g[(a, a)] <= 0.0 {
+                theta[a] = 0.0;
+                continue;
+            }
+            let mut r = b[a];
+            for c in 0..n {
+                if c != a {
+                    r -= g[(a, c)] * theta[c];
+                }
+            }
+            theta[a] = (r / g[(a, a)]).clamp(0.0, 1.0);
+        }
+    }
+}
+
+/// The standard deviation of each share: of the free shares from the information of the free
+/// set (`whole_inv`: the inverse of all of it, when every share is free), of a share at a
+/// bound from its own information.
+fn share_std(
+    theta: &[f64; MAX_SET],
+    g: &Gram,
+    reg: &Gram,
+    whole_inv: Option<Gram>,
+    n: usize,
+) -> [f64; MAX_SET] {
     // Uncertainty of the free shares from the information of the free set; a share at a bound
     // from its own information.
     let mut std = [f64::INFINITY; MAX_SET];
-    let mut free = SMatrix::<f64, MAX_SET, MAX_SET>::identity();
+    let mut free = Gram::identity();
     let mut idx = [usize::MAX; MAX_SET];
     let mut m = 0;
     for a in 0..n {
@@ -204,9 +244,8 @@ pub fn fit_shares(
             free[(x, y)] = reg[(idx[x], idx[y])];
         }
     }
-    // Every share free: the free set's information is the whole (already inverted).
-    let free_inv = if m == n && inside {
-        inv
+    let free_inv = if m == n && whole_inv.is_some() {
+        whole_inv
     } else {
         free.try_inverse()
     };
@@ -222,7 +261,11 @@ pub fn fit_shares(
             std[idx[x]] = fi[(x, x)].max(0.0).sqrt();
         }
     }
-    // chi2(0) - chi2(theta) = 2 theta.b - theta^T G theta.
+    std
+}
+
+/// `chi2(0) - chi2(theta) = 2 theta.b - theta^T G theta` of the first `n` shares.
+fn reduction(theta: &[f64; MAX_SET], g: &Gram, b: &Rhs, n: usize) -> f64 {
     let mut red = 0.0;
     for a in 0..n {
         red += 2.0 * theta[a] * b[a];
@@ -230,5 +273,5 @@ pub fn fit_shares(
             red -= theta[a] * g[(a, c)] * theta[c];
         }
     }
-    (theta, std, red)
+    red
 }
