@@ -48,9 +48,9 @@
 use octoftc_hal::MOTORS;
 
 use super::residual::{ResponseFilter, Wrench};
-pub use super::sets::{fit_shares, MotorRows, MotorSet, MotorSet6, Row, SetFit};
+pub use super::sets::{fit_shares, CandidateSet, MotorRows, MotorSet, Row, SetFit};
 
-/// Largest number of candidates the bank takes subsets of (6: 56 subsets of one to four).
+/// Largest number of candidates the bank takes subsets of (8: 162 subsets of one to four).
 pub const MAX_CANDIDATES: usize = 8;
 /// Largest set size.
 pub const MAX_SET: usize = 4;
@@ -106,7 +106,7 @@ pub struct Isolation {
     /// motor is not judged): how much of its thrust the body says it misses.
     pub single: [(f64, f64); MOTORS],
     /// The candidates scored.
-    pub candidates: MotorSet6,
+    pub candidates: CandidateSet,
     /// For each motor, the share of its drag current its reading has lost against what a
     /// complete loss since the onset would have taken by now (NaN until that drop is a third
     /// of the drag current): a second estimate of the share, from the current alone.
@@ -557,8 +557,8 @@ impl Bank {
 
     /// The candidates: the judged suspects, then the judged motors whose fit alone beats the
     /// penalty, best first.
-    fn candidates(st: &Scoring, mut ranked: [(f64, usize); MOTORS], penalty: f64) -> MotorSet6 {
-        let mut cand = MotorSet6::default();
+    fn candidates(st: &Scoring, mut ranked: [(f64, usize); MOTORS], penalty: f64) -> CandidateSet {
+        let mut cand = CandidateSet::default();
         for &i in st.suspects {
             if st.judged[i] {
                 cand.add(i);
@@ -578,7 +578,7 @@ impl Bank {
     fn score_subsets(
         &self,
         st: &Scoring,
-        cand: &MotorSet6,
+        cand: &CandidateSet,
         best_without: &mut [f64; MOTORS],
     ) -> SetFit {
         let mut best = SetFit::default();
@@ -608,7 +608,7 @@ impl Bank {
 
     /// The candidates of `mask`, or None where it holds both rotors of a coaxial pair and
     /// their telemetry does not say both are suspect.
-    fn subset(&self, cand: &MotorSet6, mask: u32, suspects: &[usize]) -> Option<MotorSet> {
+    fn subset(&self, cand: &CandidateSet, mask: u32, suspects: &[usize]) -> Option<MotorSet> {
         let mut set = MotorSet::default();
         let mut pairs_ok = true;
         for k in 0..cand.len {

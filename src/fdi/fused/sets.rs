@@ -59,12 +59,12 @@ impl SetFit {
 
 /// Up to [`MAX_CANDIDATES`] motors.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct MotorSet6 {
+pub struct CandidateSet {
     pub motors: [usize; MAX_CANDIDATES],
     pub len: usize,
 }
 
-impl MotorSet6 {
+impl CandidateSet {
     pub fn iter(&self) -> impl Iterator<Item = usize> + '_ {
         self.motors[..self.len].iter().copied()
     }
