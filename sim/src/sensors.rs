@@ -45,17 +45,8 @@ fn normal(rng: &mut ChaCha8Rng, std: f64) -> f64 {
     }
 }
 
-/// Wraps an angle to (-pi, pi].
-pub(crate) fn wrap_pi(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    let mut w = a % TAU;
-    if w > PI {
-        w -= TAU;
-    } else if w <= -PI {
-        w += TAU;
-    }
-    w
-}
+// The one angle wrap, to (-pi, pi] (the frames module's).
+pub(crate) use octoftc_hal::frames::wrap_pi;
 
 /// Decides on which physics steps a sensor of `rate_hz` samples: step n takes sample k when
 /// `n / physics_rate >= k / rate` (integer step counts, so no drift).

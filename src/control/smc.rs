@@ -5,6 +5,8 @@
 
 use super::surface::{sat, DisturbanceTrim, IntegralSurface, SmcGains, SurfaceSample};
 use octoftc_hal::Airframe;
+// The one angle wrap, to (-pi, pi] (the frames module's).
+use octoftc_hal::frames::wrap_pi;
 
 /// Number of controlled subsystems (z, roll, pitch, yaw), the rows of the virtual input.
 pub const AXES: usize = 4;
@@ -54,17 +56,6 @@ impl CoreOutput {
     /// The model's `1/g_i`.
     pub fn inv_g(&self) -> [f64; AXES] {
         std::array::from_fn(|i| 1.0 / self.g[i])
-    }
-}
-
-/// Wraps an angle to (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let r = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
-    if r <= -std::f64::consts::PI {
-        r + two_pi
-    } else {
-        r
     }
 }
 
@@ -150,7 +141,7 @@ impl SlidingCore {
         for i in 0..AXES {
             let mut e = x[i] - refs[i].x;
             if i == YAW {
-                e = wrap_angle(e);
+                e = wrap_pi(e);
             }
             let de = dx[i] - refs[i].dx;
             let sample = self.surfaces[i].update(e, de, dt, integrate[i]);
@@ -282,9 +273,8 @@ mod tests {
     #[test]
     fn yaw_error_wraps_across_pi() {
         assert!(
-            (wrap_angle(3.0 * std::f64::consts::PI / 2.0) + std::f64::consts::FRAC_PI_2).abs()
-                < 1e-12
+            (wrap_pi(3.0 * std::f64::consts::PI / 2.0) + std::f64::consts::FRAC_PI_2).abs() < 1e-12
         );
-        assert!((wrap_angle(-0.1) + 0.1).abs() < 1e-12);
+        assert!((wrap_pi(-0.1) + 0.1).abs() < 1e-12);
     }
 }

@@ -359,7 +359,7 @@ impl Recorder {
             let [phi, theta, psi] = truth.attitude_rad;
             self.max_yaw = self
                 .max_yaw
-                .max(crate::control::smc::wrap_angle(psi).abs().to_degrees());
+                .max(octoftc_hal::frames::wrap_pi(psi).abs().to_degrees());
             self.max_tilt = self.max_tilt.max(
                 (phi.cos() * theta.cos())
                     .clamp(-1.0, 1.0)

@@ -8,6 +8,7 @@
 use super::plan::follower_landed_state;
 use super::{GuidanceMode, Start, StepInput, StepOutput};
 use crate::runtime::LandedState;
+use octoftc_hal::frames::wrap_pi;
 use octoftc_mission::{MissionFollower, MissionItem, MissionPlan, Reference};
 
 /// Largest turn rate of a mission yaw, rad/s (PX4's MPC_YAWRAUTO_MAX default, 45 deg/s).
@@ -120,15 +121,6 @@ impl GuidanceMode for Mission {
 
     fn landed_state(&self, z: f64, takeoff_altitude_m: f64) -> Option<LandedState> {
         follower_landed_state(&self.follower, z, takeoff_altitude_m)
-    }
-}
-
-fn wrap_pi(a: f64) -> f64 {
-    let w = a.rem_euclid(std::f64::consts::TAU);
-    if w > std::f64::consts::PI {
-        w - std::f64::consts::TAU
-    } else {
-        w
     }
 }
 

@@ -45,7 +45,7 @@ impl GuidanceMode for Offboard {
             Some(y)
         } else if let Some(rate) = sp.yaw_rate_rad_s.filter(|r| r.is_finite()) {
             let rate = rate.clamp(-MAX_YAW_RATE_RAD_S, MAX_YAW_RATE_RAD_S);
-            Some(crate::control::smc::wrap_angle(input.yaw + rate * input.dt))
+            Some(octoftc_hal::frames::wrap_pi(input.yaw + rate * input.dt))
         } else {
             None
         };

@@ -225,15 +225,11 @@ mod tests {
             assert!(d[0] * v[1] - d[1] * v[0] < 0.0, "direction");
             let facing = (-d[1]).atan2(-d[0]);
             assert!(
-                frames_wrap(yaw - facing).abs() < 0.05,
+                octoftc_hal::frames::wrap_pi(yaw - facing).abs() < 0.05,
                 "yaw {yaw} vs {facing}"
             );
         }
         assert_eq!(s.mode(), FlightMode::Orbit);
-    }
-
-    fn frames_wrap(a: f64) -> f64 {
-        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
     }
 
     #[test]
@@ -254,7 +250,7 @@ mod tests {
             assert!((speed - vmax).abs() < 0.02, "speed {speed}");
             assert!(p[0] * v[1] - p[1] * v[0] > 0.0, "counter-clockwise");
             assert!(
-                frames_wrap(yaw - v[1].atan2(v[0])).abs() < 0.05,
+                octoftc_hal::frames::wrap_pi(yaw - v[1].atan2(v[0])).abs() < 0.05,
                 "tangent yaw"
             );
         }
