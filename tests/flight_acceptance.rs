@@ -3,9 +3,12 @@
 //! detects each complete failure about half a second after it and never blames a healthy motor.
 //! Flights run in lockstep simulation, two at a time (one per core).
 
+mod common;
+
+use common::paper_flight;
 use octoftc::config::Config;
 use octoftc::fdi::{DetectionKind, FdiMode};
-use octoftc::flight::{fly, fly_for, parse_failures, FlightReport, FlightSpec};
+use octoftc::flight::{fly, fly_for, FlightReport, FlightSpec};
 use octoftc::ftc::StrategyKind;
 use octoftc_mission::Scenario;
 
@@ -14,25 +17,6 @@ const MAX_EZ_M: f64 = 0.25;
 const MAX_EXY_M: f64 = 0.40;
 const HOVER_RMS_M: f64 = 0.05;
 const DETECTION_WITHIN_S: f64 = 0.6;
-
-fn spec(
-    scenario: Scenario,
-    strategy: StrategyKind,
-    fdi: FdiMode,
-    seed: u64,
-    failures: &str,
-) -> FlightSpec {
-    let config = Config::paper();
-    FlightSpec {
-        scenario,
-        strategy,
-        seed,
-        fdi,
-        world: octoftc_sim::World::Paper,
-        failures: parse_failures(failures, &config).unwrap(),
-        trace_every: 0,
-    }
-}
 
 /// Flies the specs on two threads, in order.
 fn fly_all(specs: Vec<FlightSpec>, duration_s: Option<f64>) -> Vec<FlightReport> {
@@ -88,7 +72,7 @@ fn survives_the_papers_failures(strategy: StrategyKind) {
     for scenario in Scenario::ALL {
         for fdi in [FdiMode::Paper, FdiMode::Current] {
             for seed in 1..=10 {
-                specs.push(spec(scenario, strategy, fdi, seed, "paper"));
+                specs.push(paper_flight(scenario, strategy, fdi, seed, "paper"));
             }
         }
     }
@@ -122,7 +106,7 @@ fn adaptive_flies_both_scenarios_through_the_four_top_failures_on_seeds_1_to_10(
 fn without_failures_all_three_hold_hover_within_5_cm_rms() {
     let specs = StrategyKind::ALL
         .iter()
-        .map(|&s| spec(Scenario::Hover, s, FdiMode::Current, 1, "none"))
+        .map(|&s| paper_flight(Scenario::Hover, s, FdiMode::Current, 1, "none"))
         .collect();
     for r in fly_all(specs, None) {
         assert!(r.survived, "{}", describe(&r));
@@ -138,7 +122,7 @@ fn without_failures_all_three_hold_hover_within_5_cm_rms() {
 fn current_fdi_detects_each_top_failure_within_0_6_s_and_never_blames_a_healthy_motor() {
     let mut specs = Vec::new();
     for seed in 1..=100 {
-        specs.push(spec(
+        specs.push(paper_flight(
             Scenario::Hover,
             StrategyKind::Stsmc,
             FdiMode::Current,
@@ -192,7 +176,7 @@ fn current_fdi_detects_each_top_failure_within_0_6_s_and_never_blames_a_healthy_
 fn a_hundred_fault_free_60_s_flights_with_noise_raise_no_detection() {
     let specs = (1..=100)
         .map(|seed| {
-            spec(
+            paper_flight(
                 if seed % 2 == 0 {
                     Scenario::Square
                 } else {

@@ -1,12 +1,15 @@
 //! Behaviour of the flight core in single flights: what a user of the stack would check.
 
+mod common;
+
 use octoftc::config::Config;
 use octoftc::fdi::{DetectionKind, FdiMode};
-use octoftc::flight::{fly, parse_failures, FlightOutcome, FlightSpec};
+use octoftc::flight::{fly, parse_failures, Flight, FlightOutcome, FlightSpec};
 use octoftc::ftc::{HealthDecision, StrategyKind};
 use octoftc::runtime::Failsafe;
 use octoftc_mission::Scenario;
 
+/// A paper-world flight with a trace sample every 25 control steps.
 fn flight(
     strategy: StrategyKind,
     scenario: Scenario,
@@ -15,24 +18,35 @@ fn flight(
     seed: u64,
 ) -> FlightSpec {
     FlightSpec {
-        scenario,
-        strategy,
-        seed,
-        fdi,
-        world: octoftc_sim::World::Paper,
-        failures: parse_failures(failures, &Config::paper()).unwrap(),
         trace_every: 25,
+        ..common::paper_flight(scenario, strategy, fdi, seed, failures)
     }
+}
+
+/// [`flight`] flown with the paper's configuration.
+fn fly_paper(
+    strategy: StrategyKind,
+    scenario: Scenario,
+    fdi: FdiMode,
+    failures: &str,
+    seed: u64,
+) -> Flight {
+    fly(
+        &Config::paper(),
+        &flight(strategy, scenario, fdi, failures, seed),
+    )
+    .unwrap()
+}
+
+/// [`fly_paper`] in hover.
+fn hover(strategy: StrategyKind, fdi: FdiMode, failures: &str, seed: u64) -> Flight {
+    fly_paper(strategy, Scenario::Hover, fdi, failures, seed)
 }
 
 #[test]
 fn a_single_top_motor_loss_in_hover_keeps_altitude_within_5_cm() {
     for s in StrategyKind::ALL {
-        let f = fly(
-            &Config::paper(),
-            &flight(s, Scenario::Hover, FdiMode::Current, "6@20", 3),
-        )
-        .unwrap();
+        let f = hover(s, FdiMode::Current, "6@20", 3);
         assert!(f.report.survived, "{s}");
         assert!(f.report.max.ez < 0.05, "{s}: max |ez| {}", f.report.max.ez);
         assert!(
@@ -45,17 +59,7 @@ fn a_single_top_motor_loss_in_hover_keeps_altitude_within_5_cm() {
 
 #[test]
 fn a_half_lost_propeller_is_estimated_within_a_tenth_and_flown() {
-    let f = fly(
-        &Config::paper(),
-        &flight(
-            StrategyKind::Stsmc,
-            Scenario::Hover,
-            FdiMode::Current,
-            "3@20:0.5",
-            4,
-        ),
-    )
-    .unwrap();
+    let f = hover(StrategyKind::Stsmc, FdiMode::Current, "3@20:0.5", 4);
     assert!(f.report.survived);
     let last = f
         .report
@@ -83,11 +87,7 @@ fn a_half_lost_propeller_is_estimated_within_a_tenth_and_flown() {
 fn losing_three_motors_of_one_side_is_reported_uncontrollable_not_flown_silently() {
     // Motors 1, 2, 3: the paper's Table 3 marks this set "no solution".
     for s in [StrategyKind::Stsmc, StrategyKind::Multiplexing] {
-        let f = fly(
-            &Config::paper(),
-            &flight(s, Scenario::Hover, FdiMode::Paper, "1@20,2@21,3@22", 1),
-        )
-        .unwrap();
+        let f = hover(s, FdiMode::Paper, "1@20,2@21,3@22", 1);
         let h = f.report.health.expect("health status");
         assert!(!h.hover_feasible && !h.controllable, "{s}: {h:?}");
         assert_eq!(
@@ -101,17 +101,7 @@ fn losing_three_motors_of_one_side_is_reported_uncontrollable_not_flown_silently
 
 #[test]
 fn health_tracks_the_remaining_authority_through_the_papers_failures() {
-    let f = fly(
-        &Config::paper(),
-        &flight(
-            StrategyKind::Stsmc,
-            Scenario::Hover,
-            FdiMode::Paper,
-            "paper",
-            1,
-        ),
-    )
-    .unwrap();
+    let f = hover(StrategyKind::Stsmc, FdiMode::Paper, "paper", 1);
     let h = f.report.health.unwrap();
     assert_eq!(h.healthy_motors, 4);
     assert_eq!(
@@ -128,17 +118,7 @@ fn health_tracks_the_remaining_authority_through_the_papers_failures() {
 
 #[test]
 fn the_adaptive_strategy_reports_no_health_status() {
-    let f = fly(
-        &Config::paper(),
-        &flight(
-            StrategyKind::Adaptive,
-            Scenario::Hover,
-            FdiMode::Current,
-            "none",
-            1,
-        ),
-    )
-    .unwrap();
+    let f = hover(StrategyKind::Adaptive, FdiMode::Current, "none", 1);
     assert!(f.report.health.is_none());
 }
 
@@ -166,17 +146,13 @@ fn the_same_seed_gives_the_same_flight_bit_for_bit() {
 
 #[test]
 fn the_square_is_flown_corner_to_corner() {
-    let f = fly(
-        &Config::paper(),
-        &flight(
-            StrategyKind::Stsmc,
-            Scenario::Square,
-            FdiMode::Current,
-            "none",
-            2,
-        ),
-    )
-    .unwrap();
+    let f = fly_paper(
+        StrategyKind::Stsmc,
+        Scenario::Square,
+        FdiMode::Current,
+        "none",
+        2,
+    );
     let corners = [[2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
     for c in corners {
         let near = f
@@ -202,11 +178,7 @@ fn losing_one_arm_which_health_sends_to_land_is_landed_not_flown_until_it_crashe
     // roll/pitch authority to spare, so health says land. The lockstep flight is the vehicle
     // SITL flies: its supervisor lands (before the one loop, `experiment` flew on and crashed).
     for s in [StrategyKind::Stsmc, StrategyKind::Multiplexing] {
-        let f = fly(
-            &Config::paper(),
-            &flight(s, Scenario::Hover, FdiMode::Current, "2@20,1@20.5", 1),
-        )
-        .unwrap();
+        let f = hover(s, FdiMode::Current, "2@20,1@20.5", 1);
         let r = &f.report;
         assert_eq!(r.health_decision, Some(HealthDecision::Land), "{s}");
         assert_eq!(r.failsafe, Some(Failsafe::Land), "{s}");
@@ -235,17 +207,12 @@ fn a_set_that_cannot_hover_is_met_with_an_emergency_descent_that_touches_down() 
     // Health says uncontrollable at the third decision; the supervisor gives up x/y and sinks
     // at the fixed rate, as PX4's DESCEND does. With the multiplexing laws the remaining motors
     // bring it down under the 1 m/s crash speed.
-    let f = fly(
-        &Config::paper(),
-        &flight(
-            StrategyKind::Multiplexing,
-            Scenario::Hover,
-            FdiMode::Current,
-            "1@20,4@21,5@22,8@23",
-            1,
-        ),
-    )
-    .unwrap();
+    let f = hover(
+        StrategyKind::Multiplexing,
+        FdiMode::Current,
+        "1@20,4@21,5@22,8@23",
+        1,
+    );
     let r = &f.report;
     assert_eq!(r.health_decision, Some(HealthDecision::Uncontrollable));
     assert_eq!(r.failsafe, Some(Failsafe::Descend));
@@ -258,17 +225,7 @@ fn a_set_that_cannot_hover_is_met_with_an_emergency_descent_that_touches_down() 
 
 #[test]
 fn a_flight_reports_its_world() {
-    let f = fly(
-        &Config::paper(),
-        &flight(
-            StrategyKind::Stsmc,
-            Scenario::Hover,
-            FdiMode::Current,
-            "none",
-            1,
-        ),
-    )
-    .unwrap();
+    let f = hover(StrategyKind::Stsmc, FdiMode::Current, "none", 1);
     assert_eq!(f.report.world, octoftc_sim::World::Paper);
     assert_eq!(f.report.outcome, FlightOutcome::Survived);
     assert!(f.report.survived && f.report.failsafe.is_none());
