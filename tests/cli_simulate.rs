@@ -1,17 +1,45 @@
 //! The `octoftc simulate` command as a user runs it.
 
-use std::process::Command;
+mod common;
 
-fn octoftc(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_octoftc"))
-        .args(args)
-        .output()
-        .expect("run octoftc")
+use common::{octoftc, stderr};
+
+/// Runs `octoftc ARGS` (with `--json` among them), asserts it succeeded and returns the one
+/// JSON object it printed.
+#[track_caller]
+fn json_report(args: &[&str]) -> serde_json::Value {
+    let out = octoftc(args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+/// The JSON report of `octoftc simulate --fdi paper --failures FAILURES`.
+#[track_caller]
+fn paper_fdi_report(failures: &str) -> serde_json::Value {
+    json_report(&[
+        "simulate",
+        "--fdi",
+        "paper",
+        "--failures",
+        failures,
+        "--json",
+    ])
+}
+
+/// Runs `octoftc ARGS`, asserts it exited with code 2 (a usage error) saying `needle`, and
+/// returns what it said.
+#[track_caller]
+fn usage_error(args: &[&str], needle: &str) -> String {
+    let out = octoftc(args);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(needle), "{args:?}: {err}");
+    err
 }
 
 #[test]
 fn simulate_json_reports_the_documented_fields() {
-    let out = octoftc(&[
+    let v = json_report(&[
         "simulate",
         "--scenario",
         "square",
@@ -23,12 +51,6 @@ fn simulate_json_reports_the_documented_fields() {
         "paper",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
     assert_eq!(v["strategy"], "multiplexing");
     assert_eq!(v["scenario"], "square");
     assert_eq!(v["seed"], 3);
@@ -68,24 +90,16 @@ fn simulate_prints_a_short_summary_without_json() {
 
 #[test]
 fn a_bad_config_file_exits_2_naming_the_field() {
-    let dir = std::env::temp_dir().join(format!("octoftc-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("cli", "config");
     let path = dir.join("bad.toml");
+    let refused = |config: &std::path::Path, needle| {
+        usage_error(&["simulate", "--config", config.to_str().unwrap()], needle)
+    };
     std::fs::write(&path, "[gains]\nepsilon = nan\n").unwrap();
-    let out = octoftc(&["simulate", "--config", path.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("gains.epsilon"));
+    refused(&path, "gains.epsilon");
     std::fs::write(&path, "[airframe]\nmass = 2\n").unwrap();
-    let out = octoftc(&["simulate", "--config", path.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("mass"));
-    let out = octoftc(&[
-        "simulate",
-        "--config",
-        dir.join("missing.toml").to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.toml"));
+    refused(&path, "mass");
+    refused(&dir.join("missing.toml"), "missing.toml");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -98,68 +112,38 @@ fn bad_arguments_exit_2_with_a_clear_message() {
         (&["simulate", "--failures", "9@10"][..], "9@10"),
         (&["simulate", "--world", "mars"][..], "mars"),
     ] {
-        let out = octoftc(args);
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        assert!(
-            String::from_utf8_lossy(&out.stderr).contains(needle),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        usage_error(args, needle);
     }
 }
 
 #[test]
 fn the_papers_setup_file_is_a_valid_config() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/reference/paper-setup.toml");
-    let out = octoftc(&["simulate", "--config", path, "--failures", "none", "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    json_report(&["simulate", "--config", path, "--failures", "none", "--json"]);
 }
 
 #[test]
 fn the_world_is_chosen_on_the_command_line_and_a_config_file_applies_on_top_of_it() {
-    let dir = std::env::temp_dir().join(format!("octoftc-cli-world-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("cli", "world");
     let path = dir.join("imu.toml");
-    std::fs::write(&path, "[sim.imu]\nrate_hz = 400.0\n").unwrap();
-    let out = octoftc(&[
+    let realistic = [
         "simulate",
         "--world",
         "realistic",
         "--config",
         path.to_str().unwrap(),
-        "--failures",
-        "none",
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    ];
+    std::fs::write(&path, "[sim.imu]\nrate_hz = 400.0\n").unwrap();
+    let v = json_report(&[&realistic[..], &["--failures", "none", "--json"]].concat());
     assert_eq!(v["world"], "realistic");
     std::fs::write(&path, "[sim.imu]\nrate = 400.0\n").unwrap();
-    let out = octoftc(&[
-        "simulate",
-        "--world",
-        "realistic",
-        "--config",
-        path.to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("rate"));
+    usage_error(&realistic, "rate");
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn an_arm_loss_is_reported_landed() {
-    let out = octoftc(&["simulate", "--failures", "2@20,1@20.5", "--json"]);
-    assert!(out.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let v = json_report(&["simulate", "--failures", "2@20,1@20.5", "--json"]);
     assert_eq!(v["outcome"], "landed");
     assert_eq!(v["failsafe"], "land");
     assert_eq!(v["survived"], false);
@@ -236,10 +220,8 @@ fn telemetry_faults_parse_to_the_simulators_sensor_faults_and_keep_the_motors_th
 
 #[test]
 fn an_unknown_failure_class_is_refused_listing_every_class_with_exit_code_2() {
-    let out = octoftc(&["simulate", "--failures", "3@20:current_low"]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("3@20:current_low"), "{err}");
+    let args = ["simulate", "--failures", "3@20:current_low"];
+    let err = usage_error(&args, "3@20:current_low");
     for class in [
         "stop",
         "brake",
@@ -258,20 +240,7 @@ fn an_unknown_failure_class_is_refused_listing_every_class_with_exit_code_2() {
 
 #[test]
 fn the_papers_fdi_declares_the_thrust_loss_and_not_the_telemetry_fault() {
-    let out = octoftc(&[
-        "simulate",
-        "--fdi",
-        "paper",
-        "--failures",
-        "3@20:current_zero,6@25",
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = paper_fdi_report("3@20:current_zero,6@25");
     let d = v["detections"].as_array().unwrap();
     assert_eq!(d.len(), 1, "{d:?}");
     assert_eq!(d[0]["motor"], 6);
@@ -281,20 +250,7 @@ fn the_papers_fdi_declares_the_thrust_loss_and_not_the_telemetry_fault() {
 
 #[test]
 fn the_json_report_gives_each_injected_motors_command_when_its_failure_came() {
-    let out = octoftc(&[
-        "simulate",
-        "--fdi",
-        "paper",
-        "--failures",
-        "6@18.28,3@20:rpm_stuck,2@200",
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = paper_fdi_report("6@18.28,3@20:rpm_stuck,2@200");
     let inj = v["injections"].as_array().unwrap();
     assert_eq!(inj.len(), 3);
     assert_eq!(
