@@ -15,17 +15,12 @@ use octoftc::flight::TraceSample;
 use octoftc::ftc::StrategyKind;
 use octoftc_mission::Scenario;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+mod common;
 
 /// A fresh scratch directory for one test.
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "octoftc-experiment-test-{name}-{}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch("experiment", name)
 }
 
 fn paper() -> PaperFigures {
@@ -605,42 +600,23 @@ fn a_failure_while_writing_leaves_no_partial_output_and_keeps_the_previous_one()
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-fn octoftc(args: &[&str], cwd: &Path) -> (i32, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_octoftc"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+/// Runs `octoftc experiment ARGS` in `dir`, asserts it exited with `code` saying `needle` on
+/// stderr.
+#[track_caller]
+fn assert_experiment_refused(dir: &Path, args: &[&str], code: i32, needle: &str) {
+    let (got, err) = common::octoftc_in(&[&["experiment"], args].concat(), dir);
+    assert_eq!(got, code, "{args:?}: {err}");
+    assert!(err.contains(needle), "{args:?}: {err}");
 }
 
 #[test]
 fn a_bad_config_is_a_usage_error_that_writes_nothing() {
     let dir = scratch("badconfig");
     std::fs::write(dir.join("bad.toml"), "[airframe]\nmass_kg = -1\n").unwrap();
-    let (code, err) = octoftc(
-        &[
-            "experiment",
-            "--trials",
-            "1",
-            "--config",
-            "bad.toml",
-            "--out",
-            "exp",
-        ],
-        &dir,
-    );
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains("bad.toml"), "{err}");
-    let (code, err) = octoftc(
-        &["experiment", "--config", "missing.toml", "--out", "exp"],
-        &dir,
-    );
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains("missing.toml"), "{err}");
+    let bad = ["--trials", "1", "--config", "bad.toml", "--out", "exp"];
+    assert_experiment_refused(&dir, &bad, 2, "bad.toml");
+    let missing = ["--config", "missing.toml", "--out", "exp"];
+    assert_experiment_refused(&dir, &missing, 2, "missing.toml");
     assert_eq!(entries_starting(&dir, ""), vec!["bad.toml".to_string()]);
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -652,20 +628,8 @@ fn an_endless_or_huge_config_file_is_refused_without_reading_it_all() {
     let huge = dir.join("huge.toml");
     std::fs::write(&huge, "#".repeat(2 << 20)).unwrap();
     for path in ["/dev/zero", huge.to_str().unwrap()] {
-        let (code, err) = octoftc(
-            &[
-                "experiment",
-                "--trials",
-                "1",
-                "--config",
-                path,
-                "--out",
-                "exp",
-            ],
-            &dir,
-        );
-        assert_eq!(code, 2, "{path}: {err}");
-        assert!(err.contains("not a configuration file"), "{path}: {err}");
+        let args = ["--trials", "1", "--config", path, "--out", "exp"];
+        assert_experiment_refused(&dir, &args, 2, "not a configuration file");
     }
     assert!(!dir.join("exp").exists());
     let _ = std::fs::remove_dir_all(&dir);
@@ -675,40 +639,22 @@ fn an_endless_or_huge_config_file_is_refused_without_reading_it_all() {
 fn an_unwritable_or_foreign_out_is_refused_before_flying_and_leaves_nothing() {
     let dir = scratch("badout");
     std::fs::write(dir.join("a-file"), "x").unwrap();
-    let (code, err) = octoftc(
-        &[
-            "experiment",
-            "--trials",
-            "1",
-            "--scenario",
-            "hover",
-            "--out",
-            "a-file/exp",
-        ],
+    let hover_into = |out| ["--trials", "1", "--scenario", "hover", "--out", out];
+    assert_experiment_refused(
         &dir,
-    );
-    assert_eq!(code, 1, "{err}");
-    assert!(
-        err.contains("cannot use output directory a-file/exp"),
-        "{err}"
+        &hover_into("a-file/exp"),
+        1,
+        "cannot use output directory a-file/exp",
     );
     // A directory that is not ours is never replaced.
     std::fs::create_dir(dir.join("mine")).unwrap();
     std::fs::write(dir.join("mine/thesis.tex"), "precious").unwrap();
-    let (code, err) = octoftc(
-        &[
-            "experiment",
-            "--trials",
-            "1",
-            "--scenario",
-            "hover",
-            "--out",
-            "mine",
-        ],
+    assert_experiment_refused(
         &dir,
+        &hover_into("mine"),
+        1,
+        "not an octoftc experiment output",
     );
-    assert_eq!(code, 1, "{err}");
-    assert!(err.contains("not an octoftc experiment output"), "{err}");
     assert_eq!(
         std::fs::read_to_string(dir.join("mine/thesis.tex")).unwrap(),
         "precious"

@@ -17,28 +17,54 @@ use octoftc::ftc::{HealthAssessor, HealthDecision, StrategyKind};
 use octoftc_mission::Scenario;
 use octoftc_sim::{MotorFailure, World};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+mod common;
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "octoftc-robustness-test-{name}-{}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch("robustness", name)
 }
 
-fn octoftc(args: &[&str], cwd: &Path) -> (i32, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_octoftc"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+/// Runs the campaign `spec` with the paper's configuration into `out`.
+fn run(spec: &RobustSpec, out: &Path) -> robustness::RobustOutcome {
+    robustness::run(&Config::paper(), spec, out, &|_| {}).unwrap()
+}
+
+/// Runs `spec` as two shards, into `dir`/shard1 and `dir`/shard2; returns their directories.
+fn run_in_two_shards(spec: &RobustSpec, dir: &Path) -> Vec<PathBuf> {
+    (1..=2)
+        .map(|k| {
+            let shard = RobustSpec {
+                shard: Shard { index: k, count: 2 },
+                ..spec.clone()
+            };
+            let d = dir.join(format!("shard{k}"));
+            run(&shard, &d);
+            d
+        })
+        .collect()
+}
+
+/// The files of a campaign's output that a rerun or a merge must write byte for byte again.
+const OUTPUT_FILES: [&str; 4] = ["summary.json", "flights.jsonl", "flights.csv", "report.md"];
+
+/// Asserts that the campaign outputs `a` and `b` are the same, file by file.
+#[track_caller]
+fn assert_same_output(a: &Path, b: &Path) {
+    for f in OUTPUT_FILES {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+}
+
+/// A hover of STSMC in the paper's world with `failures` (no trace).
+fn hover_flight(seed: u64, fdi: FdiMode, failures: Vec<FailureSpec>) -> FlightSpec {
+    FlightSpec {
+        failures,
+        ..common::paper_flight(Scenario::Hover, StrategyKind::Stsmc, fdi, seed, "none")
+    }
 }
 
 /// One strategy, one scenario: a flight per trial and sequence kind.
@@ -105,7 +131,7 @@ fn bad_robustness_options_are_refused_with_a_clear_message_and_exit_code_2() {
     for (args, message) in cases {
         let mut all = vec!["experiment", "--out", "exp"];
         all.extend_from_slice(args);
-        let (code, err) = octoftc(&all, &dir);
+        let (code, err) = common::octoftc_in(&all, &dir);
         assert_eq!(code, 2, "{args:?}: {err}");
         assert!(err.contains(message), "{args:?}: {err}");
     }
@@ -115,56 +141,47 @@ fn bad_robustness_options_are_refused_with_a_clear_message_and_exit_code_2() {
 
 #[test]
 fn fault_and_sequence_lists_parse_to_the_documented_sets() {
-    assert_eq!(
-        FaultSet::parse_list("all").unwrap(),
-        vec![
-            FaultSet::Stop,
-            FaultSet::Brake,
-            FaultSet::Seize,
-            FaultSet::PropLoss,
-            FaultSet::Desync,
-            FaultSet::Partial,
-            FaultSet::Mixed,
-            FaultSet::Sensor
-        ]
-    );
-    assert_eq!(
-        FaultSet::parse_list("sensor,stop").unwrap(),
-        vec![FaultSet::Stop, FaultSet::Sensor]
-    );
+    use FaultSet as F;
+    use SequenceKind as S;
+    let fault_lists = [
+        (
+            "all",
+            vec![
+                F::Stop,
+                F::Brake,
+                F::Seize,
+                F::PropLoss,
+                F::Desync,
+                F::Partial,
+                F::Mixed,
+                F::Sensor,
+            ],
+        ),
+        ("sensor,stop", vec![F::Stop, F::Sensor]),
+        ("mixed,none", vec![F::None, F::Mixed]),
+    ];
+    for (list, sets) in fault_lists {
+        assert_eq!(FaultSet::parse_list(list).unwrap(), sets, "{list}");
+    }
+    let sequence_lists = [
+        (
+            "all",
+            vec![S::Paper, S::Random, S::Beyond, S::Simultaneous, S::Overlap],
+        ),
+        ("overlap,simultaneous", vec![S::Simultaneous, S::Overlap]),
+        ("both", vec![S::Paper, S::Random]),
+        ("beyond,paper", vec![S::Paper, S::Beyond]),
+    ];
+    for (list, kinds) in sequence_lists {
+        assert_eq!(SequenceKind::parse_list(list).unwrap(), kinds, "{list}");
+    }
     assert!(FaultSet::parse_list("all,desync")
         .unwrap_err()
         .contains("given twice"));
-    assert_eq!(
-        SequenceKind::parse_list("all").unwrap(),
-        vec![
-            SequenceKind::Paper,
-            SequenceKind::Random,
-            SequenceKind::Beyond,
-            SequenceKind::Simultaneous,
-            SequenceKind::Overlap
-        ]
-    );
-    assert_eq!(
-        SequenceKind::parse_list("overlap,simultaneous").unwrap(),
-        vec![SequenceKind::Simultaneous, SequenceKind::Overlap]
-    );
     let err = SequenceKind::parse_list("none").unwrap_err();
     assert!(
         err.contains("simultaneous") && err.contains("overlap"),
         "{err}"
-    );
-    assert_eq!(
-        FaultSet::parse_list("mixed,none").unwrap(),
-        vec![FaultSet::None, FaultSet::Mixed]
-    );
-    assert_eq!(
-        SequenceKind::parse_list("both").unwrap(),
-        vec![SequenceKind::Paper, SequenceKind::Random]
-    );
-    assert_eq!(
-        SequenceKind::parse_list("beyond,paper").unwrap(),
-        vec![SequenceKind::Paper, SequenceKind::Beyond]
     );
     assert!(FaultSet::parse_list("").is_err());
 }
@@ -293,15 +310,7 @@ fn a_flight_with_a_fault_the_fdi_never_saw_counts_as_a_miss() {
             effectiveness: 0.95,
         },
     )];
-    let spec = FlightSpec {
-        scenario: Scenario::Hover,
-        strategy: StrategyKind::Stsmc,
-        seed: 3,
-        fdi: FdiMode::Current,
-        world: World::Paper,
-        failures: failures.clone(),
-        trace_every: 0,
-    };
+    let spec = hover_flight(3, FdiMode::Current, failures.clone());
     let mut flight = fly(&config, &spec).unwrap();
     flight.report.detections.clear();
     let key = RobustKey {
@@ -331,7 +340,7 @@ fn a_flight_with_a_fault_the_fdi_never_saw_counts_as_a_miss() {
 fn a_small_campaign_writes_the_per_class_table_and_the_flight_records() {
     let dir = scratch("small");
     let spec = tiny_spec(1, FaultSet::Brake, vec![SequenceKind::Paper]);
-    let out = robustness::run(&Config::paper(), &spec, &dir.join("r"), &|_| {}).unwrap();
+    let out = run(&spec, &dir.join("r"));
     assert_eq!(out.flights, 1);
     let report = std::fs::read_to_string(dir.join("r/report.md")).unwrap();
     assert!(report.contains("## Fault class `brake`"), "{report}");
@@ -394,7 +403,7 @@ fn fault_free_flights_last_the_duration_asked_for() {
         duration_s: 60.0,
         ..tiny_spec(1, FaultSet::None, vec![SequenceKind::Paper])
     };
-    let out = robustness::run(&Config::paper(), &spec, &dir.join("r"), &|_| {}).unwrap();
+    let out = run(&spec, &dir.join("r"));
     assert_eq!(out.summary.campaign.duration_s, 60.0);
     let report = std::fs::read_to_string(dir.join("r/report.md")).unwrap();
     assert!(report.contains("flights of 60 s"), "{report}");
@@ -423,52 +432,31 @@ fn fault_free_flights_last_the_duration_asked_for() {
 fn the_same_seed_gives_the_same_summary_json_byte_for_byte() {
     let dir = scratch("determinism");
     let spec = tiny_spec(1, FaultSet::Mixed, vec![SequenceKind::Random]);
-    let config = Config::paper();
-    robustness::run(&config, &spec, &dir.join("a"), &|_| {}).unwrap();
-    robustness::run(&config, &spec, &dir.join("b"), &|_| {}).unwrap();
-    for f in ["summary.json", "flights.jsonl", "flights.csv", "report.md"] {
-        assert_eq!(
-            std::fs::read(dir.join("a").join(f)).unwrap(),
-            std::fs::read(dir.join("b").join(f)).unwrap(),
-            "{f} differs"
-        );
-    }
+    run(&spec, &dir.join("a"));
+    run(&spec, &dir.join("b"));
+    assert_same_output(&dir.join("a"), &dir.join("b"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn shards_merged_give_the_same_summary_as_a_single_run() {
     let dir = scratch("shards");
-    let config = Config::paper();
     let whole = tiny_spec(2, FaultSet::Seize, vec![SequenceKind::Random]);
-    robustness::run(&config, &whole, &dir.join("whole"), &|_| {}).unwrap();
-    let mut shards = Vec::new();
-    for k in 1..=2 {
-        let spec = RobustSpec {
-            shard: Shard { index: k, count: 2 },
-            ..whole.clone()
-        };
-        let d = dir.join(format!("shard{k}"));
-        robustness::run(&config, &spec, &d, &|_| {}).unwrap();
-        assert!(merge::is_robustness_output(&d));
-        shards.push(d);
+    run(&whole, &dir.join("whole"));
+    let shards = run_in_two_shards(&whole, &dir);
+    for d in &shards {
+        assert!(merge::is_robustness_output(d));
     }
     let merged = merge::merge(&shards, &dir.join("merged")).unwrap();
     assert_eq!(merged.flights, 2);
-    for f in ["summary.json", "flights.jsonl", "flights.csv", "report.md"] {
-        assert_eq!(
-            std::fs::read(dir.join("whole").join(f)).unwrap(),
-            std::fs::read(dir.join("merged").join(f)).unwrap(),
-            "{f} differs"
-        );
-    }
+    assert_same_output(&dir.join("whole"), &dir.join("merged"));
     // Shards of different campaigns do not merge.
     let other = RobustSpec {
         faults: vec![FaultSet::Stop],
         shard: Shard { index: 2, count: 2 },
         ..whole.clone()
     };
-    robustness::run(&config, &other, &dir.join("other"), &|_| {}).unwrap();
+    run(&other, &dir.join("other"));
     let err = merge::merge(&[shards[0].clone(), dir.join("other")], &dir.join("bad"))
         .unwrap_err()
         .to_string();
@@ -495,7 +483,7 @@ fn a_beyond_sequence_ending_on_a_set_the_policy_lands_on_is_reported_with_how_it
         seed,
         ..tiny_spec(1, FaultSet::Stop, vec![SequenceKind::Beyond])
     };
-    let out = robustness::run(&config, &spec, &dir.join("b"), &|_| {}).unwrap();
+    let out = run(&spec, &dir.join("b"));
     let g = &out.summary.groups[0];
     assert_eq!(g.beyond_flights, 1);
     let o = g.beyond_land;
@@ -636,26 +624,19 @@ fn an_overlap_sequence_is_four_controllable_failures_each_005_to_1_s_after_the_l
     let table = Controllability::new(&config);
     let (mut shortest, mut longest) = (f64::INFINITY, 0.0f64);
     let mut differs = 0;
-    for seed in 1..=100 {
-        let f = sequence::failures(
+    let draw = |seed| {
+        sequence::failures(
             &table,
             &config,
             FaultSet::Brake,
             SequenceKind::Overlap,
             seed,
         )
-        .unwrap();
-        assert_eq!(
-            f,
-            sequence::failures(
-                &table,
-                &config,
-                FaultSet::Brake,
-                SequenceKind::Overlap,
-                seed
-            )
-            .unwrap()
-        );
+        .unwrap()
+    };
+    for seed in 1..=100 {
+        let f = draw(seed);
+        assert_eq!(f, draw(seed));
         assert_eq!(f.len(), 4);
         assert_eq!(f[0].time_s, 18.28);
         let motors: Vec<usize> = f.iter().map(|f| f.motor).collect();
@@ -825,16 +806,9 @@ fn a_healthy_motor_declared_is_handed_back_when_the_fdi_gives_it_back_or_ends_wi
 
 /// A flight report to hang hand-made FDI output on (its own detections replaced).
 fn template_report(config: &Config) -> FlightReport {
-    let spec = FlightSpec {
-        scenario: Scenario::Hover,
-        strategy: StrategyKind::Stsmc,
-        seed: 1,
-        fdi: FdiMode::Paper,
-        world: World::Paper,
-        failures: Vec::new(),
-        trace_every: 0,
-    };
-    fly(config, &spec).unwrap().report
+    fly(config, &hover_flight(1, FdiMode::Paper, Vec::new()))
+        .unwrap()
+        .report
 }
 
 #[test]
@@ -975,7 +949,6 @@ fn telemetry_faults_are_scored_by_what_the_fdi_read_and_the_confusion_matrix_cou
 #[test]
 fn shards_of_simultaneous_and_overlap_sensor_and_stop_flights_merge_to_the_single_run() {
     let dir = scratch("shards-new");
-    let config = Config::paper();
     let whole = RobustSpec {
         faults: vec![FaultSet::Stop, FaultSet::Sensor],
         fdi: FdiMode::Paper,
@@ -985,27 +958,12 @@ fn shards_of_simultaneous_and_overlap_sensor_and_stop_flights_merge_to_the_singl
             vec![SequenceKind::Simultaneous, SequenceKind::Overlap],
         )
     };
-    let one = robustness::run(&config, &whole, &dir.join("whole"), &|_| {}).unwrap();
+    let one = run(&whole, &dir.join("whole"));
     assert_eq!(one.flights, 8);
-    let mut shards = Vec::new();
-    for k in 1..=2 {
-        let spec = RobustSpec {
-            shard: Shard { index: k, count: 2 },
-            ..whole.clone()
-        };
-        let d = dir.join(format!("shard{k}"));
-        robustness::run(&config, &spec, &d, &|_| {}).unwrap();
-        shards.push(d);
-    }
+    let shards = run_in_two_shards(&whole, &dir);
     let merged = merge::merge(&shards, &dir.join("merged")).unwrap();
     assert_eq!(merged.flights, 8);
-    for f in ["summary.json", "flights.jsonl", "flights.csv", "report.md"] {
-        assert_eq!(
-            std::fs::read(dir.join("whole").join(f)).unwrap(),
-            std::fs::read(dir.join("merged").join(f)).unwrap(),
-            "{f} differs"
-        );
-    }
+    assert_same_output(&dir.join("whole"), &dir.join("merged"));
     // What holds whatever the detector decides: the structure and the counts of injections.
     let s = &merged.summary;
     assert_eq!(s.campaign.simultaneous_sets, vec![16, 8, 2]);
