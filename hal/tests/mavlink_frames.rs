@@ -65,38 +65,21 @@ fn crc_extra(name: &str, base_fields: &[Field]) -> u8 {
 #[derive(Default, Clone)]
 struct Payload(Vec<u8>);
 
+/// Writers of MAVLink base types: each appends its value's little-endian bytes.
+macro_rules! le_writers {
+    ($($name:ident: $t:ty),* $(,)?) => {
+        $(
+            fn $name(mut self, v: $t) -> Self {
+                self.0.extend(v.to_le_bytes());
+                self
+            }
+        )*
+    };
+}
+
 impl Payload {
-    fn u8(mut self, v: u8) -> Self {
-        self.0.push(v);
-        self
-    }
-    fn i8(self, v: i8) -> Self {
-        self.u8(v as u8)
-    }
-    fn u16(mut self, v: u16) -> Self {
-        self.0.extend(v.to_le_bytes());
-        self
-    }
-    fn i16(mut self, v: i16) -> Self {
-        self.0.extend(v.to_le_bytes());
-        self
-    }
-    fn u32(mut self, v: u32) -> Self {
-        self.0.extend(v.to_le_bytes());
-        self
-    }
-    fn i32(mut self, v: i32) -> Self {
-        self.0.extend(v.to_le_bytes());
-        self
-    }
-    fn u64(mut self, v: u64) -> Self {
-        self.0.extend(v.to_le_bytes());
-        self
-    }
-    fn f32(mut self, v: f32) -> Self {
-        self.0.extend(v.to_le_bytes());
-        self
-    }
+    le_writers!(u8: u8, i8: i8, u16: u16, i16: i16, u32: u32, i32: i32, u64: u64, f32: f32);
+
     fn f32s(self, v: &[f32]) -> Self {
         v.iter().fold(self, |p, &x| p.f32(x))
     }
@@ -422,13 +405,31 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
         extra: u8,
         fields: Vec<Field>,
         ext_len: usize,
-        crate_extra: u8,
-        crate_id: u32,
-        crate_len: usize,
+        /// The crate's generated (CRC_EXTRA, id, encoded payload length).
+        crate_says: (u8, u32, usize),
     }
     fn f(t: &'static str, n: &'static str) -> Field {
         (t, n, None)
     }
+    /// Fields of one type `t`, named `names`, in that order.
+    fn all(t: &'static str, names: &[&'static str]) -> Vec<Field> {
+        names.iter().map(|&n| f(t, n)).collect()
+    }
+    fn crate_says<M: MessageData>() -> (u8, u32, usize) {
+        (M::EXTRA_CRC, M::ID, M::ENCODED_LEN)
+    }
+    /// Accelerometer, gyro and magnetometer axes, as the IMU messages name them.
+    const NINE_AXES: [&str; 9] = [
+        "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag",
+    ];
+    // SCALED_IMU and SCALED_IMU2 share their fields.
+    let scaled_imu = || {
+        [
+            vec![f("uint32_t", "time_boot_ms")],
+            all("int16_t", &NINE_AXES),
+        ]
+        .concat()
+    };
     let messages = [
         Spec {
             name: "HIGHRES_IMU",
@@ -436,62 +437,37 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
             extra: 93,
             fields: [
                 vec![f("uint64_t", "time_usec")],
-                [
-                    "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag",
-                ]
-                .map(|n| f("float", n))
-                .to_vec(),
-                [
-                    "abs_pressure",
-                    "diff_pressure",
-                    "pressure_alt",
-                    "temperature",
-                ]
-                .map(|n| f("float", n))
-                .to_vec(),
+                all("float", &NINE_AXES),
+                all(
+                    "float",
+                    &[
+                        "abs_pressure",
+                        "diff_pressure",
+                        "pressure_alt",
+                        "temperature",
+                    ],
+                ),
                 vec![f("uint16_t", "fields_updated")],
             ]
             .concat(),
             ext_len: 1,
-            crate_extra: HIGHRES_IMU_DATA::EXTRA_CRC,
-            crate_id: HIGHRES_IMU_DATA::ID,
-            crate_len: HIGHRES_IMU_DATA::ENCODED_LEN,
+            crate_says: crate_says::<HIGHRES_IMU_DATA>(),
         },
         Spec {
             name: "SCALED_IMU",
             id: 26,
             extra: 170,
-            fields: [
-                vec![f("uint32_t", "time_boot_ms")],
-                [
-                    "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag",
-                ]
-                .map(|n| f("int16_t", n))
-                .to_vec(),
-            ]
-            .concat(),
+            fields: scaled_imu(),
             ext_len: 2,
-            crate_extra: SCALED_IMU_DATA::EXTRA_CRC,
-            crate_id: SCALED_IMU_DATA::ID,
-            crate_len: SCALED_IMU_DATA::ENCODED_LEN,
+            crate_says: crate_says::<SCALED_IMU_DATA>(),
         },
         Spec {
             name: "SCALED_IMU2",
             id: 116,
             extra: 76,
-            fields: [
-                vec![f("uint32_t", "time_boot_ms")],
-                [
-                    "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag",
-                ]
-                .map(|n| f("int16_t", n))
-                .to_vec(),
-            ]
-            .concat(),
+            fields: scaled_imu(),
             ext_len: 2,
-            crate_extra: SCALED_IMU2_DATA::EXTRA_CRC,
-            crate_id: SCALED_IMU2_DATA::ID,
-            crate_len: SCALED_IMU2_DATA::ENCODED_LEN,
+            crate_says: crate_says::<SCALED_IMU2_DATA>(),
         },
         Spec {
             name: "ATTITUDE",
@@ -499,22 +475,21 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
             extra: 39,
             fields: [
                 vec![f("uint32_t", "time_boot_ms")],
-                [
-                    "roll",
-                    "pitch",
-                    "yaw",
-                    "rollspeed",
-                    "pitchspeed",
-                    "yawspeed",
-                ]
-                .map(|n| f("float", n))
-                .to_vec(),
+                all(
+                    "float",
+                    &[
+                        "roll",
+                        "pitch",
+                        "yaw",
+                        "rollspeed",
+                        "pitchspeed",
+                        "yawspeed",
+                    ],
+                ),
             ]
             .concat(),
             ext_len: 0,
-            crate_extra: ATTITUDE_DATA::EXTRA_CRC,
-            crate_id: ATTITUDE_DATA::ID,
-            crate_len: ATTITUDE_DATA::ENCODED_LEN,
+            crate_says: crate_says::<ATTITUDE_DATA>(),
         },
         Spec {
             name: "ATTITUDE_QUATERNION",
@@ -522,23 +497,22 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
             extra: 246,
             fields: [
                 vec![f("uint32_t", "time_boot_ms")],
-                [
-                    "q1",
-                    "q2",
-                    "q3",
-                    "q4",
-                    "rollspeed",
-                    "pitchspeed",
-                    "yawspeed",
-                ]
-                .map(|n| f("float", n))
-                .to_vec(),
+                all(
+                    "float",
+                    &[
+                        "q1",
+                        "q2",
+                        "q3",
+                        "q4",
+                        "rollspeed",
+                        "pitchspeed",
+                        "yawspeed",
+                    ],
+                ),
             ]
             .concat(),
             ext_len: 16,
-            crate_extra: ATTITUDE_QUATERNION_DATA::EXTRA_CRC,
-            crate_id: ATTITUDE_QUATERNION_DATA::ID,
-            crate_len: ATTITUDE_QUATERNION_DATA::ENCODED_LEN,
+            crate_says: crate_says::<ATTITUDE_QUATERNION_DATA>(),
         },
         Spec {
             name: "ODOMETRY",
@@ -562,9 +536,7 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
                 ("float", "velocity_covariance", Some(21)),
             ],
             ext_len: 3,
-            crate_extra: ODOMETRY_DATA::EXTRA_CRC,
-            crate_id: ODOMETRY_DATA::ID,
-            crate_len: ODOMETRY_DATA::ENCODED_LEN,
+            crate_says: crate_says::<ODOMETRY_DATA>(),
         },
         Spec {
             name: "ATT_POS_MOCAP",
@@ -578,9 +550,7 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
                 f("float", "z"),
             ],
             ext_len: 84,
-            crate_extra: ATT_POS_MOCAP_DATA::EXTRA_CRC,
-            crate_id: ATT_POS_MOCAP_DATA::ID,
-            crate_len: ATT_POS_MOCAP_DATA::ENCODED_LEN,
+            crate_says: crate_says::<ATT_POS_MOCAP_DATA>(),
         },
         Spec {
             name: "VISION_POSITION_ESTIMATE",
@@ -588,15 +558,11 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
             extra: 158,
             fields: [
                 vec![f("uint64_t", "usec")],
-                ["x", "y", "z", "roll", "pitch", "yaw"]
-                    .map(|n| f("float", n))
-                    .to_vec(),
+                all("float", &["x", "y", "z", "roll", "pitch", "yaw"]),
             ]
             .concat(),
             ext_len: 85,
-            crate_extra: VISION_POSITION_ESTIMATE_DATA::EXTRA_CRC,
-            crate_id: VISION_POSITION_ESTIMATE_DATA::ID,
-            crate_len: VISION_POSITION_ESTIMATE_DATA::ENCODED_LEN,
+            crate_says: crate_says::<VISION_POSITION_ESTIMATE_DATA>(),
         },
         Spec {
             name: "BATTERY_STATUS",
@@ -614,9 +580,7 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
                 f("int8_t", "battery_remaining"),
             ],
             ext_len: 18,
-            crate_extra: BATTERY_STATUS_DATA::EXTRA_CRC,
-            crate_id: BATTERY_STATUS_DATA::ID,
-            crate_len: BATTERY_STATUS_DATA::ENCODED_LEN,
+            crate_says: crate_says::<BATTERY_STATUS_DATA>(),
         },
         Spec {
             name: "SYS_STATUS",
@@ -638,9 +602,7 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
                 f("uint16_t", "errors_count4"),
             ],
             ext_len: 12,
-            crate_extra: SYS_STATUS_DATA::EXTRA_CRC,
-            crate_id: SYS_STATUS_DATA::ID,
-            crate_len: SYS_STATUS_DATA::ENCODED_LEN,
+            crate_says: crate_says::<SYS_STATUS_DATA>(),
         },
     ];
     for m in messages {
@@ -650,14 +612,15 @@ fn crc_extra_and_lengths_follow_from_the_xml_field_lists() {
             m.extra,
             "{name}: CRC_EXTRA from its fields"
         );
-        assert_eq!(m.crate_extra, m.extra, "{name}: the crate's CRC_EXTRA");
-        assert_eq!(m.crate_id, m.id, "{name}: id");
+        let (crate_extra, crate_id, crate_len) = m.crate_says;
+        assert_eq!(crate_extra, m.extra, "{name}: the crate's CRC_EXTRA");
+        assert_eq!(crate_id, m.id, "{name}: id");
         let base: usize = m
             .fields
             .iter()
             .map(|(t, _, n)| type_size(t) * usize::from(n.unwrap_or(1)))
             .sum();
-        assert_eq!(base + m.ext_len, m.crate_len, "{name}: payload length");
+        assert_eq!(base + m.ext_len, crate_len, "{name}: payload length");
     }
 }
 
@@ -756,26 +719,26 @@ fn mavlink_1_frames_and_untruncated_mavlink_2_frames_are_read() {
 
 #[test]
 fn position_frames_of_the_three_kinds_give_the_stack_frame_fix() {
-    let mut odo = Receiver::new(PositionParser::default());
-    odo.feed_bytes(&v2_frame(0, 331, &odometry_payload(1).0, 91), 3.0);
-    let s = odo.read_position().unwrap().unwrap();
+    // Each kind on a receiver of its own, so the fix is that frame's.
+    let fix = |frame: Vec<u8>, at_s: f64| {
+        let mut r = Receiver::new(PositionParser::default());
+        r.feed_bytes(&frame, at_s);
+        r.read_position().unwrap().unwrap()
+    };
+    let s = fix(v2_frame(0, 331, &odometry_payload(1).0, 91), 3.0);
     assert!(close(&s.position_m, &[1.0, -2.0, 3.0], 1e-6), "{s:?}");
     assert!(
         (s.yaw_rad + FRAC_PI_2).abs() < 1e-6 && s.time_s == 3.0,
         "{s:?}"
     );
 
-    let mut mocap = Receiver::new(PositionParser::default());
-    mocap.feed_bytes(&v2_frame(0, 138, &mocap_payload().0, 109), 4.0);
-    let s = mocap.read_position().unwrap().unwrap();
+    let s = fix(v2_frame(0, 138, &mocap_payload().0, 109), 4.0);
     assert!(
         close(&s.position_m, &[-1.0, 0.5, 0.25], 1e-6) && s.yaw_rad == 0.0,
         "{s:?}"
     );
 
-    let mut vision = Receiver::new(PositionParser::default());
-    vision.feed_bytes(&v2_frame(0, 102, &vision_payload().0, 158), 5.0);
-    let s = vision.read_position().unwrap().unwrap();
+    let s = fix(v2_frame(0, 102, &vision_payload().0, 158), 5.0);
     assert!(close(&s.position_m, &[2.0, 1.0, 1.5], 1e-6), "{s:?}");
     assert!(
         (s.yaw_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-6,
