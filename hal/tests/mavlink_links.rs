@@ -11,7 +11,7 @@ use mavlink::dialects::common::*;
 use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use octoftc_hal::mavlink_source::{
     BatteryParser, ImuParser, LinkOptions, LinkSpec, LinkStatus, ManualClock, MavlinkSource,
-    PositionParser, Receiver, SenderFilter,
+    MessageParser, PositionParser, Receiver, SenderFilter,
 };
 use octoftc_hal::{Battery, Imu, PositionSource};
 
@@ -42,6 +42,19 @@ fn quick() -> LinkOptions {
         reconnect_delay: Duration::from_millis(20),
         ..LinkOptions::default()
     }
+}
+
+/// A source reading the link `link` (as `--imu` and the others take it) with `parser`, its
+/// samples stamped by `clock`, with the [`quick`] options.
+fn spawn<P: MessageParser>(link: &str, parser: P, clock: &ManualClock) -> MavlinkSource<P> {
+    let spec = LinkSpec::parse(link).unwrap();
+    MavlinkSource::spawn(
+        &spec,
+        Receiver::new(parser),
+        Arc::new(clock.clone()),
+        quick(),
+    )
+    .unwrap()
 }
 
 fn attitude_east() -> MavMessage {
@@ -125,15 +138,9 @@ fn udpout_sends_heartbeats_and_reads_the_replies() {
     let peer = UdpSocket::bind("127.0.0.1:0").unwrap();
     peer.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     let port = peer.local_addr().unwrap().port();
-    let spec = LinkSpec::parse(&format!("mavlink:udpout:127.0.0.1:{port}")).unwrap();
     let clock = ManualClock::new(1.0);
-    let mut position = MavlinkSource::spawn(
-        &spec,
-        Receiver::new(PositionParser::default()),
-        Arc::new(clock.clone()),
-        quick(),
-    )
-    .unwrap();
+    let link = format!("mavlink:udpout:127.0.0.1:{port}");
+    let mut position = spawn(&link, PositionParser::default(), &clock);
     let mut buf = [0u8; 300];
     let (n, from) = peer.recv_from(&mut buf).unwrap();
     // A MAVLink 2 HEARTBEAT (id 0) from system 1, component 191.
@@ -152,15 +159,9 @@ fn udpout_sends_heartbeats_and_reads_the_replies() {
 fn tcp_client_reads_and_reconnects_when_the_server_drops_it() {
     let listener = TcpListener::bind("127.0.0.1:0").unwrap();
     let port = listener.local_addr().unwrap().port();
-    let spec = LinkSpec::parse(&format!("mavlink:tcpout:127.0.0.1:{port}")).unwrap();
     let clock = ManualClock::new(0.0);
-    let mut battery = MavlinkSource::spawn(
-        &spec,
-        Receiver::new(BatteryParser::new()),
-        Arc::new(clock.clone()),
-        quick(),
-    )
-    .unwrap();
+    let link = format!("mavlink:tcpout:127.0.0.1:{port}");
+    let mut battery = spawn(&link, BatteryParser::new(), &clock);
     let sys = |mv: u16| {
         MavMessage::SYS_STATUS(SYS_STATUS_DATA {
             voltage_battery: mv,
@@ -193,15 +194,9 @@ fn serial_over_a_pseudo_terminal_resyncs_and_survives_the_device_going_away() {
     use serialport::{SerialPort, TTYPort};
     let (mut master, slave) = TTYPort::pair().expect("a pseudo-terminal");
     let path = slave.name().expect("the pty has a path");
-    let spec = LinkSpec::parse(&format!("mavlink:serial:{path}:921600")).unwrap();
     let clock = ManualClock::new(2.0);
-    let mut position = MavlinkSource::spawn(
-        &spec,
-        Receiver::new(PositionParser::default()),
-        Arc::new(clock.clone()),
-        quick(),
-    )
-    .unwrap();
+    let link = format!("mavlink:serial:{path}:921600");
+    let mut position = spawn(&link, PositionParser::default(), &clock);
     wait_for("the port to open", || {
         position.stats().link == LinkStatus::Up
     });
