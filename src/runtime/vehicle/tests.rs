@@ -25,6 +25,65 @@ fn send(v: &mut Vehicle<Simulator>, links: &VehicleLinks, c: Command) -> Reply {
     rx.try_recv().unwrap()
 }
 
+/// Sends `c` and asserts that the vehicle accepted it.
+#[track_caller]
+fn accept(v: &mut Vehicle<Simulator>, links: &VehicleLinks, c: Command) {
+    assert_eq!(send(v, links, c), Reply::Accepted);
+}
+
+/// Arms (not forced) and asserts that the vehicle accepted it.
+#[track_caller]
+fn arm(v: &mut Vehicle<Simulator>, links: &VehicleLinks) {
+    accept(v, links, Command::Arm { force: false });
+}
+
+/// Runs `n` control steps.
+fn steps(v: &mut Vehicle<Simulator>, n: usize) {
+    for _ in 0..n {
+        v.step();
+    }
+}
+
+/// Steps until the vehicle time reaches `t_s`.
+fn step_until(v: &mut Vehicle<Simulator>, t_s: f64) {
+    while v.time_s() < t_s {
+        v.step();
+    }
+}
+
+/// Steps for `duration_s` of vehicle time.
+fn step_for(v: &mut Vehicle<Simulator>, duration_s: f64) {
+    let until = v.time_s() + duration_s;
+    step_until(v, until);
+}
+
+/// Gives `v` a reboot that powers on the simulator of [`vehicle`] afresh; returns the
+/// configuration it was built with.
+fn rebootable(v: &mut Vehicle<Simulator>) -> Config {
+    let config = Config::paper();
+    let power_on = Simulator::new(config.airframe.clone(), config.sim.clone(), 3).unwrap();
+    v.set_reboot_hal(move || power_on.clone());
+    config
+}
+
+/// Fails `motors` outright (no thrust left).
+fn motor_off(motors: Motors) -> Command {
+    Command::InjectMotorFailure {
+        motors,
+        effectiveness: 0.0,
+    }
+}
+
+/// STSMC armed, taken off to `altitude_m` (None: the takeoff altitude) and hovering until 12 s.
+fn hovering_vehicle(altitude_m: Option<f64>) -> (Vehicle<Simulator>, VehicleLinks) {
+    let (mut v, links) = vehicle(StrategyKind::Stsmc);
+    steps(&mut v, 100);
+    arm(&mut v, &links);
+    accept(&mut v, &links, Command::Takeoff { altitude_m });
+    step_until(&mut v, 12.0);
+    (v, links)
+}
+
 fn wp(p: [f64; 3]) -> MissionItem {
     MissionItem::Waypoint {
         position_m: p,
@@ -56,9 +115,7 @@ fn off_square(p: [f64; 3]) -> f64 {
 #[test]
 fn square_mission_with_four_top_motor_failures_finishes_and_disarms() {
     let (mut v, mut links) = vehicle(StrategyKind::Stsmc);
-    for _ in 0..100 {
-        v.step();
-    }
+    steps(&mut v, 100);
     let items = vec![
         MissionItem::Takeoff { altitude_m: 1.0 },
         wp([0.0, 0.0, 1.0]),
@@ -68,18 +125,9 @@ fn square_mission_with_four_top_motor_failures_finishes_and_disarms() {
         wp([0.0, 0.0, 1.0]),
         MissionItem::ReturnToLaunch,
     ];
-    assert_eq!(
-        send(&mut v, &links, Command::SetMission(items)),
-        Reply::Accepted
-    );
-    assert_eq!(
-        send(&mut v, &links, Command::Arm { force: false }),
-        Reply::Accepted
-    );
-    assert_eq!(
-        send(&mut v, &links, Command::SetMode(FlightMode::Mission)),
-        Reply::Accepted
-    );
+    accept(&mut v, &links, Command::SetMission(items));
+    arm(&mut v, &links);
+    accept(&mut v, &links, Command::SetMode(FlightMode::Mission));
     let failures = [(18.28, 6), (25.8, 2), (32.8, 4), (40.8, 8)];
     let mut worst: f64 = 0.0;
     let mut reached = Vec::new();
@@ -87,17 +135,7 @@ fn square_mission_with_four_top_motor_failures_finishes_and_disarms() {
     while v.time_s() < 120.0 {
         let t = v.time_s();
         if let Some(&(_, m)) = failures.iter().find(|(ft, _)| (t - ft).abs() < 0.5 * v.dt) {
-            assert_eq!(
-                send(
-                    &mut v,
-                    &links,
-                    Command::InjectMotorFailure {
-                        motors: Motors::One(m),
-                        effectiveness: 0.0
-                    }
-                ),
-                Reply::Accepted
-            );
+            accept(&mut v, &links, motor_off(Motors::One(m)));
         } else {
             v.step();
         }
@@ -146,41 +184,9 @@ fn square_mission_with_four_top_motor_failures_finishes_and_disarms() {
 
 #[test]
 fn the_strategy_changes_in_flight_and_the_vehicle_keeps_its_altitude() {
-    let (mut v, links) = vehicle(StrategyKind::Stsmc);
-    for _ in 0..100 {
-        v.step();
-    }
-    assert_eq!(
-        send(&mut v, &links, Command::Arm { force: false }),
-        Reply::Accepted
-    );
-    assert_eq!(
-        send(
-            &mut v,
-            &links,
-            Command::Takeoff {
-                altitude_m: Some(1.0)
-            }
-        ),
-        Reply::Accepted
-    );
-    while v.time_s() < 12.0 {
-        v.step();
-    }
-    assert_eq!(
-        send(
-            &mut v,
-            &links,
-            Command::InjectMotorFailure {
-                motors: Motors::One(6),
-                effectiveness: 0.0
-            }
-        ),
-        Reply::Accepted
-    );
-    while v.time_s() < 15.0 {
-        v.step();
-    }
+    let (mut v, links) = hovering_vehicle(Some(1.0));
+    accept(&mut v, &links, motor_off(Motors::One(6)));
+    step_until(&mut v, 15.0);
     let c = Config::paper();
     for kind in [
         StrategyKind::Multiplexing,
@@ -194,10 +200,7 @@ fn the_strategy_changes_in_flight_and_the_vehicle_keeps_its_altitude() {
             c.allocation.anti_saturation(),
             &c.ftc(),
         );
-        assert_eq!(
-            send(&mut v, &links, Command::SetStrategy(s)),
-            Reply::Accepted
-        );
+        accept(&mut v, &links, Command::SetStrategy(s));
         let until = v.time_s() + 5.0;
         let mut lowest = f64::INFINITY;
         while v.time_s() < until {
@@ -210,24 +213,18 @@ fn the_strategy_changes_in_flight_and_the_vehicle_keeps_its_altitude() {
     assert!(v.telemetry().motor_failed[5]);
 }
 
-/// Armed, taken off to 1 m and hovering until 12 s.
-fn hovering_vehicle() -> (Vehicle<Simulator>, VehicleLinks) {
-    let (mut v, links) = vehicle(StrategyKind::Stsmc);
-    for _ in 0..100 {
-        v.step();
+/// Appends the texts said since the last call to `texts` (and drops the other events).
+fn take_texts(links: &mut VehicleLinks, texts: &mut Vec<String>) {
+    while let Ok(e) = links.events.try_recv() {
+        if let Event::Text(_, s) = e {
+            texts.push(s);
+        }
     }
-    assert_eq!(
-        send(&mut v, &links, Command::Arm { force: false }),
-        Reply::Accepted
-    );
-    assert_eq!(
-        send(&mut v, &links, Command::Takeoff { altitude_m: None }),
-        Reply::Accepted
-    );
-    while v.time_s() < 12.0 {
-        v.step();
-    }
-    (v, links)
+}
+
+/// How many of `texts` start with `prefix`.
+fn said(texts: &[String], prefix: &str) -> usize {
+    texts.iter().filter(|t| t.starts_with(prefix)).count()
 }
 
 /// Steps until disarmed or `until_s`; returns the texts said.
@@ -235,18 +232,14 @@ fn fly_down(v: &mut Vehicle<Simulator>, links: &mut VehicleLinks, until_s: f64) 
     let mut texts = Vec::new();
     while v.time_s() < until_s && v.telemetry().armed {
         v.step();
-        while let Ok(e) = links.events.try_recv() {
-            if let Event::Text(_, s) = e {
-                texts.push(s);
-            }
-        }
+        take_texts(links, &mut texts);
     }
     texts
 }
 
 #[test]
 fn a_position_dropout_in_flight_is_said_once_and_the_vehicle_descends_level_and_lands() {
-    let (mut v, mut links) = hovering_vehicle();
+    let (mut v, mut links) = hovering_vehicle(None);
     let start = v.hal().truth().position_m;
     v.hal
         .inject_now(octoftc_sim::Fault::PositionDropout { duration_s: 1000.0 })
@@ -264,11 +257,7 @@ fn a_position_dropout_in_flight_is_said_once_and_the_vehicle_descends_level_and_
         if descend_at.is_none() && v.telemetry().mode == FlightMode::Descend {
             descend_at = Some(v.time_s());
         }
-        while let Ok(e) = links.events.try_recv() {
-            if let Event::Text(_, s) = e {
-                texts.push(s);
-            }
-        }
+        take_texts(&mut links, &mut texts);
     }
     // The last fix is the one of about t0 (minus the 10 ms latency); COM_POS_FS_DELAY 1 s.
     let at = descend_at.expect("no descent") - t0;
@@ -277,22 +266,8 @@ fn a_position_dropout_in_flight_is_said_once_and_the_vehicle_descends_level_and_
         "descent {at} s after the dropout"
     );
     assert!(!v.telemetry().position_ok, "not latched");
-    assert_eq!(
-        texts
-            .iter()
-            .filter(|t| t.starts_with("position fix stale"))
-            .count(),
-        1,
-        "{texts:#?}"
-    );
-    assert_eq!(
-        texts
-            .iter()
-            .filter(|t| t.starts_with("position lost"))
-            .count(),
-        1,
-        "{texts:#?}"
-    );
+    assert_eq!(said(&texts, "position fix stale"), 1, "{texts:#?}");
+    assert_eq!(said(&texts, "position lost"), 1, "{texts:#?}");
     assert!(!v.telemetry().armed, "landed and disarmed: {texts:#?}");
     assert!(!v.hal().crashed(), "{texts:#?}");
     let end = v.hal().truth().position_m;
@@ -305,16 +280,14 @@ fn a_position_dropout_in_flight_is_said_once_and_the_vehicle_descends_level_and_
         v.time_s()
     );
     // Arming is refused while the fix is stale (no latched position_ok).
-    for _ in 0..300 {
-        v.step();
-    }
+    steps(&mut v, 300);
     let r = send(&mut v, &links, Command::Arm { force: false });
     assert_eq!(r, Reply::Denied("arming refused: no position fix".into()));
 }
 
 #[test]
 fn an_imu_dropout_in_flight_descends_blind_and_lands_without_a_crash() {
-    let (mut v, mut links) = hovering_vehicle();
+    let (mut v, mut links) = hovering_vehicle(None);
     v.hal
         .inject_now(octoftc_sim::Fault::ImuDropout { duration_s: 1000.0 })
         .unwrap();
@@ -326,14 +299,7 @@ fn an_imu_dropout_in_flight_descends_blind_and_lands_without_a_crash() {
             .any(|t| t.starts_with("IMU lost: blind descent")),
         "{texts:#?}"
     );
-    assert_eq!(
-        texts
-            .iter()
-            .filter(|t| t.starts_with("IMU sample stale"))
-            .count(),
-        1,
-        "{texts:#?}"
-    );
+    assert_eq!(said(&texts, "IMU sample stale"), 1, "{texts:#?}");
     assert!(!v.telemetry().armed, "landed and disarmed: {texts:#?}");
     assert!(
         !v.hal().crashed(),
@@ -385,11 +351,7 @@ fn an_injection_of_all_motors_fails_each_of_the_eight_and_a_bad_one_touches_none
     };
     assert!(matches!(send(&mut v, &links, bad), Reply::Denied(_)));
     assert!(v.hal().injector().applied().is_empty(), "all or nothing");
-    let off = Command::InjectMotorFailure {
-        motors: Motors::All,
-        effectiveness: 0.0,
-    };
-    assert_eq!(send(&mut v, &links, off), Reply::Accepted);
+    accept(&mut v, &links, motor_off(Motors::All));
     let failed: Vec<Fault> = v
         .hal()
         .injector()
@@ -407,7 +369,7 @@ fn an_injection_of_all_motors_fails_each_of_the_eight_and_a_bad_one_touches_none
     let restore = Command::RestoreMotor {
         motors: Motors::All,
     };
-    assert_eq!(send(&mut v, &links, restore), Reply::Accepted);
+    accept(&mut v, &links, restore);
     let restored: Vec<Fault> = v.hal().injector().applied()[MOTORS..]
         .iter()
         .map(|e| e.fault)
@@ -421,51 +383,28 @@ fn an_injection_of_all_motors_fails_each_of_the_eight_and_a_bad_one_touches_none
 #[test]
 fn the_simulated_motor_under_test_spins_and_the_others_stay_still_and_armed_it_is_refused() {
     let (mut v, mut links) = vehicle(StrategyKind::Stsmc);
-    for _ in 0..200 {
-        v.step();
-    }
-    let r = send(
-        &mut v,
-        &links,
-        Command::MotorTest {
-            motor: 5,
-            speed_rad_s: 300.0,
-            duration_s: 1.0,
-        },
-    );
-    assert_eq!(r, Reply::Accepted);
-    let until = v.time_s() + 0.7;
-    while v.time_s() < until {
-        v.step();
-    }
+    steps(&mut v, 200);
+    let motor_5 = || Command::MotorTest {
+        motor: 5,
+        speed_rad_s: 300.0,
+        duration_s: 1.0,
+    };
+    accept(&mut v, &links, motor_5());
+    step_for(&mut v, 0.7);
     let esc = v.telemetry().esc;
     assert!(esc[4].speed_rad_s > 200.0, "{esc:?}");
     for (i, e) in esc.iter().enumerate().filter(|(i, _)| *i != 4) {
         // Sensor noise only.
         assert!(e.speed_rad_s.abs() < 5.0, "motor {} {e:?}", i + 1);
     }
-    let until = v.time_s() + 2.0;
-    while v.time_s() < until {
-        v.step();
-    }
+    step_for(&mut v, 2.0);
     assert!(
         v.telemetry().esc[4].speed_rad_s < 20.0,
         "stopped after its time"
     );
     while links.events.try_recv().is_ok() {}
-    assert_eq!(
-        send(&mut v, &links, Command::Arm { force: false }),
-        Reply::Accepted
-    );
-    let r = send(
-        &mut v,
-        &links,
-        Command::MotorTest {
-            motor: 5,
-            speed_rad_s: 300.0,
-            duration_s: 1.0,
-        },
-    );
+    arm(&mut v, &links);
+    let r = send(&mut v, &links, motor_5());
     assert!(
         matches!(r, Reply::Denied(ref w) if w.contains("armed")),
         "{r:?}"
@@ -475,9 +414,7 @@ fn the_simulated_motor_under_test_spins_and_the_others_stay_still_and_armed_it_i
 #[test]
 fn a_reboot_restarts_the_vehicle_time_and_state_and_is_refused_armed() {
     let (mut v, links) = vehicle(StrategyKind::Stsmc);
-    let config = Config::paper();
-    let power_on = Simulator::new(config.airframe.clone(), config.sim.clone(), 3).unwrap();
-    v.set_reboot_hal(move || power_on.clone());
+    let config = rebootable(&mut v);
     let ctl = || {
         Box::new(FlightController::new(
             &config,
@@ -486,13 +423,8 @@ fn a_reboot_restarts_the_vehicle_time_and_state_and_is_refused_armed() {
             Vec::new(),
         ))
     };
-    for _ in 0..200 {
-        v.step();
-    }
-    assert_eq!(
-        send(&mut v, &links, Command::Arm { force: false }),
-        Reply::Accepted
-    );
+    steps(&mut v, 200);
+    arm(&mut v, &links);
     let r = send(&mut v, &links, Command::Reboot(ctl()));
     assert!(
         matches!(r, Reply::Denied(ref w) if w.contains("armed")),
@@ -500,19 +432,11 @@ fn a_reboot_restarts_the_vehicle_time_and_state_and_is_refused_armed() {
     );
     send(&mut v, &links, Command::Disarm { force: false });
     assert!(v.time_s() > 0.1);
-    assert_eq!(
-        send(&mut v, &links, Command::Reboot(ctl())),
-        Reply::Accepted
-    );
+    accept(&mut v, &links, Command::Reboot(ctl()));
     assert!(v.time_s() < 0.01, "vehicle time from 0: {}", v.time_s());
     assert!(!v.telemetry().armed);
-    for _ in 0..200 {
-        v.step();
-    }
-    assert_eq!(
-        send(&mut v, &links, Command::Arm { force: false }),
-        Reply::Accepted
-    );
+    steps(&mut v, 200);
+    arm(&mut v, &links);
 }
 
 /// Steps until the answer to a request arrives (a rebuild builds on a thread of its own).
@@ -531,9 +455,7 @@ fn answer(v: &mut Vehicle<Simulator>, rx: &mut tokio::sync::oneshot::Receiver<Re
 #[test]
 fn a_rebuild_switches_the_strategy_replaces_the_controller_and_reboots_with_what_it_built() {
     let (mut v, links) = vehicle(StrategyKind::Stsmc);
-    let config = Config::paper();
-    let power_on = Simulator::new(config.airframe.clone(), config.sim.clone(), 3).unwrap();
-    v.set_reboot_hal(move || power_on.clone());
+    let config = rebootable(&mut v);
     let ask = |v: &mut Vehicle<Simulator>, strategy, then| {
         let (req, mut rx) = Request::new(Command::Rebuild {
             config: Box::new(config.clone()),
@@ -552,13 +474,9 @@ fn a_rebuild_switches_the_strategy_replaces_the_controller_and_reboots_with_what
         ask(&mut v, StrategyKind::Adaptive, Rebuild::Controller),
         Reply::Accepted
     );
-    for _ in 0..50 {
-        v.step();
-    }
+    steps(&mut v, 50);
     assert_eq!(v.controller().strategy(), StrategyKind::Adaptive);
-    for _ in 0..200 {
-        v.step();
-    }
+    steps(&mut v, 200);
     assert!(v.time_s() > 0.1);
     assert_eq!(
         ask(&mut v, StrategyKind::Multiplexing, Rebuild::Reboot),
