@@ -8,15 +8,23 @@
 // Frames 5 and 6 (GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT) are deprecated but what MAVSDK sends.
 #![allow(deprecated)]
 
+mod common;
+
 use mavlink::dialects::common::*;
 use mavlink::{MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader, Message};
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// Holds the other tests of this file off until it is dropped (a test that failed while
+/// holding it does not stop the others).
+fn one_at_a_time() -> MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 const GCS: MavHeader = MavHeader {
     system_id: 255,
@@ -24,15 +32,112 @@ const GCS: MavHeader = MavHeader {
     sequence: 0,
 };
 
+/// A PX4 flight mode, (main mode, sub mode) as DO_SET_MODE takes them.
+type Px4Mode = (u8, u8);
+/// AUTO.LOITER.
+const HOLD: Px4Mode = (4, 3);
+/// AUTO.MISSION.
+const MISSION: Px4Mode = (4, 4);
+/// AUTO.RTL.
+const RTL: Px4Mode = (4, 5);
+const OFFBOARD: Px4Mode = (6, 0);
+/// POSCTL.ORBIT.
+const ORBIT: Px4Mode = (3, 1);
+
+/// `mode` in HEARTBEAT.custom_mode.
+const fn custom_mode((main, sub): Px4Mode) -> u32 {
+    ((main as u32) << 16) | ((sub as u32) << 24)
+}
+
+/// The data of the next `$kind` message from the vehicle within `$within`, if one comes:
+/// `next!(s, Duration::from_secs(2), HEARTBEAT)` is an `Option<HEARTBEAT_DATA>`.
+macro_rules! next {
+    ($s:expr, $within:expr, $kind:ident) => {
+        match $s.recv_until($within, |m| matches!(m, MavMessage::$kind(_))) {
+            Some(MavMessage::$kind(data)) => Some(data),
+            _ => None,
+        }
+    };
+}
+
+/// A COMMAND_LONG from the GCS to `target_system`, component 1, with params `p`.
+fn command_long(command: MavCmd, p: [f32; 7], target_system: u8) -> MavMessage {
+    let [param1, param2, param3, param4, param5, param6, param7] = p;
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1,
+        param2,
+        param3,
+        param4,
+        param5,
+        param6,
+        param7,
+        command,
+        target_system,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+/// MAV_CMD_REQUEST_MESSAGE for the message of id `id`, to the vehicle.
+fn request_message(id: f32) -> MavMessage {
+    command_long(
+        MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        [id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        1,
+    )
+}
+
+/// DO_SET_MODE to the vehicle: PX4's `mode` (custom mode flag set).
+fn set_mode_command((main, sub): Px4Mode) -> MavMessage {
+    let p = [1.0, f32::from(main), f32::from(sub), 0.0, 0.0, 0.0, 0.0];
+    command_long(MavCmd::MAV_CMD_DO_SET_MODE, p, 1)
+}
+
+/// `m` as the GCS's MAVLink 2 frame of sequence 0.
+fn gcs_frame(m: &MavMessage) -> Vec<u8> {
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message(GCS, m);
+    raw.raw_bytes().to_vec()
+}
+
+/// PARAM_REQUEST_READ of the parameter of index `param_index`, to the vehicle.
+fn param_read(param_index: i16) -> MavMessage {
+    MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index,
+        target_system: 1,
+        target_component: 1,
+        param_id: [0u8; 16].into(),
+    })
+}
+
+/// Sends SIGINT (Ctrl-C) to `child`.
+fn interrupt(child: &Child) {
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+}
+
 struct Sitl {
     child: Child,
     sock: UdpSocket,
     peer: Option<SocketAddr>,
     seq: u8,
     _dir: TempDir,
+    /// Dropped last, once the process and its state are gone.
+    _one: MutexGuard<'static, ()>,
 }
 
+/// A state directory of the test's own (`octoftc-NAME-PID` in the temporary directory), empty at
+/// first and removed when dropped.
 struct TempDir(std::path::PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("octoftc-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        TempDir(dir)
+    }
+}
 
 impl Drop for TempDir {
     fn drop(&mut self) {
@@ -41,17 +146,19 @@ impl Drop for TempDir {
 }
 
 impl Sitl {
+    /// Starts the SITL at `speed` times real time, without logs, once the other tests' SITLs
+    /// are done; returns when it is armable.
     fn start(speed: f64, name: &str) -> Self {
         Self::start_with(speed, name, &["--no-logs"])
     }
 
     fn start_with(speed: f64, name: &str, extra: &[&str]) -> Self {
+        let one = one_at_a_time();
         let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
         sock.set_read_timeout(Some(Duration::from_millis(200)))
             .unwrap();
         let port = sock.local_addr().unwrap().port();
-        let dir = std::env::temp_dir().join(format!("octoftc-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = TempDir::new(name);
         let child = Command::new(env!("CARGO_BIN_EXE_octoftc"))
             .args([
                 "sitl",
@@ -61,7 +168,7 @@ impl Sitl {
                 &format!("udpout:127.0.0.1:{port}"),
                 "--state-dir",
             ])
-            .arg(&dir)
+            .arg(&dir.0)
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
@@ -72,14 +179,11 @@ impl Sitl {
             sock,
             peer: None,
             seq: 0,
-            _dir: TempDir(dir),
+            _dir: dir,
+            _one: one,
         };
-        s.recv_until(Duration::from_secs(10), |m| {
-            matches!(m, MavMessage::HEARTBEAT(_))
-        })
-        .expect("no heartbeat");
-        s.recv_until(Duration::from_secs(10), |m| matches!(m, MavMessage::SYS_STATUS(s) if s.onboard_control_sensors_health.contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK)))
-            .expect("never armable");
+        next!(s, Duration::from_secs(10), HEARTBEAT).expect("no heartbeat");
+        assert!(s.armable_within(Duration::from_secs(10)), "never armable");
         s
     }
 
@@ -113,52 +217,52 @@ impl Sitl {
         None
     }
 
+    /// Whether a SYS_STATUS saying the prearm checks pass comes within `within`.
+    fn armable_within(&mut self, within: Duration) -> bool {
+        let armable = |m: &MavMessage| matches!(m, MavMessage::SYS_STATUS(s) if s.onboard_control_sensors_health.contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK));
+        self.recv_until(within, armable).is_some()
+    }
+
+    /// Reads (and drops) what comes for `wall`: a test waits by reading, not sleeping, since at
+    /// a full socket buffer what comes is dropped.
+    fn read_for(&mut self, wall: Duration) {
+        let _ = self.recv_until(wall, |_| false);
+    }
+
     fn send_bytes(&self, bytes: &[u8]) {
         if let Some(p) = self.peer {
             self.sock.send_to(bytes, p).unwrap();
         }
     }
 
+    /// The GCS's header for the next message it sends.
+    fn next_header(&mut self) -> MavHeader {
+        self.seq = self.seq.wrapping_add(1);
+        MavHeader {
+            sequence: self.seq,
+            ..GCS
+        }
+    }
+
     fn send(&mut self, m: &MavMessage) {
         let mut raw = MAVLinkV2MessageRaw::new();
-        self.seq = self.seq.wrapping_add(1);
-        raw.serialize_message(
-            MavHeader {
-                sequence: self.seq,
-                ..GCS
-            },
-            m,
-        );
+        raw.serialize_message(self.next_header(), m);
         self.send_bytes(raw.raw_bytes());
     }
 
     fn send_v1(&mut self, m: &MavMessage) {
         let mut raw = MAVLinkV1MessageRaw::new();
-        self.seq = self.seq.wrapping_add(1);
-        raw.serialize_message(
-            MavHeader {
-                sequence: self.seq,
-                ..GCS
-            },
-            m,
-        );
+        raw.serialize_message(self.next_header(), m);
         self.send_bytes(raw.raw_bytes());
     }
 
     fn command(&mut self, command: MavCmd, p: [f32; 7], target: u8) -> Option<MavResult> {
-        self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            command,
-            target_system: target,
-            target_component: 1,
-            confirmation: 0,
-        }));
+        self.send(&command_long(command, p, target));
+        self.ack_of(command)
+    }
+
+    /// The result of the next COMMAND_ACK of `command` (within 1.5 s).
+    fn ack_of(&mut self, command: MavCmd) -> Option<MavResult> {
         match self.recv_until(
             Duration::from_millis(1500),
             |m| matches!(m, MavMessage::COMMAND_ACK(a) if a.command == command),
@@ -175,6 +279,17 @@ impl Sitl {
             self.command(command, p, 1),
             Some(result),
             "{command:?} {p:?}"
+        );
+    }
+
+    /// Sets the interval of the message of id `id` with SET_MESSAGE_INTERVAL (us; -1 off, 0
+    /// its default) and asserts it is accepted.
+    #[track_caller]
+    fn set_interval(&mut self, id: f32, interval_us: f32) {
+        self.expect_ack(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [id, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MavResult::MAV_RESULT_ACCEPTED,
         );
     }
 
@@ -196,6 +311,45 @@ impl Sitl {
         );
     }
 
+    /// Asks for a takeoff to MIS_TAKEOFF_ALT as MAVSDK does (no pitch, yaw or position: NaN)
+    /// and asserts it is accepted.
+    #[track_caller]
+    fn ask_takeoff(&mut self) {
+        let nan = f32::NAN;
+        self.expect_ack(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, nan, nan, nan, nan],
+            MavResult::MAV_RESULT_ACCEPTED,
+        );
+    }
+
+    /// Arms, takes off and waits (10 s) until the vehicle is more than 0.9 m up.
+    #[track_caller]
+    fn climb_to_1_m(&mut self) {
+        self.arm();
+        self.ask_takeoff();
+        assert!(
+            self.recv_until(
+                Duration::from_secs(10),
+                |m| matches!(m, MavMessage::LOCAL_POSITION_NED(p) if p.z < -0.9)
+            )
+            .is_some(),
+            "never 0.9 m up"
+        );
+    }
+
+    /// Asks for `mode` with DO_SET_MODE; its acknowledgement.
+    fn set_mode(&mut self, mode: Px4Mode) -> Option<MavResult> {
+        self.send(&set_mode_command(mode));
+        self.ack_of(MavCmd::MAV_CMD_DO_SET_MODE)
+    }
+
+    /// Asks for `mode` with DO_SET_MODE and asserts its acknowledgement.
+    #[track_caller]
+    fn expect_mode(&mut self, mode: Px4Mode, result: MavResult) {
+        assert_eq!(self.set_mode(mode), Some(result), "mode {mode:?}");
+    }
+
     fn param_set(&mut self, name: &str, value: f32, kind: MavParamType) -> Option<f32> {
         let mut id = [0u8; 16];
         id[..name.len()].copy_from_slice(name.as_bytes());
@@ -215,8 +369,40 @@ impl Sitl {
         }
     }
 
+    /// Sets an INT32 parameter as PX4 sends it (the bytes of the integer in the float); the
+    /// value echoed.
+    fn param_set_int32(&mut self, name: &str, value: u32) -> Option<u32> {
+        self.param_set(
+            name,
+            f32::from_bits(value),
+            MavParamType::MAV_PARAM_TYPE_INT32,
+        )
+        .map(f32::to_bits)
+    }
+
     fn mission_upload(&mut self, items: &[MISSION_ITEM_INT_DATA]) -> Option<MavMissionResult> {
         self.plan_upload(items, MavMissionType::MAV_MISSION_TYPE_MISSION)
+    }
+
+    /// Uploads the mission `items` and asserts the vehicle's answer.
+    #[track_caller]
+    fn expect_mission(&mut self, items: &[MISSION_ITEM_INT_DATA], result: MavMissionResult) {
+        assert_eq!(self.mission_upload(items), Some(result));
+    }
+
+    /// Uploads the plan `items` of `mission_type` and asserts the vehicle's answer.
+    #[track_caller]
+    fn expect_plan(
+        &mut self,
+        items: &[MISSION_ITEM_INT_DATA],
+        mission_type: MavMissionType,
+        result: MavMissionResult,
+    ) {
+        assert_eq!(
+            self.plan_upload(items, mission_type),
+            Some(result),
+            "{mission_type:?}"
+        );
     }
 
     fn plan_upload(
@@ -250,11 +436,22 @@ impl Sitl {
         None
     }
 
+    /// Keeps sending `m` (as an offboard client streams its setpoints, one every `every` at
+    /// most) while waiting up to 3 s for a heartbeat; the heartbeat.
+    #[track_caller]
+    fn heartbeat_streaming(&mut self, m: &MavMessage, every: Duration) -> HEARTBEAT_DATA {
+        let end = Instant::now() + Duration::from_secs(3);
+        let mut heartbeat = None;
+        while Instant::now() < end && heartbeat.is_none() {
+            self.send(m);
+            heartbeat = next!(self, every, HEARTBEAT);
+        }
+        heartbeat.expect("no heartbeat")
+    }
+
     /// Stops with SIGINT (Ctrl-C) and returns the binary's stdout.
     fn stop(mut self) -> String {
-        let _ = Command::new("kill")
-            .args(["-INT", &self.child.id().to_string()])
-            .status();
+        interrupt(&self.child);
         let mut out = String::new();
         if let Some(stdout) = self.child.stdout.take() {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
@@ -310,13 +507,8 @@ fn named_value(s: &mut Sitl, name: &str) -> Option<f32> {
 
 #[test]
 fn sitl_speaks_as_a_px4_octorotor_and_answers_mavlink_1_requests_in_mavlink_2() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(4.0, "identity");
-    let Some(MavMessage::HEARTBEAT(hb)) = s.recv_until(Duration::from_secs(3), |m| {
-        matches!(m, MavMessage::HEARTBEAT(_))
-    }) else {
-        panic!()
-    };
+    let hb = next!(s, Duration::from_secs(3), HEARTBEAT).expect("no HEARTBEAT");
     assert_eq!(hb.mavtype, MavType::MAV_TYPE_OCTOROTOR);
     assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
     assert!(hb
@@ -324,18 +516,8 @@ fn sitl_speaks_as_a_px4_octorotor_and_answers_mavlink_1_requests_in_mavlink_2() 
         .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED));
     assert_eq!(hb.custom_mode, 50593792, "AUTO.LOITER (hold) after boot");
     // A MAVLink 1 request, as pymavlink sends before it has seen MAVLink 2.
-    s.send_v1(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: 148.0,
-        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    }));
-    let Some(MavMessage::AUTOPILOT_VERSION(v)) = s.recv_until(Duration::from_secs(2), |m| {
-        matches!(m, MavMessage::AUTOPILOT_VERSION(_))
-    }) else {
-        panic!("no AUTOPILOT_VERSION")
-    };
+    s.send_v1(&request_message(148.0));
+    let v = next!(s, Duration::from_secs(2), AUTOPILOT_VERSION).expect("no AUTOPILOT_VERSION");
     for c in [
         MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT,
         MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
@@ -346,60 +528,28 @@ fn sitl_speaks_as_a_px4_octorotor_and_answers_mavlink_1_requests_in_mavlink_2() 
         assert!(v.capabilities.contains(c), "{c:?}");
     }
     // Home, origin and the local position of a vehicle on the ground at the origin.
-    let Some(MavMessage::LOCAL_POSITION_NED(p)) = s.recv_until(Duration::from_secs(2), |m| {
-        matches!(m, MavMessage::LOCAL_POSITION_NED(_))
-    }) else {
-        panic!()
-    };
+    let p = next!(s, Duration::from_secs(2), LOCAL_POSITION_NED).expect("no LOCAL_POSITION_NED");
     assert!(
         p.x.abs() < 0.05 && p.y.abs() < 0.05 && p.z.abs() < 0.05,
         "{p:?}"
     );
-    assert!(s
-        .recv_until(Duration::from_secs(6), |m| matches!(
-            m,
-            MavMessage::HOME_POSITION(_)
-        ))
-        .is_some());
-    assert!(s
-        .recv_until(Duration::from_secs(6), |m| matches!(
-            m,
-            MavMessage::GPS_GLOBAL_ORIGIN(_)
-        ))
-        .is_some());
+    assert!(next!(s, Duration::from_secs(6), HOME_POSITION).is_some());
+    assert!(next!(s, Duration::from_secs(6), GPS_GLOBAL_ORIGIN).is_some());
     // SET_MESSAGE_INTERVAL: ATTITUDE off, then back to its default.
-    s.expect_ack(
-        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-        [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
-    let _ = s.recv_until(Duration::from_millis(300), |_| false);
+    s.set_interval(30.0, -1.0);
+    s.read_for(Duration::from_millis(300));
     assert!(
-        s.recv_until(Duration::from_secs(1), |m| matches!(
-            m,
-            MavMessage::ATTITUDE(_)
-        ))
-        .is_none(),
+        next!(s, Duration::from_secs(1), ATTITUDE).is_none(),
         "ATTITUDE was switched off"
     );
-    s.expect_ack(
-        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-        [30.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
-    assert!(s
-        .recv_until(Duration::from_secs(1), |m| matches!(
-            m,
-            MavMessage::ATTITUDE(_)
-        ))
-        .is_some());
+    s.set_interval(30.0, 0.0);
+    assert!(next!(s, Duration::from_secs(1), ATTITUDE).is_some());
     let out = s.stop();
     assert!(out.contains("loop timing json:"), "{out}");
 }
 
 #[test]
 fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(4.0, "badinput");
     // Malformed frames: random bytes, a truncated frame, a frame with a broken checksum, a
     // valid frame of an unknown message id.
@@ -414,9 +564,7 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
         let junk: Vec<u8> = (0..(16 + usize::from(noise()))).map(|_| noise()).collect();
         s.send_bytes(&junk);
     }
-    let mut raw = MAVLinkV2MessageRaw::new();
-    raw.serialize_message(GCS, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
-    let good = raw.raw_bytes().to_vec();
+    let good = gcs_frame(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
     s.send_bytes(&good[..good.len() / 2]);
     let mut bad_crc = good.clone();
     let n = bad_crc.len();
@@ -436,27 +584,13 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
         ),
         None
     );
-    let Some(MavMessage::HEARTBEAT(hb)) = s.recv_until(Duration::from_secs(3), |m| {
-        matches!(m, MavMessage::HEARTBEAT(_))
-    }) else {
-        panic!()
-    };
+    let hb = next!(s, Duration::from_secs(3), HEARTBEAT).expect("no HEARTBEAT");
     assert!(!hb
         .base_mode
         .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
 
     // A command id no dialect knows: MAV_RESULT_UNSUPPORTED, with the id echoed.
-    let mut cmd = MAVLinkV2MessageRaw::new();
-    cmd.serialize_message(
-        GCS,
-        &MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }),
-    );
-    let mut bytes = cmd.raw_bytes().to_vec();
+    let mut bytes = gcs_frame(&command_long(MavCmd::MAV_CMD_NAV_WAYPOINT, [0.0; 7], 1));
     // COMMAND_LONG trims its zero params: rebuild a full payload with command 31999.
     let mut payload = vec![0u8; 33];
     payload[28..30].copy_from_slice(&31999u16.to_le_bytes());
@@ -490,33 +624,24 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
     assert!(got_unsupported, "unknown command not refused");
 
     // Parameters out of range, NaN, of the wrong type: the old value echoed.
-    let old = s
-        .param_set("MIS_TAKEOFF_ALT", 1.0, MavParamType::MAV_PARAM_TYPE_REAL32)
-        .unwrap();
-    assert_eq!(
-        s.param_set("MIS_TAKEOFF_ALT", 1e9, MavParamType::MAV_PARAM_TYPE_REAL32),
-        Some(old)
-    );
-    assert_eq!(
-        s.param_set(
-            "MIS_TAKEOFF_ALT",
-            f32::NAN,
-            MavParamType::MAV_PARAM_TYPE_REAL32
-        ),
-        Some(old)
-    );
-    assert_eq!(
-        s.param_set("MIS_TAKEOFF_ALT", 3.0, MavParamType::MAV_PARAM_TYPE_UINT8),
-        Some(old)
-    );
-    assert!(s.recv_until(Duration::from_secs(2), |m| matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").contains("refused"))).is_some());
+    let real32 = MavParamType::MAV_PARAM_TYPE_REAL32;
+    let old = s.param_set("MIS_TAKEOFF_ALT", 1.0, real32).unwrap();
+    for (value, kind) in [
+        (1e9, real32),
+        (f32::NAN, real32),
+        (3.0, MavParamType::MAV_PARAM_TYPE_UINT8),
+    ] {
+        assert_eq!(
+            s.param_set("MIS_TAKEOFF_ALT", value, kind),
+            Some(old),
+            "{value} {kind:?}"
+        );
+    }
+    assert!(s.status_text("refused", Duration::from_secs(2)).is_some());
     // An INT32 parameter set as ArduPilot encodes it (REAL32, the plain float: MAVProxy after
     // param.pck) is refused unless whole and in range (1: refused as an action), then taken
     // and echoed INT32 bytewise (last: an accepted set is announced again 100 ms later).
-    let int32 = |s: &mut Sitl, v: f32| {
-        s.param_set("COM_LOW_BAT_ACT", v, MavParamType::MAV_PARAM_TYPE_REAL32)
-            .map(f32::to_bits)
-    };
+    let int32 = |s: &mut Sitl, v: f32| s.param_set("COM_LOW_BAT_ACT", v, real32).map(f32::to_bits);
     for refused in [2.5, f32::NAN, 1e9, -1.0, 1.0] {
         assert_eq!(int32(&mut s, refused), Some(3), "{refused}");
     }
@@ -535,40 +660,18 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
             f32::NAN,
         ),
     ];
-    assert_eq!(
-        s.mission_upload(&nan),
-        Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
-    );
-    let jump = [item(
-        0,
-        MavCmd::MAV_CMD_DO_JUMP,
-        MavFrame::MAV_FRAME_MISSION,
-        0,
-        0,
-        0.0,
-    )];
+    s.expect_mission(&nan, MavMissionResult::MAV_MISSION_INVALID_PARAM7);
+    let jump = [action_item(0, MavCmd::MAV_CMD_DO_JUMP, 0.0)];
     // DO_JUMP is flown now, as PX4 flies it (issue 11).
-    assert_eq!(
-        s.mission_upload(&jump),
-        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
-    );
+    s.expect_mission(&jump, MavMissionResult::MAV_MISSION_ACCEPTED);
     // A mode that does not exist.
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, 42.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_DENIED,
-    );
+    s.expect_mode((42, 0), MavResult::MAV_RESULT_DENIED);
 
     // Nothing accepted is lost: 40 reads by index mixed with garbage all get their answer.
     let mut answered = std::collections::BTreeSet::new();
     for i in 0..40i16 {
         s.send_bytes(&[0xFD, 0x09, 0x00, 0x00]);
-        s.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-            param_index: i,
-            target_system: 1,
-            target_component: 1,
-            param_id: [0u8; 16].into(),
-        }));
+        s.send(&param_read(i));
     }
     let end = Instant::now() + Duration::from_secs(5);
     while Instant::now() < end && answered.len() < 40 {
@@ -578,17 +681,10 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
     }
     assert_eq!(answered.len(), 40, "{answered:?}");
     // And the vehicle still flies: valid commands after all that.
-    assert_eq!(
-        s.param_set("MIS_TAKEOFF_ALT", 1.25, MavParamType::MAV_PARAM_TYPE_REAL32),
-        Some(1.25)
-    );
+    assert_eq!(s.param_set("MIS_TAKEOFF_ALT", 1.25, real32), Some(1.25));
     s.arm();
     s.disarm();
-    let Some(MavMessage::SYS_STATUS(st)) = s.recv_until(Duration::from_secs(3), |m| {
-        matches!(m, MavMessage::SYS_STATUS(_))
-    }) else {
-        panic!()
-    };
+    let st = next!(s, Duration::from_secs(3), SYS_STATUS).expect("no SYS_STATUS");
     assert!(st.errors_comm > 0, "malformed input is counted");
     s.stop();
 }
@@ -628,29 +724,19 @@ fn json_field(json: &str, key: &str) -> Option<f64> {
 
 #[test]
 fn a_flood_of_10000_messages_per_second_for_10_s_leaves_the_control_loop_on_time() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(1.0, "flood");
     let before = named_value(&mut s, "LOOP_OVR").expect("loop timing over MAVLink");
     // Pre-serialised traffic: heartbeats, parameter reads, unknown-id frames and garbage.
-    let mut frames: Vec<Vec<u8>> = Vec::new();
-    let mut raw = MAVLinkV2MessageRaw::new();
-    raw.serialize_message(GCS, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
-    frames.push(raw.raw_bytes().to_vec());
-    let mut unknown = raw.raw_bytes().to_vec();
+    let heartbeat = gcs_frame(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+    let mut unknown = heartbeat.clone();
     unknown[7] = 0x61;
     unknown[8] = 0xEA;
-    frames.push(unknown);
-    frames.push(vec![0xFE, 0x05, 0x00, 0x01, 0x02, 0x03, 0x04]);
-    raw.serialize_message(
-        GCS,
-        &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-            param_index: 3,
-            target_system: 1,
-            target_component: 1,
-            param_id: [0u8; 16].into(),
-        }),
-    );
-    frames.push(raw.raw_bytes().to_vec());
+    let frames: Vec<Vec<u8>> = vec![
+        heartbeat,
+        unknown,
+        vec![0xFE, 0x05, 0x00, 0x01, 0x02, 0x03, 0x04],
+        gcs_frame(&param_read(3)),
+    ];
     let peer = s.peer.unwrap();
     let flood = UdpSocket::bind("127.0.0.1:0").unwrap();
     let ticks_before = cpu_ticks();
@@ -732,8 +818,8 @@ fn message_targets_are_typed() {
 
 #[test]
 fn a_tcp_server_link_serves_a_client_with_the_crates_tokio_transport() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = TempDir(std::env::temp_dir().join(format!("octoftc-tcp-{}", std::process::id())));
+    let _one = one_at_a_time();
+    let dir = TempDir::new("tcp");
     let mut child = Command::new(env!("CARGO_BIN_EXE_octoftc"))
         .args([
             "sitl",
@@ -776,33 +862,21 @@ fn a_tcp_server_link_serves_a_client_with_the_crates_tokio_transport() {
             heartbeat = true;
         }
     }
-    let _ = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status();
+    interrupt(&child);
     let _ = child.wait();
     assert!(heartbeat, "no heartbeat over TCP");
 }
 
 #[test]
 fn parameters_export_and_import_as_qgroundcontrol_files_and_persist() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = TempDir(std::env::temp_dir().join(format!("octoftc-params-{}", std::process::id())));
+    let _one = one_at_a_time();
+    let dir = TempDir::new("params");
     std::fs::create_dir_all(&dir.0).unwrap();
     let file = dir.0.join("exported.params");
+    let state_dir = ["--state-dir", dir.0.to_str().unwrap()];
     let run = |args: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_octoftc"))
-            .arg("sitl")
-            .args(args)
-            .arg("--state-dir")
-            .arg(&dir.0)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).to_string()
+        let out = common::octoftc(&[&["sitl"], args, &state_dir].concat());
+        assert!(out.status.success(), "{}", common::stderr(&out));
     };
     run(&["--export-params", file.to_str().unwrap()]);
     let text = std::fs::read_to_string(&file).unwrap();
@@ -833,7 +907,6 @@ fn parameters_export_and_import_as_qgroundcontrol_files_and_persist() {
 #[test]
 #[allow(deprecated)] // MISSION_SET_CURRENT: QGroundControl and older clients still send it.
 fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confirmed() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(4.0, "offboard");
     // MISSION_SET_CURRENT is confirmed by MISSION_CURRENT with that item.
     let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT;
@@ -849,10 +922,7 @@ fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confi
         ),
         item(2, MavCmd::MAV_CMD_NAV_LAND, rel, 0, 0, 0.0),
     ];
-    assert_eq!(
-        s.mission_upload(&items),
-        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
-    );
+    s.expect_mission(&items, MavMissionResult::MAV_MISSION_ACCEPTED);
     s.send(&MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
         seq: 2,
         target_system: 1,
@@ -887,39 +957,18 @@ fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confi
     );
     // Offboard: setpoints first (refused without), then the mode, then the vehicle follows.
     s.arm();
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_DENIED,
-    );
-    let setpoint = MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        x: 0.0,
-        y: 0.0,
-        z: -0.8,
-        type_mask: PositionTargetTypemask::from_bits_truncate(0b0000_1111_1111_1000),
-        target_system: 1,
-        target_component: 1,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        ..Default::default()
-    });
+    s.expect_mode(OFFBOARD, MavResult::MAV_RESULT_DENIED);
+    let setpoint = local_position_target([0.0, 0.0, -0.8]);
     for _ in 0..5 {
         s.send(&setpoint);
-        let _ = s.recv_until(Duration::from_millis(30), |_| false);
+        s.read_for(Duration::from_millis(30));
     }
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.expect_mode(OFFBOARD, MavResult::MAV_RESULT_ACCEPTED);
     let end = Instant::now() + Duration::from_secs(20);
     let mut reached = false;
     while Instant::now() < end && !reached {
         s.send(&setpoint);
-        if let Some(MavMessage::LOCAL_POSITION_NED(p)) = s
-            .recv_until(Duration::from_millis(60), |m| {
-                matches!(m, MavMessage::LOCAL_POSITION_NED(_))
-            })
-        {
+        if let Some(p) = next!(s, Duration::from_millis(60), LOCAL_POSITION_NED) {
             reached = (p.z + 0.8).abs() < 0.05 && p.x.abs() < 0.1 && p.y.abs() < 0.1;
         }
     }
@@ -927,17 +976,7 @@ fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confi
     // Still in offboard: the setpoints keep streaming while we wait for a heartbeat, as an
     // offboard client's must (a pause longer than COM_OF_LOSS_T, 1 s of vehicle time, a
     // quarter second here at speed 4, rightly drops the vehicle to Hold).
-    let end = Instant::now() + Duration::from_secs(3);
-    let mut heartbeat = None;
-    while Instant::now() < end && heartbeat.is_none() {
-        s.send(&setpoint);
-        heartbeat = s.recv_until(Duration::from_millis(60), |m| {
-            matches!(m, MavMessage::HEARTBEAT(_))
-        });
-    }
-    let Some(MavMessage::HEARTBEAT(hb)) = heartbeat else {
-        panic!("no heartbeat")
-    };
+    let hb = s.heartbeat_streaming(&setpoint, Duration::from_millis(60));
     assert_eq!(hb.custom_mode, 393216, "OFFBOARD");
     s.stop();
 }
@@ -946,51 +985,17 @@ fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confi
 fn a_setpoint_sent_right_before_the_offboard_mode_command_counts_20_times_of_20() {
     // MAVSDK's offboard.start() sends one setpoint and DO_SET_MODE(OFFBOARD) in the same
     // millisecond: the setpoint must reach the loop before the mode command does.
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(8.0, "offboard-race");
-    for (cmd, p) in [
-        (
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        ),
-        (
-            MavCmd::MAV_CMD_NAV_TAKEOFF,
-            [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
-        ),
-    ] {
-        assert_eq!(s.command(cmd, p, 1), Some(MavResult::MAV_RESULT_ACCEPTED));
-    }
-    assert!(s
-        .recv_until(
-            Duration::from_secs(10),
-            |m| matches!(m, MavMessage::LOCAL_POSITION_NED(p) if p.z < -0.9)
-        )
-        .is_some());
-    let setpoint = MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        z: -1.0,
-        type_mask: PositionTargetTypemask::from_bits_truncate(0b0000_1111_1111_1000),
-        target_system: 1,
-        target_component: 1,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        ..Default::default()
-    });
+    s.climb_to_1_m();
+    let setpoint = local_position_target([0.0, 0.0, -1.0]);
     let mut accepted = 0;
     for _ in 0..20 {
         // Hold, then longer than COM_OF_LOSS_T (1 s of vehicle time) without a setpoint: only
         // the one sent next can make the mode command fresh.
-        s.expect_ack(
-            MavCmd::MAV_CMD_DO_SET_MODE,
-            [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
-            MavResult::MAV_RESULT_ACCEPTED,
-        );
-        let _ = s.recv_until(Duration::from_millis(250), |_| false);
+        s.expect_mode(HOLD, MavResult::MAV_RESULT_ACCEPTED);
+        s.read_for(Duration::from_millis(250));
         s.send(&setpoint);
-        if s.command(
-            MavCmd::MAV_CMD_DO_SET_MODE,
-            [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            1,
-        ) == Some(MavResult::MAV_RESULT_ACCEPTED)
-        {
+        if s.set_mode(OFFBOARD) == Some(MavResult::MAV_RESULT_ACCEPTED) {
             accepted += 1;
         }
     }
@@ -1000,44 +1005,16 @@ fn a_setpoint_sent_right_before_the_offboard_mode_command_counts_20_times_of_20(
 
 #[test]
 fn a_runaway_offboard_setpoint_stays_in_the_envelope_hold_stops_it_and_a_nan_disarm_is_refused() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(8.0, "runaway");
-    s.arm();
-    s.expect_ack(
-        MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
-    assert!(s
-        .recv_until(
-            Duration::from_secs(10),
-            |m| matches!(m, MavMessage::LOCAL_POSITION_NED(p) if p.z < -0.9)
-        )
-        .is_some());
+    s.climb_to_1_m();
     // The issue's runaway: 10 km up and 1e30 m away, in one setpoint.
-    let setpoint = MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        x: 1e30,
-        y: 1e30,
-        z: -10_000.0,
-        type_mask: PositionTargetTypemask::from_bits_truncate(0b0000_1111_1111_1000),
-        target_system: 1,
-        target_component: 1,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        ..Default::default()
-    });
+    let setpoint = local_position_target([1e30, 1e30, -10_000.0]);
     for _ in 0..5 {
         s.send(&setpoint);
-        let _ = s.recv_until(Duration::from_millis(20), |_| false);
+        s.read_for(Duration::from_millis(20));
     }
     // The mode command's ACK is read in the loop below, with the STATUSTEXT that follows it.
-    s.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: 1.0,
-        param2: 6.0,
-        command: MavCmd::MAV_CMD_DO_SET_MODE,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    }));
+    s.send(&set_mode_command(OFFBOARD));
     let mut offboard_ack = None;
     // 60 s of vehicle time streaming it (7.5 s at speed 8): climb 1 m/s and 2 m/s across at
     // most (MPC_Z_VEL_MAX_UP, MPC_XY_VEL_MAX), never beyond GF_MAX_HOR_DIST 50 m and
@@ -1103,20 +1080,12 @@ fn a_runaway_offboard_setpoint_stays_in_the_envelope_hold_stops_it_and_a_nan_dis
         MavResult::MAV_RESULT_DENIED,
     );
     // Hold (PX4 AUTO.LOITER): the vehicle stops where it is, within a bounded distance.
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.expect_mode(HOLD, MavResult::MAV_RESULT_ACCEPTED);
     let at_hold = last.expect("positions were streamed");
     let end = Instant::now() + Duration::from_secs(3);
     let mut after = at_hold.clone();
     while Instant::now() < end {
-        if let Some(MavMessage::LOCAL_POSITION_NED(p)) = s
-            .recv_until(Duration::from_millis(100), |m| {
-                matches!(m, MavMessage::LOCAL_POSITION_NED(_))
-            })
-        {
+        if let Some(p) = next!(s, Duration::from_millis(100), LOCAL_POSITION_NED) {
             after = p;
         }
     }
@@ -1129,12 +1098,7 @@ fn a_runaway_offboard_setpoint_stays_in_the_envelope_hold_stops_it_and_a_nan_dis
         after.vx.hypot(after.vy) < 0.3 && after.vz.abs() < 0.3,
         "{after:?}"
     );
-    let hb = s.recv_until(Duration::from_secs(2), |m| {
-        matches!(m, MavMessage::HEARTBEAT(_))
-    });
-    let Some(MavMessage::HEARTBEAT(hb)) = hb else {
-        panic!("no heartbeat")
-    };
+    let hb = next!(s, Duration::from_secs(2), HEARTBEAT).expect("no heartbeat");
     assert!(
         hb.base_mode
             .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
@@ -1147,11 +1111,8 @@ fn a_runaway_offboard_setpoint_stays_in_the_envelope_hold_stops_it_and_a_nan_dis
 fn a_sitl_speed_too_slow_to_stop_or_too_fast_is_refused_with_exit_code_2() {
     // `--speed 1e-300` used to start a loop whose first wait outlasted every signal.
     for speed in ["1e-300", "0.001", "0", "-1", "NaN", "1e9"] {
-        let out = Command::new(env!("CARGO_BIN_EXE_octoftc"))
-            .args(["sitl", "--no-logs", &format!("--speed={speed}")])
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
+        let out = common::octoftc(&["sitl", "--no-logs", &format!("--speed={speed}")]);
+        let err = common::stderr(&out);
         assert_eq!(out.status.code(), Some(2), "--speed {speed}: {err}");
         assert!(
             err.contains("--speed must be in [0.01, 1000]"),
@@ -1171,11 +1132,10 @@ fn vehicle_ms(m: &MavMessage) -> Option<u32> {
 }
 
 /// PX4's AUTO.RTL in HEARTBEAT.custom_mode.
-const AUTO_RTL: u32 = (4 << 16) | (5 << 24);
+const AUTO_RTL: u32 = custom_mode(RTL);
 
 #[test]
 fn datalink_loss_returns_to_launch_after_com_dl_loss_t_of_vehicle_time_and_says_so_once() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(5.0, "datalink");
     // A GCS's heartbeat (QGroundControl's and MAVSDK's are of MAV_TYPE_GCS).
     let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
@@ -1190,33 +1150,16 @@ fn datalink_loss_returns_to_launch_after_com_dl_loss_t_of_vehicle_time_and_says_
     // (terminate) is refused and the default 2, return to launch, stays.
     let loss_s = 5.0;
     assert_eq!(
-        s.param_set(
-            "COM_DL_LOSS_T",
-            f32::from_bits(5),
-            MavParamType::MAV_PARAM_TYPE_INT32
-        )
-        .map(f32::to_bits),
+        s.param_set_int32("COM_DL_LOSS_T", 5),
         Some(5),
         "INT32, sent bytewise as PX4 does"
     );
-    let refused = s.param_set(
-        "NAV_DLL_ACT",
-        f32::from_bits(5),
-        MavParamType::MAV_PARAM_TYPE_INT32,
-    );
-    assert_eq!(refused.map(f32::to_bits), Some(2), "NAV_DLL_ACT 5 refused");
+    let refused = s.param_set_int32("NAV_DLL_ACT", 5);
+    assert_eq!(refused, Some(2), "NAV_DLL_ACT 5 refused");
     s.send(&hb);
-    let arm = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-    assert_eq!(
-        s.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm, 1),
-        Some(MavResult::MAV_RESULT_ACCEPTED)
-    );
+    s.arm();
     s.send(&hb);
-    s.expect_ack(
-        MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.ask_takeoff();
     // Climb, and hover 3 s at 1 m, with a heartbeat every second of vehicle time (the pace
     // is the telemetry's time stamps, not the test machine's clock). `last_hb_ms` is the
     // vehicle time of the telemetry just before the last heartbeat went out: the vehicle
@@ -1291,12 +1234,7 @@ fn datalink_loss_returns_to_launch_after_com_dl_loss_t_of_vehicle_time_and_says_
         |m| matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("") == "datalink regained"),
     );
     assert!(regained.is_some(), "regaining not said");
-    assert!(s
-        .recv_until(
-            Duration::from_secs(3),
-            |m| matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == AUTO_RTL)
-        )
-        .is_some());
+    assert!(s.wait_mode(RTL, Duration::from_secs(3)), "not returning");
     s.stop();
 }
 
@@ -1322,6 +1260,20 @@ fn plan_item(
     }
 }
 
+/// A mission that takes off to 1 m and flies to `(lat, lon)` (1e7), 1 m above home.
+fn take_off_and_fly_to((lat, lon): (i32, i32)) -> [MISSION_ITEM_INT_DATA; 2] {
+    let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+    [
+        item(0, MavCmd::MAV_CMD_NAV_TAKEOFF, rel, 0, 0, 1.0),
+        item(1, MavCmd::MAV_CMD_NAV_WAYPOINT, rel, lat, lon, 1.0),
+    ]
+}
+
+/// A mission item of `command` that is no place (MAV_FRAME_MISSION), `z` its param 7.
+fn action_item(seq: u16, command: MavCmd, z: f32) -> MISSION_ITEM_INT_DATA {
+    item(seq, command, MavFrame::MAV_FRAME_MISSION, 0, 0, z)
+}
+
 /// Downloads the plan of `mission_type` (MISSION_REQUEST_LIST, then MISSION_REQUEST_INT each).
 fn plan_download(s: &mut Sitl, mission_type: MavMissionType) -> Vec<MISSION_ITEM_INT_DATA> {
     s.send(&MavMessage::MISSION_REQUEST_LIST(
@@ -1331,11 +1283,7 @@ fn plan_download(s: &mut Sitl, mission_type: MavMissionType) -> Vec<MISSION_ITEM
             mission_type,
         },
     ));
-    let Some(MavMessage::MISSION_COUNT(c)) = s.recv_until(Duration::from_secs(2), |m| {
-        matches!(m, MavMessage::MISSION_COUNT(_))
-    }) else {
-        panic!("no MISSION_COUNT")
-    };
+    let c = next!(s, Duration::from_secs(2), MISSION_COUNT).expect("no MISSION_COUNT");
     assert_eq!(c.mission_type, mission_type);
     (0..c.count)
         .map(|seq| {
@@ -1356,65 +1304,35 @@ fn plan_download(s: &mut Sitl, mission_type: MavMissionType) -> Vec<MISSION_ITEM
         .collect()
 }
 
-fn set_mode(s: &mut Sitl, main: f32, sub: f32) -> Option<MavResult> {
-    s.command(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, main, sub, 0.0, 0.0, 0.0, 0.0],
-        1,
-    )
-}
-
 #[test]
 fn a_mission_with_a_camera_item_and_a_do_jump_uploads_and_flies() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(4.0, "jump");
     let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
     let (n1, e1) = geo(1.0, 0.0);
     let (n0, e0) = geo(0.0, 0.0);
-    let mut jump = item(
-        4,
-        MavCmd::MAV_CMD_DO_JUMP,
-        MavFrame::MAV_FRAME_MISSION,
-        0,
-        0,
-        0.0,
-    );
-    jump.param1 = 1.0;
-    jump.param2 = 1.0;
+    // Back to item 1, once.
+    let jump = MISSION_ITEM_INT_DATA {
+        param1: 1.0,
+        param2: 1.0,
+        ..action_item(4, MavCmd::MAV_CMD_DO_JUMP, 0.0)
+    };
     let mut yawed = item(3, MavCmd::MAV_CMD_NAV_WAYPOINT, rel, n0, e0, 1.0);
     yawed.param4 = f32::NAN;
     let items = [
         item(0, MavCmd::MAV_CMD_NAV_TAKEOFF, rel, 0, 0, 1.0),
         item(1, MavCmd::MAV_CMD_NAV_WAYPOINT, rel, n1, e1, 1.0),
-        item(
-            2,
-            MavCmd::MAV_CMD_IMAGE_START_CAPTURE,
-            MavFrame::MAV_FRAME_MISSION,
-            0,
-            0,
-            f32::NAN,
-        ),
+        action_item(2, MavCmd::MAV_CMD_IMAGE_START_CAPTURE, f32::NAN),
         yawed,
         jump,
         item(5, MavCmd::MAV_CMD_NAV_LAND, rel, 0, 0, 0.0),
     ];
-    assert_eq!(
-        s.mission_upload(&items),
-        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
-    );
+    s.expect_mission(&items, MavMissionResult::MAV_MISSION_ACCEPTED);
     s.arm();
-    assert_eq!(
-        set_mode(&mut s, 4.0, 4.0),
-        Some(MavResult::MAV_RESULT_ACCEPTED)
-    );
+    s.expect_mode(MISSION, MavResult::MAV_RESULT_ACCEPTED);
     let mut reached = Vec::new();
     let end = Instant::now() + Duration::from_secs(60);
     while Instant::now() < end && !reached.contains(&5) {
-        if let Some(MavMessage::MISSION_ITEM_REACHED(r)) = s
-            .recv_until(Duration::from_millis(500), |m| {
-                matches!(m, MavMessage::MISSION_ITEM_REACHED(_))
-            })
-        {
+        if let Some(r) = next!(s, Duration::from_millis(500), MISSION_ITEM_REACHED) {
             reached.push(r.seq);
         }
     }
@@ -1428,7 +1346,6 @@ fn a_mission_with_a_camera_item_and_a_do_jump_uploads_and_flies() {
 
 #[test]
 fn a_fence_uploads_downloads_and_refuses_mission_items_it_excludes() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(4.0, "fence");
     let fence = MavMissionType::MAV_MISSION_TYPE_FENCE;
     let v = MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION;
@@ -1444,10 +1361,7 @@ fn a_fence_uploads_downloads_and_refuses_mission_items_it_excludes() {
         geo(10.0, 0.0),
         3.0,
     ));
-    assert_eq!(
-        s.plan_upload(&items, fence),
-        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
-    );
+    s.expect_plan(&items, fence, MavMissionResult::MAV_MISSION_ACCEPTED);
     let back = plan_download(&mut s, fence);
     assert_eq!(back.len(), 5);
     for (a, b) in items.iter().zip(&back) {
@@ -1457,26 +1371,15 @@ fn a_fence_uploads_downloads_and_refuses_mission_items_it_excludes() {
         );
     }
     // A mission item in the exclusion zone is refused, naming the item.
-    let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
-    let (n, e) = geo(10.0, 1.0);
-    let mission = [
-        item(0, MavCmd::MAV_CMD_NAV_TAKEOFF, rel, 0, 0, 1.0),
-        item(1, MavCmd::MAV_CMD_NAV_WAYPOINT, rel, n, e, 1.0),
-    ];
-    assert_eq!(
-        s.mission_upload(&mission),
-        Some(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X)
-    );
+    let mission = take_off_and_fly_to(geo(10.0, 1.0));
+    s.expect_mission(&mission, MavMissionResult::MAV_MISSION_INVALID_PARAM5_X);
     assert!(s
         .recv_until(Duration::from_secs(2), |m| matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().is_ok_and(|t| t.contains("item 1") && t.contains("exclusion"))))
         .is_some());
     // Vertex counts that disagree: refused, the fence kept.
     let mut bad = items[..4].to_vec();
     bad[3].param1 = 5.0;
-    assert_eq!(
-        s.plan_upload(&bad, fence),
-        Some(MavMissionResult::MAV_MISSION_INVALID_PARAM1)
-    );
+    s.expect_plan(&bad, fence, MavMissionResult::MAV_MISSION_INVALID_PARAM1);
     assert_eq!(plan_download(&mut s, fence).len(), 5);
     // Cleared.
     s.send(&MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
@@ -1488,16 +1391,12 @@ fn a_fence_uploads_downloads_and_refuses_mission_items_it_excludes() {
         .recv_until(Duration::from_secs(2), |m| matches!(m, MavMessage::MISSION_ACK(a) if a.mission_type == fence && a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED))
         .is_some());
     assert!(plan_download(&mut s, fence).is_empty());
-    assert_eq!(
-        s.mission_upload(&mission),
-        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
-    );
+    s.expect_mission(&mission, MavMissionResult::MAV_MISSION_ACCEPTED);
     s.stop();
 }
 
 #[test]
 fn return_to_launch_lands_at_the_closer_rally_point() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(4.0, "rally");
     let rally = MavMissionType::MAV_MISSION_TYPE_RALLY;
     let points = [plan_item(
@@ -1507,26 +1406,12 @@ fn return_to_launch_lands_at_the_closer_rally_point() {
         geo(3.0, 0.0),
         0.0,
     )];
-    assert_eq!(
-        s.plan_upload(&points, rally),
-        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
-    );
+    s.expect_plan(&points, rally, MavMissionResult::MAV_MISSION_ACCEPTED);
     assert_eq!(plan_download(&mut s, rally).len(), 1);
-    let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
-    let (n, e) = geo(2.0, 0.0);
-    let mission = [
-        item(0, MavCmd::MAV_CMD_NAV_TAKEOFF, rel, 0, 0, 1.0),
-        item(1, MavCmd::MAV_CMD_NAV_WAYPOINT, rel, n, e, 1.0),
-    ];
-    assert_eq!(
-        s.mission_upload(&mission),
-        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
-    );
+    let mission = take_off_and_fly_to(geo(2.0, 0.0));
+    s.expect_mission(&mission, MavMissionResult::MAV_MISSION_ACCEPTED);
     s.arm();
-    assert_eq!(
-        set_mode(&mut s, 4.0, 4.0),
-        Some(MavResult::MAV_RESULT_ACCEPTED)
-    );
+    s.expect_mode(MISSION, MavResult::MAV_RESULT_ACCEPTED);
     let mut texts = Vec::new();
     assert!(
         s.recv_until(Duration::from_secs(40), |m| match m {
@@ -1541,10 +1426,7 @@ fn return_to_launch_lands_at_the_closer_rally_point() {
         "{texts:?}"
     );
     // 2 m out: the rally point (1 m on) is closer than home.
-    assert_eq!(
-        set_mode(&mut s, 4.0, 5.0),
-        Some(MavResult::MAV_RESULT_ACCEPTED)
-    );
+    s.expect_mode(RTL, MavResult::MAV_RESULT_ACCEPTED);
     let mut landed_at = None;
     let end = Instant::now() + Duration::from_secs(40);
     let mut said = false;
@@ -1554,7 +1436,7 @@ fn return_to_launch_lands_at_the_closer_rally_point() {
             // In RTL (the STATUSTEXT may come before the ACK, read by `command`), then
             // disarmed on the ground.
             Some((_, MavMessage::HEARTBEAT(h))) => {
-                said |= h.custom_mode == (4 << 16 | 5 << 24);
+                said |= h.custom_mode == AUTO_RTL;
                 let armed = h
                     .base_mode
                     .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
@@ -1593,6 +1475,22 @@ fn local_target(frame: MavFrame, mask: u16, p: [f32; 3], v: [f32; 3], yaw: f32) 
         coordinate_frame: frame,
         ..Default::default()
     })
+}
+
+/// An offboard position setpoint `p` (LOCAL_NED, m), nothing else used (type mask 0xFF8).
+fn local_position_target(p: [f32; 3]) -> MavMessage {
+    local_target(MavFrame::MAV_FRAME_LOCAL_NED, 0xFF8, p, [0.0; 3], 0.0)
+}
+
+/// The LOCAL_NED position 1.5 m up, facing `yaw` (NED, rad), of [`hover_in_offboard`].
+fn hover_target(yaw: f32) -> MavMessage {
+    local_target(
+        MavFrame::MAV_FRAME_LOCAL_NED,
+        0x9F8,
+        [0.0, 0.0, -1.5],
+        [0.0; 3],
+        yaw,
+    )
 }
 
 /// Streams `m` every 50 ms of wall time (20 Hz, as MAVSDK) for at most `wall`, until `done`
@@ -1639,19 +1537,9 @@ fn hover_in_offboard(s: &mut Sitl, yaw: f32) {
         Some(5.0)
     );
     s.arm();
-    let up = local_target(
-        MavFrame::MAV_FRAME_LOCAL_NED,
-        0x9F8,
-        [0.0, 0.0, -1.5],
-        [0.0; 3],
-        yaw,
-    );
+    let up = hover_target(yaw);
     s.send(&up);
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.expect_mode(OFFBOARD, MavResult::MAV_RESULT_ACCEPTED);
     let (p, _) = stream(s, &up, Duration::from_secs(20), |p| {
         (p.z + 1.5).abs() < 0.05 && p.x.abs() < 0.1 && p.y.abs() < 0.1 && p.vx.abs() < 0.05
     });
@@ -1664,7 +1552,6 @@ fn hover_in_offboard(s: &mut Sitl, yaw: f32) {
 #[test]
 #[allow(deprecated)]
 fn offboard_body_ned_velocity_flies_along_the_heading_and_bad_masks_are_said_once() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(2.0, "offboard-body");
     // Facing east.
     hover_in_offboard(&mut s, std::f32::consts::FRAC_PI_2);
@@ -1678,13 +1565,7 @@ fn offboard_body_ned_velocity_flies_along_the_heading_and_bad_masks_are_said_onc
         0.0,
     );
     // ...but only as long as a good one keeps coming: interleave them.
-    let up = local_target(
-        MavFrame::MAV_FRAME_LOCAL_NED,
-        0x9F8,
-        [0.0, 0.0, -1.5],
-        [0.0; 3],
-        std::f32::consts::FRAC_PI_2,
-    );
+    let up = hover_target(std::f32::consts::FRAC_PI_2);
     let mut said = Vec::new();
     for _ in 0..10 {
         let (_, t) = stream(&mut s, &accel, Duration::from_millis(60), |_| false);
@@ -1719,7 +1600,6 @@ fn offboard_body_ned_velocity_flies_along_the_heading_and_bad_masks_are_said_onc
 
 #[test]
 fn offboard_attitude_target_tilts_the_vehicle_and_its_thrust_holds_the_altitude() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(2.0, "offboard-att");
     hover_in_offboard(&mut s, 0.0);
     // MAVSDK's set_attitude: mask 0x07, 3 deg nose down (NED pitch -3 deg), thrust 0.5.
@@ -1740,9 +1620,7 @@ fn offboard_attitude_target_tilts_the_vehicle_and_its_thrust_holds_the_altitude(
         if p.is_some() {
             last = p;
         }
-        if let Some(MavMessage::ATTITUDE(a)) = s.recv_until(Duration::from_millis(60), |m| {
-            matches!(m, MavMessage::ATTITUDE(_))
-        }) {
+        if let Some(a) = next!(s, Duration::from_millis(60), ATTITUDE) {
             pitch = Some(a.pitch);
         }
         if last.as_ref().is_some_and(|p| p.x > 2.0) {
@@ -1761,17 +1639,7 @@ fn offboard_attitude_target_tilts_the_vehicle_and_its_thrust_holds_the_altitude(
         pitch.to_degrees()
     );
     // The heartbeat still says OFFBOARD (streaming on while waiting for it, as a client must).
-    let end = Instant::now() + Duration::from_secs(3);
-    let mut hb = None;
-    while Instant::now() < end && hb.is_none() {
-        s.send(&att);
-        hb = s.recv_until(Duration::from_millis(50), |m| {
-            matches!(m, MavMessage::HEARTBEAT(_))
-        });
-    }
-    let Some(MavMessage::HEARTBEAT(hb)) = hb else {
-        panic!("no heartbeat")
-    };
+    let hb = s.heartbeat_streaming(&att, Duration::from_millis(50));
     assert_eq!(hb.custom_mode, 393216, "OFFBOARD");
     s.stop();
 }
@@ -1779,7 +1647,6 @@ fn offboard_attitude_target_tilts_the_vehicle_and_its_thrust_holds_the_altitude(
 #[test]
 #[allow(deprecated)]
 fn offboard_global_int_position_flies_there_and_terrain_altitude_is_refused() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(2.0, "offboard-global");
     hover_in_offboard(&mut s, 0.0);
     // 4 m north, 3 m east of the default origin (PX4 SITL's home), 2 m above home.
@@ -1814,11 +1681,7 @@ fn offboard_global_int_position_flies_there_and_terrain_altitude_is_refused() {
     // Back into offboard on the relative-altitude target, flown there.
     let rel = target(MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT);
     s.send(&rel);
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.expect_mode(OFFBOARD, MavResult::MAV_RESULT_ACCEPTED);
     let (p, _) = stream(&mut s, &rel, Duration::from_secs(20), |p| {
         (p.x - 4.0).abs() < 0.1 && (p.y - 3.0).abs() < 0.1 && (p.z + 2.0).abs() < 0.1
     });
@@ -1845,11 +1708,12 @@ impl Sitl {
         y: i32,
         z: f32,
     ) -> Option<MavResult> {
+        let [param1, param2, param3, param4] = p;
         self.send(&MavMessage::COMMAND_INT(COMMAND_INT_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
+            param1,
+            param2,
+            param3,
+            param4,
             x,
             y,
             z,
@@ -1860,18 +1724,25 @@ impl Sitl {
             current: 0,
             autocontinue: 0,
         }));
-        match self.recv_until(
-            Duration::from_millis(1500),
-            |m| matches!(m, MavMessage::COMMAND_ACK(a) if a.command == command),
-        ) {
-            Some(MavMessage::COMMAND_ACK(a)) => Some(a.result),
-            _ => None,
-        }
+        self.ack_of(command)
     }
 
-    /// Waits for a heartbeat with PX4 mode (main, sub).
-    fn wait_mode(&mut self, main: u32, sub: u32, within: Duration) -> bool {
-        let want = (main << 16) | (sub << 24);
+    /// DO_REPOSITION to `(lat, lon)` (1e7) at `alt_m` AMSL as MAVSDK's goto_location sends it
+    /// (COMMAND_INT, frame GLOBAL_INT), `p` its params 1-4; the acknowledgement.
+    fn reposition(&mut self, p: [f32; 4], (lat, lon): (i32, i32), alt_m: f32) -> Option<MavResult> {
+        self.command_int(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            MavFrame::MAV_FRAME_GLOBAL_INT,
+            p,
+            lat,
+            lon,
+            alt_m,
+        )
+    }
+
+    /// Waits for a heartbeat in PX4 `mode`.
+    fn wait_mode(&mut self, mode: Px4Mode, within: Duration) -> bool {
+        let want = custom_mode(mode);
         self.recv_until(
             within,
             |m| matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == want),
@@ -1881,12 +1752,9 @@ impl Sitl {
 
     /// The next LOCAL_POSITION_NED, [x, y, z] (NED).
     fn local_ned(&mut self) -> [f64; 3] {
-        match self.recv_until(Duration::from_secs(2), |m| {
-            matches!(m, MavMessage::LOCAL_POSITION_NED(_))
-        }) {
-            Some(MavMessage::LOCAL_POSITION_NED(p)) => [p.x.into(), p.y.into(), p.z.into()],
-            _ => panic!("no LOCAL_POSITION_NED"),
-        }
+        let p =
+            next!(self, Duration::from_secs(2), LOCAL_POSITION_NED).expect("no LOCAL_POSITION_NED");
+        [p.x.into(), p.y.into(), p.z.into()]
     }
 
     /// Waits until the vehicle is within `tol` of `ned`; returns whether it got there.
@@ -1903,21 +1771,9 @@ impl Sitl {
 
     /// The home position: (lat e7, lon e7, alt AMSL m).
     fn home(&mut self) -> (i32, i32, f32) {
-        self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            param1: 242.0,
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }));
-        match self.recv_until(Duration::from_secs(3), |m| {
-            matches!(m, MavMessage::HOME_POSITION(_))
-        }) {
-            Some(MavMessage::HOME_POSITION(h)) => {
-                (h.latitude, h.longitude, h.altitude as f32 / 1000.0)
-            }
-            _ => panic!("no HOME_POSITION"),
-        }
+        self.send(&request_message(242.0));
+        let h = next!(self, Duration::from_secs(3), HOME_POSITION).expect("no HOME_POSITION");
+        (h.latitude, h.longitude, h.altitude as f32 / 1000.0)
     }
 
     /// Arms and takes off to MIS_TAKEOFF_ALT (1 m), ending in Hold.
@@ -1930,7 +1786,7 @@ impl Sitl {
             MavResult::MAV_RESULT_ACCEPTED,
         );
         assert!(
-            self.wait_mode(4, 3, Duration::from_secs(20)),
+            self.wait_mode(HOLD, Duration::from_secs(20)),
             "no Hold after the takeoff"
         );
     }
@@ -1960,42 +1816,27 @@ fn offset_e7(lat0: i32, lon0: i32, north: f64, east: f64) -> (i32, i32) {
 #[test]
 #[allow(deprecated)] // MAV_FRAME_GLOBAL_INT: what MAVSDK sends.
 fn reposition_flies_to_the_target_and_holds_and_orbit_circles_at_the_asked_radius() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(4.0, "guided");
     let nan = f32::NAN;
     // On the ground: refused with the reason.
     let (lat0, lon0, alt0) = s.home();
     assert_eq!(
-        s.command_int(
-            MavCmd::MAV_CMD_DO_REPOSITION,
-            MavFrame::MAV_FRAME_GLOBAL_INT,
-            [nan, 1.0, nan, nan],
-            lat0,
-            lon0,
-            alt0 + 2.0
-        ),
+        s.reposition([nan, 1.0, nan, nan], (lat0, lon0), alt0 + 2.0),
         Some(MavResult::MAV_RESULT_DENIED)
     );
     s.take_off();
     // MAVSDK's goto_location: COMMAND_INT frame 5, AMSL, yaw in radians, CHANGE_MODE.
     let (lat, lon) = offset_e7(lat0, lon0, 2.0, 1.0);
     assert_eq!(
-        s.command_int(
-            MavCmd::MAV_CMD_DO_REPOSITION,
-            MavFrame::MAV_FRAME_GLOBAL_INT,
-            [1.0, 1.0, nan, 0.5],
-            lat,
-            lon,
-            alt0 + 2.0
-        ),
+        s.reposition([1.0, 1.0, nan, 0.5], (lat, lon), alt0 + 2.0),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
     assert!(
         s.reach([2.0, 1.0, -2.0], 0.15, Duration::from_secs(20)),
         "never reached the target"
     );
-    assert!(s.wait_mode(4, 3, Duration::from_secs(2)), "not in Hold");
-    s.recv_until(Duration::from_secs(1), |_| false); // read, not sleep: a full socket buffer drops what comes
+    assert!(s.wait_mode(HOLD, Duration::from_secs(2)), "not in Hold");
+    s.read_for(Duration::from_secs(1));
     assert!(
         s.reach([2.0, 1.0, -2.0], 0.15, Duration::from_secs(1)),
         "left the target"
@@ -2003,14 +1844,7 @@ fn reposition_flies_to_the_target_and_holds_and_orbit_circles_at_the_asked_radiu
     // Outside the geofence (50 m): refused, the vehicle stays.
     let (far_lat, far_lon) = offset_e7(lat0, lon0, 80.0, 0.0);
     assert_eq!(
-        s.command_int(
-            MavCmd::MAV_CMD_DO_REPOSITION,
-            MavFrame::MAV_FRAME_GLOBAL_INT,
-            [nan, 1.0, nan, nan],
-            far_lat,
-            far_lon,
-            alt0 + 2.0
-        ),
+        s.reposition([nan, 1.0, nan, nan], (far_lat, far_lon), alt0 + 2.0),
         Some(MavResult::MAV_RESULT_DENIED)
     );
     // DO_CHANGE_ALTITUDE, above home, in Hold.
@@ -2034,11 +1868,11 @@ fn reposition_flies_to_the_target_and_holds_and_orbit_circles_at_the_asked_radiu
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
     assert!(
-        s.wait_mode(3, 1, Duration::from_secs(2)),
+        s.wait_mode(ORBIT, Duration::from_secs(2)),
         "not reported as POSCTL/ORBIT"
     );
     // Joined after a few seconds; then on the circle within 0.25 m for 10 s of vehicle time.
-    s.recv_until(Duration::from_secs_f64(10.0 / 4.0), |_| false); // read, not sleep: a full socket buffer drops what comes
+    s.read_for(Duration::from_secs_f64(10.0 / 4.0));
     let end = Instant::now() + Duration::from_secs_f64(10.0 / 4.0);
     let (mut lo, mut hi, mut n) = (f64::MAX, 0.0f64, 0);
     while Instant::now() < end {
@@ -2051,11 +1885,7 @@ fn reposition_flies_to_the_target_and_holds_and_orbit_circles_at_the_asked_radiu
     assert!(n > 20, "{n} samples");
     assert!(lo > 1.25 && hi < 1.75, "radius {lo:.2}..{hi:.2} m");
     // Hold ends it; land.
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.expect_mode(HOLD, MavResult::MAV_RESULT_ACCEPTED);
     s.expect_ack(
         MavCmd::MAV_CMD_NAV_LAND,
         [nan; 7],
@@ -2067,7 +1897,6 @@ fn reposition_flies_to_the_target_and_holds_and_orbit_circles_at_the_asked_radiu
 #[test]
 #[allow(deprecated)] // MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: what MAVSDK sends.
 fn pause_holds_the_mission_and_continue_resumes_it() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(4.0, "pause");
     let (lat0, lon0, _) = s.home();
     let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
@@ -2077,47 +1906,45 @@ fn pause_holds_the_mission_and_continue_resumes_it() {
         item(0, MavCmd::MAV_CMD_NAV_WAYPOINT, rel, lat1, lon1, 1.0),
         item(1, MavCmd::MAV_CMD_NAV_WAYPOINT, rel, lat2, lon2, 1.0),
     ];
-    assert_eq!(
-        s.mission_upload(&items),
-        Some(MavMissionResult::MAV_MISSION_ACCEPTED)
-    );
+    s.expect_mission(&items, MavMissionResult::MAV_MISSION_ACCEPTED);
+    // DO_PAUSE_CONTINUE: param 1 is 0 to pause, 1 to continue.
+    let pause_continue = |s: &mut Sitl, go_on: f32| {
+        let p = [go_on, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        s.command(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, p, 1)
+    };
     // Nothing to continue yet.
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_PAUSE_CONTINUE,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_DENIED,
+    assert_eq!(
+        pause_continue(&mut s, 1.0),
+        Some(MavResult::MAV_RESULT_DENIED),
+        "continue with nothing paused"
     );
     s.arm();
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.expect_mode(MISSION, MavResult::MAV_RESULT_ACCEPTED);
     // Paused on the way to the first waypoint (x 0..3 m north).
     let end = Instant::now() + Duration::from_secs(20);
     while Instant::now() < end && s.local_ned()[0] < 1.0 {}
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_PAUSE_CONTINUE,
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
+    assert_eq!(
+        pause_continue(&mut s, 0.0),
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "pause"
     );
-    assert!(s.wait_mode(4, 3, Duration::from_secs(2)), "not in Hold");
-    s.recv_until(Duration::from_millis(500), |_| false); // read, not sleep: a full socket buffer drops what comes
+    assert!(s.wait_mode(HOLD, Duration::from_secs(2)), "not in Hold");
+    s.read_for(Duration::from_millis(500));
     let a = s.local_ned();
-    s.recv_until(Duration::from_secs(1), |_| false); // read, not sleep: a full socket buffer drops what comes
+    s.read_for(Duration::from_secs(1));
     let b = s.local_ned();
     assert!(
         (a[0] - b[0]).hypot(a[1] - b[1]) < 0.1,
         "moved while paused: {a:?} {b:?}"
     );
     assert!(b[0] < 2.8, "paused before the waypoint: {b:?}");
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_PAUSE_CONTINUE,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
+    assert_eq!(
+        pause_continue(&mut s, 1.0),
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "continue"
     );
     assert!(
-        s.wait_mode(4, 4, Duration::from_secs(2)),
+        s.wait_mode(MISSION, Duration::from_secs(2)),
         "not back in Mission"
     );
     assert!(
@@ -2134,17 +1961,11 @@ fn pause_holds_the_mission_and_continue_resumes_it() {
 #[test]
 #[allow(deprecated)] // GET_MESSAGE_INTERVAL: clients still send it.
 fn motor_test_spins_only_the_asked_motor_and_only_disarmed_and_service_commands_answer() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(1.0, "service");
     // GET_MESSAGE_INTERVAL: the interval this link set, the default, -1 off, 0 unknown.
     let interval = |s: &mut Sitl, id: f32| -> i32 {
-        s.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL,
-            param1: id,
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }));
+        let p = [id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        s.send(&command_long(MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL, p, 1));
         match s.recv_until(
             Duration::from_secs(2),
             |m| matches!(m, MavMessage::MESSAGE_INTERVAL(i) if f32::from(i.message_id) == id),
@@ -2154,27 +1975,25 @@ fn motor_test_spins_only_the_asked_motor_and_only_disarmed_and_service_commands_
         }
     };
     assert_eq!(interval(&mut s, 30.0), 50_000, "ATTITUDE's default");
-    s.expect_ack(
-        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-        [30.0, 200_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.set_interval(30.0, 200_000.0);
     assert_eq!(interval(&mut s, 30.0), 200_000);
-    s.expect_ack(
-        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-        [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.set_interval(30.0, -1.0);
     assert_eq!(interval(&mut s, 30.0), -1);
     assert_eq!(interval(&mut s, 9999.0), 0, "not a stream");
 
+    // DO_MOTOR_TEST with params 1-4 `p` (motor, throttle type, throttle, timeout s).
+    let motor_test = |s: &mut Sitl, p: [f32; 4]| {
+        let p = [p[0], p[1], p[2], p[3], 0.0, 0.0, 0.0];
+        s.command(MavCmd::MAV_CMD_DO_MOTOR_TEST, p, 1)
+    };
     // Motor test: motor 6 at 30 % for 1 s; ESC_STATUS (index 4: motors 5..8) shows it alone.
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_MOTOR_TEST,
-        [6.0, 0.0, 30.0, 1.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
+    let motor_6 = [6.0, 0.0, 30.0, 1.0];
+    assert_eq!(
+        motor_test(&mut s, motor_6),
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "motor test disarmed"
     );
-    s.recv_until(Duration::from_millis(500), |_| false); // read, not sleep: a full socket buffer drops what comes
+    s.read_for(Duration::from_millis(500));
     let spinning = s.recv_until(
         Duration::from_secs(2),
         |m| matches!(m, MavMessage::ESC_STATUS(e) if e.index == 4 && e.rpm[1] > 500),
@@ -2194,7 +2013,7 @@ fn motor_test_spins_only_the_asked_motor_and_only_disarmed_and_service_commands_
             MavMessage::ESC_STATUS(e) if e.index == 0 && e.rpm.iter().all(|r| r.abs() < 100)
         ))
         .is_some());
-    s.recv_until(Duration::from_secs(2), |_| false); // read, not sleep: a full socket buffer drops what comes
+    s.read_for(Duration::from_secs(2));
     assert!(
         s.recv_until(Duration::from_secs(2), |m| matches!(
             m,
@@ -2210,24 +2029,11 @@ fn motor_test_spins_only_the_asked_motor_and_only_disarmed_and_service_commands_
         ([1.0, 0.0, f32::NAN, 1.0], MavResult::MAV_RESULT_DENIED),
         ([1.0, 0.0, 130.0, 1.0], MavResult::MAV_RESULT_DENIED),
     ] {
-        assert_eq!(
-            s.command(
-                MavCmd::MAV_CMD_DO_MOTOR_TEST,
-                [p[0], p[1], p[2], p[3], 0.0, 0.0, 0.0],
-                1
-            ),
-            Some(want),
-            "{p:?}"
-        );
+        assert_eq!(motor_test(&mut s, p), Some(want), "{p:?}");
     }
     // DO_SET_HOME here: accepted, and HOME_POSITION is sent (before or after the ACK).
-    s.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: 1.0,
-        command: MavCmd::MAV_CMD_DO_SET_HOME,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    }));
+    let here = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    s.send(&command_long(MavCmd::MAV_CMD_DO_SET_HOME, here, 1));
     let (mut acked, mut home) = (None, false);
     let end = Instant::now() + Duration::from_secs(2);
     while Instant::now() < end && !(acked.is_some() && home) {
@@ -2243,26 +2049,31 @@ fn motor_test_spins_only_the_asked_motor_and_only_disarmed_and_service_commands_
     assert_eq!(acked, Some(MavResult::MAV_RESULT_ACCEPTED));
     assert!(home, "no HOME_POSITION after DO_SET_HOME");
     // Armed: the motor test and the reboot are refused with the reason.
+    // PREFLIGHT_REBOOT_SHUTDOWN of the autopilot: param 1 is 1 to reboot, 2 to shut down.
+    let reboot_shutdown = |s: &mut Sitl, what: f32| {
+        let p = [what, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        s.command(MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, p, 1)
+    };
     s.arm();
-    s.expect_ack(
-        MavCmd::MAV_CMD_DO_MOTOR_TEST,
-        [6.0, 0.0, 30.0, 1.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_DENIED,
+    assert_eq!(
+        motor_test(&mut s, motor_6),
+        Some(MavResult::MAV_RESULT_DENIED),
+        "motor test armed"
     );
     assert!(s
         .status_text("motor test refused: armed", Duration::from_secs(1))
         .is_some());
-    s.expect_ack(
-        MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_DENIED,
+    assert_eq!(
+        reboot_shutdown(&mut s, 1.0),
+        Some(MavResult::MAV_RESULT_DENIED),
+        "reboot armed"
     );
     s.disarm();
     // Disarmed: a reboot restarts the vehicle (time from 0) on the same link.
-    s.expect_ack(
-        MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
+    assert_eq!(
+        reboot_shutdown(&mut s, 1.0),
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "reboot disarmed"
     );
     assert!(
         s.recv_until(Duration::from_secs(2), |m| vehicle_ms(m)
@@ -2270,14 +2081,15 @@ fn motor_test_spins_only_the_asked_motor_and_only_disarmed_and_service_commands_
             .is_some(),
         "vehicle time did not restart"
     );
-    assert!(s
-        .recv_until(Duration::from_secs(10), |m| matches!(m, MavMessage::SYS_STATUS(s) if s.onboard_control_sensors_health.contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK)))
-        .is_some(), "never armable after the reboot");
+    assert!(
+        s.armable_within(Duration::from_secs(10)),
+        "never armable after the reboot"
+    );
     // Shutdown: acknowledged, then the process ends by itself with success.
-    s.expect_ack(
-        MavCmd::MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
-        [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        MavResult::MAV_RESULT_ACCEPTED,
+    assert_eq!(
+        reboot_shutdown(&mut s, 2.0),
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "shutdown"
     );
     let end = Instant::now() + Duration::from_secs(10);
     let status = loop {
@@ -2331,32 +2143,28 @@ fn ftp_ask(s: &mut Sitl, req: MavMessage) -> [u8; 251] {
     }
 }
 
+/// The data of an FTP reply payload (its `size` bytes from offset 12).
+fn ftp_data(payload: &[u8; 251]) -> &[u8] {
+    &payload[12..12 + usize::from(payload[4])]
+}
+
 const FTP_ACK: u8 = 128;
 const FTP_NAK: u8 = 129;
 
 #[test]
 fn ftp_lists_and_burst_reads_the_log_and_the_log_protocol_downloads_it() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start_with(4.0, "ftp", &[]);
     let logs = s._dir.0.join("logs");
     std::fs::write(logs.join("1000000000-1.tlog"), vec![7u8; 180]).unwrap();
     // Reading all along, not sleeping: telemetry at speed 4 fills the socket's receive buffer
     // in a fraction of a second, and a reply arriving at a full buffer is dropped.
-    s.recv_until(Duration::from_millis(1500), |_| false);
+    s.read_for(Duration::from_millis(1500));
     // AUTOPILOT_VERSION says FTP.
     // The message comes before its ACK: wait for it, not for the ACK.
     let mut version = None;
     for _ in 0..3 {
-        s.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: 148.0,
-            command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }));
-        if let Some(MavMessage::AUTOPILOT_VERSION(v)) = s.recv_until(Duration::from_secs(2), |m| {
-            matches!(m, MavMessage::AUTOPILOT_VERSION(_))
-        }) {
+        s.send(&request_message(148.0));
+        if let Some(v) = next!(s, Duration::from_secs(2), AUTOPILOT_VERSION) {
             version = Some(v);
             break;
         }
@@ -2369,10 +2177,10 @@ fn ftp_lists_and_burst_reads_the_log_and_the_log_protocol_downloads_it() {
     // List the root and the logs.
     let r = ftp_ask(&mut s, ftp(1, 0, 3, 0, 1, b"/"));
     assert_eq!(r[3], FTP_ACK);
-    assert!(r[12..12 + usize::from(r[4])].starts_with(b"Dlogs\0"));
+    assert!(ftp_data(&r).starts_with(b"Dlogs\0"));
     let r = ftp_ask(&mut s, ftp(3, 0, 3, 0, 4, b"logs"));
     assert_eq!(r[3], FTP_ACK);
-    let listing = String::from_utf8_lossy(&r[12..12 + usize::from(r[4])]).to_string();
+    let listing = String::from_utf8_lossy(ftp_data(&r)).to_string();
     let current = std::fs::read_dir(&logs)
         .unwrap()
         .filter_map(Result::ok)
@@ -2413,15 +2221,10 @@ fn ftp_lists_and_burst_reads_the_log_and_the_log_protocol_downloads_it() {
             assert_eq!(r[12], 6, "EOF");
             break;
         }
-        pck.extend_from_slice(&r[12..12 + usize::from(r[4])]);
+        pck.extend_from_slice(ftp_data(&r));
     }
     assert_eq!(pck.len(), size as usize);
-    s.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-        param_index: 0,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    }));
+    s.send(&param_read(0));
     let Some(MavMessage::PARAM_VALUE(p)) = s.recv_until(
         Duration::from_secs(2),
         |m| matches!(m, MavMessage::PARAM_VALUE(p) if p.param_index == 0),
@@ -2552,23 +2355,15 @@ fn ftp_lists_and_burst_reads_the_log_and_the_log_protocol_downloads_it() {
         target_system: 1,
         target_component: 1,
     });
-    s.expect_ack(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [1.0, 0., 0., 0., 0., 0., 0.],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.arm();
     s.send(&erase);
     assert!(s
-        .recv_until(Duration::from_secs(2), |m| matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").contains("LOG_ERASE refused")))
+        .status_text("LOG_ERASE refused", Duration::from_secs(2))
         .is_some());
     assert!(logs.join("1000000000-1.tlog").exists());
-    s.expect_ack(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        [0.0, 0., 0., 0., 0., 0., 0.],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    s.disarm();
     s.send(&erase);
-    s.recv_until(Duration::from_secs(2), |m| matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").contains("erased")))
+    s.status_text("erased", Duration::from_secs(2))
         .expect("erase confirmed");
     assert!(!logs.join("1000000000-1.tlog").exists());
     assert!(logs.join(&current).exists());
@@ -2579,21 +2374,10 @@ fn ftp_lists_and_burst_reads_the_log_and_the_log_protocol_downloads_it() {
 /// `instance` 1..=8, or 0 for all.
 fn inject_frame(s: &mut Sitl, kind: f32, instance: f32) -> Vec<u8> {
     let mut raw = MAVLinkV2MessageRaw::new();
-    s.seq = s.seq.wrapping_add(1);
+    let p = [101.0, kind, instance, 0.0, 0.0, 0.0, 0.0];
     raw.serialize_message(
-        MavHeader {
-            sequence: s.seq,
-            ..GCS
-        },
-        &MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_INJECT_FAILURE,
-            param1: 101.0,
-            param2: kind,
-            param3: instance,
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        }),
+        s.next_header(),
+        &command_long(MavCmd::MAV_CMD_INJECT_FAILURE, p, 1),
     );
     raw.raw_bytes().to_vec()
 }
@@ -2640,22 +2424,10 @@ fn esc_rpm_until(s: &mut Sitl, within: Duration, pred: impl Fn(&[[i32; 4]; 2]) -
 
 #[test]
 fn two_motor_failures_in_one_datagram_are_both_carried_out_and_instance_0_stops_all_eight() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut s = Sitl::start(2.0, "inject");
-    let int32 = MavParamType::MAV_PARAM_TYPE_INT32;
-    let on = s.param_set("SYS_FAILURE_EN", f32::from_bits(1), int32);
-    assert_eq!(on.map(f32::to_bits), Some(1));
-    let arm = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-    assert_eq!(
-        s.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm, 1),
-        Some(MavResult::MAV_RESULT_ACCEPTED)
-    );
-    let nan = f32::NAN;
-    s.expect_ack(
-        MavCmd::MAV_CMD_NAV_TAKEOFF,
-        [0.0, 0.0, 0.0, nan, nan, nan, nan],
-        MavResult::MAV_RESULT_ACCEPTED,
-    );
+    assert_eq!(s.param_set_int32("SYS_FAILURE_EN", 1), Some(1));
+    s.arm();
+    s.ask_takeoff();
     assert!(s
         .recv_until(Duration::from_secs(30), |m| {
             matches!(m, MavMessage::GLOBAL_POSITION_INT(g) if g.relative_alt > 900)
