@@ -684,7 +684,6 @@ struct Scored {
     judged: [bool; MOTORS],
 }
 
-
 /// `sqrt(a^2 + b^2)`, the root sum of squares of two standard deviations; infinite when
 /// either is (an unmeasured axis). libm's `hypot` guards against overflow these magnitudes
 /// never reach, at several times the cost, and the detector takes it thousands of times a
