@@ -15,6 +15,13 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 SPEED = float(os.environ.get("OCTOFTC_TEST_SPEED", "4"))
 
 
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "alone: makes a datagram storm and times the service under it; tools/client-tests runs "
+        "these after the other lines, so that neither disturbs the other's timing")
+
+
 def binary():
     b = os.environ.get("OCTOFTC_BIN", str(ROOT / "target" / "release" / "octoftc"))
     if not pathlib.Path(b).exists():

@@ -218,6 +218,7 @@ def test_heartbeats_keep_their_rate_whatever_set_message_interval_says(tmp_path)
         sitl.stop()
 
 
+@pytest.mark.alone
 def test_a_new_gcs_is_served_with_sixteen_chatty_peers_present(tmp_path):
     sitl, port = start(tmp_path, speed=1.0)
     stop = threading.Event()
@@ -398,6 +399,7 @@ def test_only_the_upload_partner_changes_a_mission_and_unflyable_items_are_refus
         sitl.stop()
 
 
+@pytest.mark.alone
 def test_an_inbound_flood_is_sampled_in_the_tlog_and_the_tlog_is_capped(tmp_path):
     sitl, port = start(tmp_path, speed=1.0)
     try:
