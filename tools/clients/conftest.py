@@ -18,8 +18,9 @@ SPEED = float(os.environ.get("OCTOFTC_TEST_SPEED", "4"))
 def pytest_configure(config):
     config.addinivalue_line(
         "markers",
-        "alone: makes a datagram storm and times the service under it; tools/client-tests runs "
-        "these after the other lines, so that neither disturbs the other's timing")
+        "alone: makes a datagram storm (or a soak at --speed 20 under one) and times the service "
+        "under it; tools/client-tests runs these after the other lines, so that neither disturbs "
+        "the other's timing")
 
 
 def binary():

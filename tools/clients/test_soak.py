@@ -3,10 +3,13 @@ runs the hour the README reports."""
 
 import json
 
+import pytest
+
 import soak
 from conftest import binary
 
 
+@pytest.mark.alone
 def test_four_minutes_of_sorties_failures_churn_and_flood_leave_no_panic_and_every_failure_declared(tmp_path):
     out = tmp_path / "soak.json"
     code = soak.main(["--vehicle-s", "240", "--speed", "20", "--seed", "5", "--bin", binary(),
