@@ -2345,6 +2345,26 @@ fn ftp_lists_and_burst_reads_the_log_and_the_log_protocol_downloads_it() {
             &data[..]
         );
     }
+    // Gaps asked for at once (MAVProxy asks for up to 20 when its stream goes quiet): each is
+    // served, in order, not only the last.
+    assert!(entries[1].size >= 3 * 90, "{:?}", entries[1]);
+    for ofs in [0, 180] {
+        s.send(&MavMessage::LOG_REQUEST_DATA(LOG_REQUEST_DATA_DATA {
+            ofs,
+            count: 90,
+            id: 1,
+            target_system: 1,
+            target_component: 1,
+        }));
+    }
+    let mut got = Vec::new();
+    let end = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < end && got.len() < 2 {
+        if let Some((_, MavMessage::LOG_DATA(d))) = s.recv() {
+            got.push((d.id, d.ofs, d.count));
+        }
+    }
+    assert_eq!(got, [(1, 0, 90), (1, 180, 90)]);
     s.send(&MavMessage::LOG_REQUEST_END(LOG_REQUEST_END_DATA {
         target_system: 1,
         target_component: 1,

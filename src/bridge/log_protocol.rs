@@ -9,6 +9,7 @@
 //! while disarmed.
 
 use super::*;
+use std::collections::VecDeque;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -76,7 +77,14 @@ pub(super) struct LogStream {
     size: u32,
     /// Whether the last LOG_DATA sent was a full chunk (or none was sent yet).
     last_full: bool,
+    /// Ranges (offset, end) asked for while this one streams, served in order after it.
+    pending: VecDeque<(u32, u32)>,
 }
+
+/// Ranges a download queues at most. MAVProxy asks for up to 20 gaps at once each time its
+/// stream goes quiet for 0.7 s; served one after another, a lossy link's gaps all come back in
+/// one round instead of one gap a round.
+const MAX_PENDING: usize = 32;
 
 impl LogStream {
     /// A stream of `count` bytes from `ofs` (0xFFFFFFFF: to the end), within `size`.
@@ -97,6 +105,15 @@ impl LogStream {
             end,
             size,
             last_full: true,
+            pending: VecDeque::new(),
+        }
+    }
+
+    /// Queues `count` bytes from `ofs` (0xFFFFFFFF: to the end) after what is streaming; a
+    /// request beyond [`MAX_PENDING`] waiting is dropped (the client asks again).
+    pub(super) fn queue(&mut self, ofs: u32, count: u32) {
+        if self.pending.len() < MAX_PENDING {
+            self.pending.push_back((ofs, ofs.saturating_add(count)));
         }
     }
 
@@ -104,7 +121,7 @@ impl LogStream {
     /// follows a full chunk (MAVProxy's end-of-log sign when the size is a multiple of 90); a
     /// range inside the file (a gap request) ends without one.
     pub fn next_chunk(&mut self) -> Option<LOG_DATA_DATA> {
-        if self.ofs >= self.end {
+        while self.ofs >= self.end {
             if self.last_full && self.ofs >= self.size {
                 self.last_full = false;
                 return Some(LOG_DATA_DATA {
@@ -114,7 +131,11 @@ impl LogStream {
                     data: [0; LOG_CHUNK],
                 });
             }
-            return None;
+            // This range is done: the next one asked for, if any.
+            let (ofs, end) = self.pending.pop_front()?;
+            self.ofs = ofs;
+            self.end = end.min(self.size);
+            self.last_full = true;
         }
         let n = ((self.end - self.ofs) as usize).min(LOG_CHUNK);
         let mut data = [0u8; LOG_CHUNK];
@@ -204,7 +225,15 @@ impl Bridge {
                 return;
             }
         };
-        // One download at a time, as PX4: a new request (a gap, another log) replaces it.
+        // One download at a time, as PX4: a request for another log, or from another peer,
+        // replaces it. A range of the same log from the same peer (a gap a client asks for
+        // again) is served after the ranges asked before it, not instead of them.
+        if let Some(s) = self.logs.stream.as_mut() {
+            if s.to.peer == from.peer && s.id == r.id {
+                s.queue(r.ofs, r.count);
+                return;
+            }
+        }
         self.logs.stream = Some(LogStream::new(from, r.id, file, f.size, r.ofs, r.count));
     }
 
@@ -341,6 +370,41 @@ mod tests {
             assert_eq!(last.count == 0, len % 90 == 0, "{len}");
             assert!(v.iter().rev().skip(1).all(|d| d.count == 90));
         }
+    }
+
+    #[test]
+    fn ranges_asked_while_one_streams_follow_it_in_order_up_to_the_queue_bound() {
+        let (dir, bytes) = file_of("queue", 1000);
+        let path = dir.join("1700000000-42.tlog");
+        let mut s = LogStream::new(TO, 0, std::fs::File::open(&path).unwrap(), 1000, 0, 180);
+        s.queue(450, 90);
+        s.queue(900, u32::MAX);
+        s.queue(5000, 90);
+        let v = drain(&mut s);
+        let at: Vec<(u32, u8)> = v.iter().map(|d| (d.ofs, d.count)).collect();
+        // The last range is past the end: one empty LOG_DATA, as a request past the end gets.
+        assert_eq!(
+            at,
+            [
+                (0, 90),
+                (90, 90),
+                (450, 90),
+                (900, 90),
+                (990, 10),
+                (5000, 0)
+            ]
+        );
+        assert_eq!(&v[2].data[..90], &bytes[450..540]);
+        assert_eq!(&v[4].data[..10], &bytes[990..1000]);
+        // Beyond the bound, a request is dropped (the client asks again).
+        let mut s = LogStream::new(TO, 0, std::fs::File::open(&path).unwrap(), 1000, 0, 0);
+        for k in 0..MAX_PENDING as u32 + 5 {
+            s.queue(k * 10, 10);
+        }
+        let v = drain(&mut s);
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(v.len(), MAX_PENDING);
+        assert_eq!(v.last().unwrap().ofs, (MAX_PENDING as u32 - 1) * 10);
     }
 
     #[test]
