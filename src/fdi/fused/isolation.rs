@@ -197,6 +197,8 @@ pub struct Bank {
     /// through the residual's filters with no input: the model no longer expects it).
     frozen: [Option<ResponseFilter>; MOTORS],
     pair: [usize; MOTORS],
+    /// Reset and unchanged since: a reset then has nothing to do (asked every ground step).
+    clean: bool,
 }
 
 impl Bank {
@@ -219,6 +221,7 @@ impl Bank {
             drop_next: 0,
             frozen: [None; MOTORS],
             pair,
+            clean: false,
         }
     }
 
@@ -229,6 +232,10 @@ impl Bank {
 
     /// Closes any alarm and forgets everything since its onset (on the ground).
     pub fn reset(&mut self) {
+        if self.clean {
+            return;
+        }
+        self.clean = true;
         self.alarm = false;
         self.quiet_for = 0.0;
         self.unsupported_for = 0.0;
@@ -245,6 +252,7 @@ impl Bank {
     /// partial loss declared is refined from here, a failed motor's is zero from now on).
     /// `partner_too`: its coaxial partner is declared in the same step.
     pub fn freeze(&mut self, i: usize, share: f64, partner_too: bool) {
+        self.clean = false;
         let a = &self.aligned[self.chosen];
         let mut f = if partner_too || self.frozen[self.pair[i]].is_some() {
             a.alone[i]
@@ -271,6 +279,7 @@ impl Bank {
     /// alarm stays open, and the current rows keep their onset (the currents are not
     /// restarted, and a loss that came with the decided one is still falling in them).
     pub fn restart_body(&mut self, t: f64) {
+        self.clean = false;
         if !self.alarm {
             self.drop = [0.0; MOTORS];
             self.onset_s = t;
@@ -353,6 +362,7 @@ impl Bank {
         suspects: &[usize],
         dead: &[bool; MOTORS],
     ) -> Isolation {
+        self.clean = false;
         let w = weights(sigma);
         if h > 0.0 {
             self.advance_signatures(sig, h);

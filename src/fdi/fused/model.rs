@@ -185,6 +185,31 @@ impl MotorState {
         }
     }
 
+    /// `speed_band_within` and `current_band_within` at once: both read the same history
+    /// entries, so one pass finds them (each with its own fallback, as there).
+    pub fn bands_within(&self, time_s: f64, age_s: f64, dt: f64) -> ((f64, f64), (f64, f64)) {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut i_lo, mut i_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for e in self.near(time_s - 0.5 * age_s, dt + 0.5 * age_s, dt) {
+            lo = lo.min(e.w_lo);
+            hi = hi.max(e.w_hi);
+            i_lo = i_lo.min(e.i_lo);
+            i_hi = i_hi.max(e.i_hi);
+        }
+        let speed = if lo <= hi {
+            (lo, hi)
+        } else {
+            let [a, b] = self.speed;
+            (a.min(b), a.max(b))
+        };
+        let current = if i_lo <= i_hi {
+            (i_lo, i_hi)
+        } else {
+            self.current_band()
+        };
+        (speed, current)
+    }
+
     /// Mean of the modelled speed hypotheses, rad/s.
     pub fn mean_speed(&self) -> f64 {
         0.5 * (self.speed[0] + self.speed[1])
@@ -218,6 +243,27 @@ pub struct MotorModels {
     q_min: f64,
     /// Time of the last step, s.
     last_t: f64,
+    /// The step's first-order gains, computed once per step length (the same `exp` every
+    /// motor and every step would otherwise recompute).
+    gains: StepGains,
+}
+
+/// `1 - exp(-dt / tau)` of each motor hypothesis and of the bell, for the step length `dt`.
+#[derive(Debug, Clone, Copy)]
+struct StepGains {
+    dt: f64,
+    motor: [f64; LAGS],
+    bell: f64,
+}
+
+impl StepGains {
+    fn new(dt: f64, lags: &[f64; LAGS], bell_lag: f64) -> Self {
+        Self {
+            dt,
+            motor: lags.map(|tau| 1.0 - (-dt / tau).exp()),
+            bell: 1.0 - (-dt / bell_lag).exp(),
+        }
+    }
 }
 
 impl MotorModels {
@@ -234,12 +280,14 @@ impl MotorModels {
         let km = a.motor_torque_constant_nm_per_a;
         let i0 = a.motor_no_load_current_a;
         let lim = a.esc_current_limit_a;
+        let lags = [
+            a.motor_time_constant_s,
+            slow_lag_s.max(a.motor_time_constant_s),
+        ];
+        let bell_lag = a.motor_time_constant_s * a.rotor_bell_inertia_kg_m2 / a.rotor_inertia_kg_m2;
         Self {
             motors: [MotorState::default(); MOTORS],
-            lags: [
-                a.motor_time_constant_s,
-                slow_lag_s.max(a.motor_time_constant_s),
-            ],
+            lags,
             limit_scale: [1.0 + margin, (1.0 - margin).max(0.05)],
             sensor_lags: [
                 sensor_lag_s * (1.0 - sensor_margin).max(0.05),
@@ -247,13 +295,14 @@ impl MotorModels {
             ],
             w_max: a.max_motor_speed_rad_s(),
             inertia: a.rotor_inertia_kg_m2,
-            bell_lag: a.motor_time_constant_s * a.rotor_bell_inertia_kg_m2 / a.rotor_inertia_kg_m2,
+            bell_lag,
             kt: a.drag_coeff,
             km,
             no_load_a: i0,
             q_max: km * (lim - i0).max(0.0),
             q_min: -km * (lim + i0),
             last_t: f64::NEG_INFINITY,
+            gains: StepGains::new(f64::NAN, &lags, bell_lag),
         }
     }
 
@@ -282,6 +331,10 @@ impl MotorModels {
     /// One control step `dt` ending at time `t`.
     fn step(&mut self, t: f64, dt: f64, command: &[f64; MOTORS], effectiveness: &[f64; MOTORS]) {
         let sensor_gain = self.sensor_lags.map(|tau| (dt / tau).min(1.0));
+        if self.gains.dt.to_bits() != dt.to_bits() {
+            self.gains = StepGains::new(dt, &self.lags, self.bell_lag);
+        }
+        let gains = self.gains;
         for i in 0..MOTORS {
             let cmd = command[i];
             let cmd = if cmd.is_finite() {
@@ -295,7 +348,7 @@ impl MotorModels {
             let mut q = [0.0; LAGS];
             for h in 0..LAGS {
                 let w = m.speed[h];
-                let first_order = (cmd - w) * (1.0 - (-dt / self.lags[h]).exp());
+                let first_order = (cmd - w) * gains.motor[h];
                 // The ESC's current limit bounds the acceleration: I w' = Q - k w^2.
                 let s = self.limit_scale[h];
                 let up = (s * self.q_max - k * w * w).max(0.0) / self.inertia * dt;
@@ -318,7 +371,7 @@ impl MotorModels {
                 *c += (model - *c) * sensor_gain[s];
             }
             // The bell alone: its lag, no drag to speak of, the limit seven times as strong.
-            m.bell += (cmd - m.bell) * (1.0 - (-dt / self.bell_lag).exp());
+            m.bell += (cmd - m.bell) * gains.bell;
             let [w0, w1] = m.speed;
             let wm = 0.5 * (w0 + w1);
             m.drag_current = k * wm * wm / self.km;

@@ -205,6 +205,10 @@ struct Sample<'a> {
     /// How much older than its stamp the sample may be, s.
     older: f64,
     new_sample: bool,
+    /// The model's speed band and current band over the sample's possible time
+    /// ([`MotorState::bands_within`]), rad/s and A.
+    speed_band: (f64, f64),
+    current_band: (f64, f64),
 }
 
 impl MotorTrack {
@@ -254,11 +258,14 @@ impl MotorTrack {
         } else {
             0.0
         };
+        let (speed_band, current_band) = m.bands_within(e.time_s, older, dt);
         let sample = Sample {
             e,
             m,
             older,
             new_sample,
+            speed_band,
+            current_band,
         };
         let (current_ok, speed_ok) = trusted;
         self.speed_residual(&mut r, step, &sample, speed_ok);
@@ -290,7 +297,7 @@ impl MotorTrack {
     ) {
         let (s, dt) = (step.scales, step.dt);
         let (e, m, older) = (sample.e, sample.m, sample.older);
-        let (lo, hi) = m.speed_band_within(e.time_s, older, dt);
+        let (lo, hi) = sample.speed_band;
         r.model_lo = lo;
         r.model_hi = hi;
         r.speed_rad_s = e.speed_rad_s;
@@ -339,9 +346,7 @@ impl MotorTrack {
     ) {
         let s = step.scales;
         let e = sample.e;
-        let (i_lo, i_hi) = sample
-            .m
-            .current_band_within(e.time_s, sample.older, step.dt);
+        let (i_lo, i_hi) = sample.current_band;
         let mid = 0.5 * (i_lo + i_hi);
         if current_ok && e.current_a.is_finite() && mid * self.gain >= s.min_expected_current_a {
             let g = self.gain;
