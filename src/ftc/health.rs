@@ -3,8 +3,11 @@
 //! do: whether hover is possible within the motor limits at all (the paper's "no solution"
 //! sets), the margin left at hover, and the remaining authority on each axis.
 
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
+
 use crate::allocation::feasibility::{max_along, min_max_force, rank};
-use crate::allocation::{Allocator, Vector4, Vector8, DEAD_EFFECTIVENESS};
+use crate::allocation::{Allocator, Matrix4x8, Vector4, Vector8, DEAD_EFFECTIVENESS};
 use octoftc_hal::{Airframe, MOTORS};
 use serde::Serialize;
 
@@ -115,18 +118,23 @@ impl HealthAssessor {
 
     fn raw_authority(&self, eff: &Vector8) -> [f64; 4] {
         let b = self.allocator.effective_b(eff);
+        let key = lp_key(&b, &[self.weight, self.f_max]);
+        memoized(&RAW_AUTHORITY, key, || self.raw_authority_of(&b))
+    }
+
+    fn raw_authority_of(&self, b: &Matrix4x8) -> [f64; 4] {
         let hover = Vector4::new(self.weight, 0.0, 0.0, 0.0);
         let mut out = [0.0; 4];
         for (axis, o) in out.iter_mut().enumerate() {
             let mut dir = Vector4::zeros();
             dir[axis] = 1.0;
-            let up = max_along(&b, &hover, &dir, self.f_max)
+            let up = max_along(b, &hover, &dir, self.f_max)
                 .unwrap_or(0.0)
                 .max(0.0);
             *o = if axis == 0 {
                 up
             } else {
-                let down = max_along(&b, &hover, &(-dir), self.f_max)
+                let down = max_along(b, &hover, &(-dir), self.f_max)
                     .unwrap_or(0.0)
                     .max(0.0);
                 up.min(down)
@@ -137,10 +145,8 @@ impl HealthAssessor {
 
     pub fn assess(&self, effectiveness: &Vector8) -> HealthStatus {
         let b = self.allocator.effective_b(effectiveness);
-        let hover = Vector4::new(self.weight, 0.0, 0.0, 0.0);
-        let peak = min_max_force(&b, &hover);
+        let (peak, rank) = hover_peak_and_rank(&b, self.weight);
         let hover_feasible = peak.is_some_and(|p| p <= self.f_max * (1.0 + 1e-9));
-        let rank = rank(&b);
         let raw = if hover_feasible {
             self.raw_authority(effectiveness)
         } else {
@@ -173,6 +179,36 @@ impl HealthAssessor {
             trim_torque_nm: self.trim_torque,
         }
     }
+}
+
+/// The linear programs of an assessment depend only on the effective matrix and the numbers
+/// beside it, and every flight of a campaign asks the same few failure sets of the same
+/// airframe: their results are kept for the process (exact bits as keys, so a hit returns
+/// exactly what the computation would).
+type Memo<T> = OnceLock<Mutex<HashMap<Vec<u64>, T>>>;
+static PEAK_AND_RANK: Memo<(Option<f64>, usize)> = OnceLock::new();
+static RAW_AUTHORITY: Memo<[f64; 4]> = OnceLock::new();
+
+/// `min_max_force` of a hover at `weight_n` and the `rank` of the effective matrix `b`.
+pub(crate) fn hover_peak_and_rank(b: &Matrix4x8, weight_n: f64) -> (Option<f64>, usize) {
+    memoized(&PEAK_AND_RANK, lp_key(b, &[weight_n]), || {
+        let hover = Vector4::new(weight_n, 0.0, 0.0, 0.0);
+        (min_max_force(b, &hover), rank(b))
+    })
+}
+
+fn lp_key(b: &Matrix4x8, scalars: &[f64]) -> Vec<u64> {
+    b.iter().chain(scalars).map(|x| x.to_bits()).collect()
+}
+
+fn memoized<T: Copy>(memo: &'static Memo<T>, key: Vec<u64>, compute: impl FnOnce() -> T) -> T {
+    let map = memo.get_or_init(Default::default);
+    if let Some(v) = map.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+        return *v;
+    }
+    let v = compute();
+    map.lock().unwrap_or_else(|e| e.into_inner()).insert(key, v);
+    v
 }
 
 #[cfg(test)]

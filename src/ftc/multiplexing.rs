@@ -12,9 +12,8 @@
 //! Partial faults are outside the paper's table ("hundreds" of configurations): a motor counts
 //! as failed here only when the FDI declares it failed.
 
-use super::health::{HealthAssessor, HealthStatus};
+use super::health::{hover_peak_and_rank, HealthAssessor, HealthStatus};
 use super::{limit_demand, FtcStep, FtcStrategy, StrategyKind};
-use crate::allocation::feasibility::{min_max_force, rank};
 use crate::allocation::{Allocator, AntiSaturation, Matrix8x4, PreparedSolve, Vector4, Vector8};
 use crate::control::{CoreOutput, SmcGains};
 use crate::fdi::FdiStatus;
@@ -110,7 +109,6 @@ impl MultiplexingTable {
         max_gain_scale: f64,
         gain_exponent: f64,
     ) -> Self {
-        let hover = Vector4::new(airframe.weight_n(), 0.0, 0.0, 0.0);
         let mut laws = HashMap::new();
         let mut nominal_peak = None;
         for mask in 0u16..256 {
@@ -122,12 +120,11 @@ impl MultiplexingTable {
             let w_inv = Allocator::weights_from_effectiveness(&eff);
             let pinv = allocator.pinv(&eff, &w_inv);
             let solve = allocator.prepare(&eff, &w_inv);
-            let peak = min_max_force(&allocator.effective_b(&eff), &hover);
+            let b = allocator.effective_b(&eff);
+            let (peak, rank) = hover_peak_and_rank(&b, airframe.weight_n());
             if mask == 0 {
                 nominal_peak = peak;
             }
-            let b = allocator.effective_b(&eff);
-            let rank = rank(&b);
             let hover_feasible =
                 peak.is_some_and(|p| p <= airframe.max_motor_force_n * (1.0 + 1e-9));
             let gain_scale = match (peak, nominal_peak) {
