@@ -130,11 +130,16 @@ impl RotorModel {
         l: &[f64; MOTORS],
         q_motor: &[f64; MOTORS],
     ) -> RotorWrench {
+        self.with_yaw(self.thrusts(w, l), q_motor)
+    }
+
+    /// The thrust part of [`RotorModel::wrench`] (thrust, roll, pitch, each motor's thrust),
+    /// the yaw torque 0: it depends on the speeds and effectiveness alone.
+    pub fn thrusts(&self, w: &[f64; MOTORS], l: &[f64; MOTORS]) -> RotorWrench {
         let mut fp = [0.0; MOTORS];
         let mut thrust = 0.0;
         let mut roll = 0.0;
         let mut pitch = 0.0;
-        let mut yaw = 0.0;
         // Pairs are (0, 1), (2, 3), ... (`Airframe::pair_of` is `i ^ 1`).
         for i in (0..MOTORS).step_by(2) {
             let j = i + 1;
@@ -155,13 +160,22 @@ impl RotorModel {
             thrust += fp[i];
             roll += self.y[i] * fp[i];
             pitch -= self.x[i] * fp[i];
-            yaw += self.yaw_sign[i] * q_motor[i];
         }
         RotorWrench {
             thrust_n: thrust,
-            torque_nm: Vector3::new(roll, pitch, yaw),
+            torque_nm: Vector3::new(roll, pitch, 0.0),
             motor_thrust_n: fp,
         }
+    }
+
+    /// `thrusts` with the yaw torque of the motor shaft torques `q_motor`.
+    pub fn with_yaw(&self, mut r: RotorWrench, q_motor: &[f64; MOTORS]) -> RotorWrench {
+        let mut yaw = 0.0;
+        for i in 0..MOTORS {
+            yaw += self.yaw_sign[i] * q_motor[i];
+        }
+        r.torque_nm.z = yaw;
+        r
     }
 
     /// Shaft torques of motors turning steadily at `w` with effectiveness `l`: `l Kt w^2`.
@@ -215,7 +229,7 @@ pub struct MotorBank {
     /// Speed a seized rotor had when it seized, rad/s: stopped over the coming step.
     seize_from: [f64; MOTORS],
     /// Rotors that lost their propeller (the bell alone turns), whatever happens next.
-    bell_only: [bool; MOTORS],
+    pub(crate) bell_only: [bool; MOTORS],
     max_speed: f64,
     /// Speed-loop time constant of each motor with its propeller, s, and exp(-dt/(2 tau)),
     /// exp(-dt/tau).
@@ -259,43 +273,61 @@ pub struct StageSpeeds {
     pub q_end: [f64; MOTORS],
 }
 
-/// Speed after `t` of a rotor of inertia `inertia` decelerating under `I w' = -(q + k w^2)`
-/// from `w0 > 0`, stopping at 0: `w = a tan(atan(w0 / a) - t sqrt(q k) / I)`, `a = sqrt(q / k)`.
+/// [`decelerate_at`] at one time.
+#[cfg(test)]
 fn decelerate(w0: f64, q: f64, k: f64, inertia: f64, t: f64) -> f64 {
-    if w0 <= 0.0 {
-        return 0.0;
-    }
-    if q <= 0.0 {
-        return w0 / (1.0 + w0 * t * k / inertia);
-    }
-    if k <= 0.0 {
-        return (w0 - q * t / inertia).max(0.0);
-    }
-    let a = (q / k).sqrt();
-    let phase = (w0 / a).atan() - t * (q * k).sqrt() / inertia;
-    if phase <= 0.0 {
-        0.0
-    } else {
-        a * phase.tan()
-    }
+    decelerate_at(w0, q, k, inertia, [t])[0]
 }
 
-/// Speed after `t` of a rotor of inertia `inertia` driven by a constant torque `q > 0` against
-/// its drag `k w^2`, from `w0 >= 0`: `I w' = q - k w^2`, so `w = a tanh(atanh(w0 / a) + t
-/// sqrt(q k) / I)` with `a = sqrt(q / k)` (the speed where the torque only holds the drag).
-fn accelerate(w0: f64, q: f64, k: f64, inertia: f64, t: f64) -> f64 {
+/// Speed after each `t` of a rotor of inertia `inertia` decelerating under `I w' = -(q + k
+/// w^2)` from `w0 > 0`, stopping at 0: `w = a tan(atan(w0 / a) - t sqrt(q k) / I)`, `a =
+/// sqrt(q / k)`. The terms without `t` (the `atan` among them) are computed once for all.
+fn decelerate_at<const N: usize>(w0: f64, q: f64, k: f64, inertia: f64, t: [f64; N]) -> [f64; N] {
+    if w0 <= 0.0 {
+        return [0.0; N];
+    }
     if q <= 0.0 {
-        return decelerate(w0, -q, k, inertia, t);
+        return t.map(|t| w0 / (1.0 + w0 * t * k / inertia));
     }
     if k <= 0.0 {
-        return w0 + q * t / inertia;
+        return t.map(|t| (w0 - q * t / inertia).max(0.0));
+    }
+    let a = (q / k).sqrt();
+    let (start, rate) = ((w0 / a).atan(), (q * k).sqrt());
+    t.map(|t| {
+        let phase = start - t * rate / inertia;
+        if phase <= 0.0 {
+            0.0
+        } else {
+            a * phase.tan()
+        }
+    })
+}
+
+/// [`accelerate_at`] at one time.
+#[cfg(test)]
+fn accelerate(w0: f64, q: f64, k: f64, inertia: f64, t: f64) -> f64 {
+    accelerate_at(w0, q, k, inertia, [t])[0]
+}
+
+/// Speed after each `t` of a rotor of inertia `inertia` driven by a constant torque `q > 0`
+/// against its drag `k w^2`, from `w0 >= 0`: `I w' = q - k w^2`, so `w = a tanh(atanh(w0 /
+/// a) + t sqrt(q k) / I)` with `a = sqrt(q / k)` (the speed where the torque only holds the
+/// drag). The terms without `t` are computed once for all.
+fn accelerate_at<const N: usize>(w0: f64, q: f64, k: f64, inertia: f64, t: [f64; N]) -> [f64; N] {
+    if q <= 0.0 {
+        return decelerate_at(w0, -q, k, inertia, t);
+    }
+    if k <= 0.0 {
+        return t.map(|t| w0 + q * t / inertia);
     }
     let a = (q / k).sqrt();
     if w0 >= a {
         // Already at or above the speed this torque holds: it cannot accelerate further.
-        return w0;
+        return [w0; N];
     }
-    a * ((w0 / a).atanh() + t * (q * k).sqrt() / inertia).tanh()
+    let (start, rate) = ((w0 / a).atanh(), (q * k).sqrt());
+    t.map(|t| a * (start + t * rate / inertia).tanh())
 }
 
 impl MotorBank {
@@ -482,12 +514,14 @@ impl MotorBank {
                         // slower of the two from the same start is the motor's path within a
                         // step far shorter than tau).
                         let ir = self.inertia(i);
-                        s.mid[i] = s.mid[i].min(accelerate(w0, q_max, k, ir, h));
-                        s.end[i] = s.end[i].min(accelerate(w0, q_max, k, ir, self.dt));
+                        let [mid, end] = accelerate_at(w0, q_max, k, ir, [h, self.dt]);
+                        s.mid[i] = s.mid[i].min(mid);
+                        s.end[i] = s.end[i].min(end);
                     } else if asked < q_min {
                         let ir = self.inertia(i);
-                        s.mid[i] = s.mid[i].max(decelerate(w0, -q_min, k, ir, h));
-                        s.end[i] = s.end[i].max(decelerate(w0, -q_min, k, ir, self.dt));
+                        let [mid, end] = decelerate_at(w0, -q_min, k, ir, [h, self.dt]);
+                        s.mid[i] = s.mid[i].max(mid);
+                        s.end[i] = s.end[i].max(end);
                     }
                     s.q_start[i] = q(s.start[i]);
                     s.q_mid[i] = q(s.mid[i]);
@@ -515,8 +549,7 @@ impl MotorBank {
                     };
                     let k = self.effectiveness[i] * self.kt[i];
                     let ir = self.inertia(i);
-                    s.mid[i] = decelerate(w0, q, k, ir, h);
-                    s.end[i] = decelerate(w0, q, k, ir, self.dt);
+                    [s.mid[i], s.end[i]] = decelerate_at(w0, q, k, ir, [h, self.dt]);
                     // Q_m = I w' + k w^2 = -q while turning, 0 once stopped.
                     for (w, qm) in [
                         (w0, &mut s.q_start[i]),

@@ -9,7 +9,7 @@ use octoftc_hal::{
 
 use crate::config::{SimConfig, SimConfigError};
 use crate::injector::{FailureInjector, Fault, FaultError, MotorFailure};
-use crate::motors::{MotorBank, MotorMode, RotorModel, StageSpeeds};
+use crate::motors::{MotorBank, MotorMode, RotorModel, RotorWrench, StageSpeeds};
 use crate::plant::Plant;
 use crate::rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 use crate::sensors::{
@@ -107,6 +107,30 @@ pub struct Simulator {
     crashed: bool,
     max_impact_m_s: f64,
     cos_crash_tilt: f64,
+    /// The rotors at the end of the last step, where the next one starts.
+    last_end: Option<StepEnd>,
+}
+
+/// What the rotors gave at the end of a step and what that depended on: a step that starts
+/// with the same speeds, effectiveness and inertias starts with the same thrusts and momentum.
+#[derive(Debug, Clone, Copy)]
+struct StepEnd {
+    speed: [f64; MOTORS],
+    effectiveness: [f64; MOTORS],
+    bell_only: [bool; MOTORS],
+    thrusts: RotorWrench,
+    momentum: f64,
+}
+
+impl StepEnd {
+    fn starts(&self, speed: &[f64; MOTORS], motors: &MotorBank) -> bool {
+        let same = |a: &[f64; MOTORS], b: &[f64; MOTORS]| {
+            a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        same(&self.speed, speed)
+            && same(&self.effectiveness, &motors.effectiveness)
+            && self.bell_only == motors.bell_only
+    }
 }
 
 impl Simulator {
@@ -166,6 +190,7 @@ impl Simulator {
             crashed: false,
             max_impact_m_s: 0.0,
             cos_crash_tilt: config.ground.crash_tilt_deg.to_radians().cos(),
+            last_end: None,
             airframe,
             config,
             plant,
@@ -388,13 +413,27 @@ impl Simulator {
         let gravity = Vector3::new(0.0, 0.0, -self.weight_n);
         let c_drag = self.config.aero.drag_coeff_n_s_m;
         // The rotors depend on the speeds only, which are known at the three stage times.
-        let r_start = self.rotor.wrench(&stages.start, &l, &stages.q_start);
-        let r_mid = self.rotor.wrench(&stages.mid, &l, &stages.q_mid);
-        let r_end = self.rotor.wrench(&stages.end, &l, &stages.q_end);
         let ys = &self.rotor.yaw_sign;
-        let h_start = self.motors.angular_momentum(ys, &stages.start);
+        let (thrusts_start, h_start) = match self.last_end {
+            Some(e) if e.starts(&stages.start, &self.motors) => (e.thrusts, e.momentum),
+            _ => (
+                self.rotor.thrusts(&stages.start, &l),
+                self.motors.angular_momentum(ys, &stages.start),
+            ),
+        };
+        let r_start = self.rotor.with_yaw(thrusts_start, &stages.q_start);
+        let r_mid = self.rotor.wrench(&stages.mid, &l, &stages.q_mid);
+        let thrusts_end = self.rotor.thrusts(&stages.end, &l);
+        let r_end = self.rotor.with_yaw(thrusts_end, &stages.q_end);
         let h_mid = self.motors.angular_momentum(ys, &stages.mid);
         let h_end = self.motors.angular_momentum(ys, &stages.end);
+        self.last_end = Some(StepEnd {
+            speed: stages.end,
+            effectiveness: l,
+            bell_only: self.motors.bell_only,
+            thrusts: thrusts_end,
+            momentum: h_end,
+        });
         let wrench = |stage: Stage, b: &RigidBody| {
             let (r, h) = match stage {
                 Stage::Start => (&r_start, h_start),
