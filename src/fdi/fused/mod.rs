@@ -40,6 +40,7 @@ use model::{MotorModels, LAGS};
 use residual::{
     BodyObserver, BodyResidual, BodyScales, MotorResidual, Telemetry, TelemetryScales, Wrench,
 };
+use sets::SetFit;
 
 /// Fused FDI: current, speed and the body's motion against the nominal model.
 #[derive(Debug, Clone)]
@@ -437,7 +438,13 @@ impl FusedFdi {
             }
             iso.best.score - without >= pair_margin || pair_evidence[i] >= cfg.pair_cusum
         };
-        let body_fit = bank.fit_body(&iso.best.set, &iso.residual, &body.sigma, &failed);
+        // The decision reads the body-only fit for members of the best set, which an alarm
+        // alone has: without one it is not computed.
+        let body_fit = if iso.alarm {
+            bank.fit_body(&iso.best.set, &iso.residual, &body.sigma, &failed)
+        } else {
+            SetFit::default()
+        };
         let mut verdicts: Vec<Verdict> = Vec::new();
         self.decision.update(
             dt,
