@@ -250,9 +250,9 @@ fn the_papers_fdi_declares_the_thrust_loss_and_not_the_telemetry_fault() {
 
 #[test]
 fn the_json_report_gives_each_injected_motors_command_when_its_failure_came() {
-    let v = paper_fdi_report("6@18.28,3@20:rpm_stuck,2@200");
+    let v = paper_fdi_report("6@18.28,3@20:rpm_stuck");
     let inj = v["injections"].as_array().unwrap();
-    assert_eq!(inj.len(), 3);
+    assert_eq!(inj.len(), 2);
     assert_eq!(
         (inj[0]["motor"].clone(), inj[0]["class"].clone()),
         (6.into(), "stop".into())
@@ -267,11 +267,50 @@ fn the_json_report_gives_each_injected_motors_command_when_its_failure_came() {
         // Hovering on eight motors: each carries about an eighth of the weight.
         assert!((1.0..4.0).contains(&f), "{i}");
     }
-    // After the flight's end: never injected, no command to tell.
-    assert!(inj[2]["commanded_force_n"].is_null(), "{}", inj[2]);
+    // A failure after the flight's end is refused now (see
+    // a_motor_listed_twice_or_a_failure_after_the_flight_exits_2_naming_the_entry).
     let end = v["fdi_effectiveness_end"].as_array().unwrap();
     assert_eq!(end.len(), 8);
     assert_eq!(end[5], 0.0, "motor 6 declared failed");
     assert_eq!(end[2], 1.0, "a telemetry fault takes no thrust");
     assert!(v["handbacks"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn a_motor_listed_twice_or_a_failure_after_the_flight_exits_2_naming_the_entry() {
+    // Three stops of one motor would fly one failure: refused, both entries named.
+    let e = usage_error(
+        &["simulate", "--failures", "3@10,3@10,3@10"],
+        "motor 3 is listed twice",
+    );
+    assert!(e.contains("'3@10:stop'"), "{e}");
+    // A stop then a later partial loss of the same motor: refused too (only a partial loss
+    // may come first).
+    usage_error(
+        &["simulate", "--failures", "3@10,3@20:0.5"],
+        "motor 3 is listed twice",
+    );
+    // Two partial losses at one instant: refused (the second must come later).
+    usage_error(
+        &["simulate", "--failures", "3@10:0.5,3@10:0.3"],
+        "motor 3 is listed twice",
+    );
+    // The hover scenario lasts 50 s: a failure at or after it is never injected.
+    let e = usage_error(&["simulate", "--failures", "6@18.28,2@60"], "'2@60'");
+    assert!(e.contains("after the flight's end at 50 s"), "{e}");
+    usage_error(&["simulate", "--failures", "2@50"], "'2@50'");
+    // An absurd time, whatever the flight: refused with the bound.
+    let e = usage_error(&["simulate", "--failures", "3@1e308"], "'3@1e308'");
+    assert!(e.contains("[0, 1e6]"), "{e}");
+    usage_error(&["simulate", "--failures", "3@inf"], "'3@inf'");
+}
+
+#[test]
+fn a_partial_loss_then_a_later_failure_of_the_same_motor_flies_both() {
+    let v = paper_fdi_report("3@20:0.5,3@30");
+    let inj = v["injections"].as_array().unwrap();
+    assert_eq!(inj.len(), 2, "{inj:?}");
+    assert_eq!(inj[0]["class"], "partial");
+    assert_eq!(inj[1]["class"], "stop");
+    assert!(inj.iter().all(|i| i["motor"] == 3), "{inj:?}");
 }

@@ -538,6 +538,18 @@ fn bad_arguments_exit_2_and_name_what_is_wrong() {
         &["--failures", "motor 9"],
     );
     refused(
+        &["--esc-pty", e, "--failures", "3@10,3@10,3@10"],
+        &["--failures", "motor 3 is listed twice"],
+    );
+    refused(
+        &["--esc-pty", e, "--failures", "3@1e308"],
+        &["--failures", "'3@1e308'", "[0, 1e6]"],
+    );
+    refused(
+        &["--esc-pty", e, "--duration", "30", "--failures", "3@40"],
+        &["--failures", "'3@40'", "after the flight's end at 30 s"],
+    );
+    refused(
         &["--esc-pty", e, "--failures-from", "takeoff"],
         &["--failures-from", "takeoff"],
     );

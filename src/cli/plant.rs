@@ -2,7 +2,7 @@
 //! stack's real backends (see `octoftc::plant`).
 
 use super::{load_config_in_world, parse_world, Usage};
-use octoftc::flight::parse_failures;
+use octoftc::flight::parse_failures_within;
 use octoftc::plant::pty::check_link_path;
 use octoftc::plant::{
     esc, mavlink_out, FailureClock, Plant, PlantEvent, PlantOptions, PlantReport,
@@ -80,7 +80,10 @@ pub fn run(args: PlantArgs) -> Result<Result<(), anyhow::Error>, Usage> {
         }
     }
     let failures =
-        parse_failures(&args.failures, &config).map_err(|e| Usage(format!("--failures: {e}")))?;
+        // With --duration a failure at or after its end is refused (times counted from liftoff
+        // come later still); without, only times beyond MAX_FAILURE_TIME_S.
+        parse_failures_within(&args.failures, &config, args.duration)
+            .map_err(|e| Usage(format!("--failures: {e}")))?;
     let failures_from: FailureClock = args
         .failures_from
         .parse()

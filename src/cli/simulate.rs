@@ -3,7 +3,7 @@
 use super::{load_config_in_world, parse_fdi, parse_scenario, parse_strategy, parse_world, Usage};
 use anyhow::Context;
 use octoftc::fdi::FdiMode;
-use octoftc::flight::{fly, parse_failures, FlightOutcome, FlightReport, FlightSpec};
+use octoftc::flight::{fly, parse_failures_within, FlightOutcome, FlightReport, FlightSpec};
 use octoftc::ftc::StrategyKind;
 use octoftc_mission::Scenario;
 use octoftc_sim::World;
@@ -45,7 +45,9 @@ pub struct SimulateArgs {
 
 pub fn run(args: SimulateArgs) -> Result<Result<(), anyhow::Error>, Usage> {
     let config = load_config_in_world(&args.config, args.world)?;
-    let failures = parse_failures(&args.failures, &config).map_err(Usage)?;
+    // A failure at or after the scenario's end would never be injected: refused.
+    let failures = parse_failures_within(&args.failures, &config, Some(args.scenario.duration_s()))
+        .map_err(Usage)?;
     let spec = FlightSpec {
         scenario: args.scenario,
         strategy: args.strategy,

@@ -215,54 +215,187 @@ impl FailureSpec {
     }
 }
 
+/// Latest failure time `--failures` takes where the command does not know how long the flight
+/// lasts (`octoftc plant` without `--duration`), s. 1e6 s is 11.6 days: far beyond any
+/// multirotor's endurance, so only a mistyped or hostile time (`3@1e308`) is refused; every
+/// time up to it keeps a resolution of 1e-10 s in an `f64`, far below the 1 ms control step, so
+/// the failure lands on the step it names.
+pub const MAX_FAILURE_TIME_S: f64 = 1e6;
+
 /// Parses `paper`, `none`, or `M@T[:CLASS],...`: motor M at time T s, CLASS one of `stop` (the
 /// default, the paper's), `brake`, `seize`, `prop_loss`, `desync`, a number in (0, 1) for a
 /// partial loss, or a telemetry fault (`current_zero`, `current_stuck`, `rpm_stuck`,
 /// `telemetry_lost`: the motor keeps its thrust).
+///
+/// Refused, with the entry named: a motor outside 1..8, a time that is not a number in
+/// [0, [`MAX_FAILURE_TIME_S`]], and a motor listed twice unless each of its earlier entries (in
+/// time) is a partial loss and each later one comes strictly later (a damaged propeller that
+/// then stops: `3@20:0.5,3@30`). A list that names one motor twice otherwise
+/// (`3@10,3@10,3@10`) would fly only one failure. See [`parse_failures_within`] for a flight
+/// of known length.
 pub fn parse_failures(text: &str, config: &Config) -> Result<Vec<FailureSpec>, String> {
-    match text.trim() {
-        "paper" => Ok(config
+    parse_failures_within(text, config, None)
+}
+
+/// [`parse_failures`] for a flight that lasts `flight_s` seconds (`octoftc simulate`'s
+/// scenario, `octoftc plant --duration`): a failure at or after its end is refused too (it
+/// would never be injected). `None`: the flight runs until stopped, and only times beyond
+/// [`MAX_FAILURE_TIME_S`] are refused.
+pub fn parse_failures_within(
+    text: &str,
+    config: &Config,
+    flight_s: Option<f64>,
+) -> Result<Vec<FailureSpec>, String> {
+    let list = match text.trim() {
+        "paper" => config
             .experiment
             .failed_motors_in_order
             .iter()
             .zip(&config.experiment.failure_times_s)
             .map(|(&motor, &time_s)| FailureSpec::motor(motor, time_s, MotorFailure::Stop))
-            .collect()),
-        "none" | "" => Ok(Vec::new()),
+            .collect(),
+        "none" | "" => Vec::new(),
         list => list
             .split(',')
-            .map(|item| {
-                let bad = || {
-                    format!(
-                        "bad failure '{item}': expected MOTOR@TIME[:CLASS], CLASS one of {FAILURE_CLASSES}, \
-                         e.g. 6@18.28 or 6@18.28:brake or 6@18.28:0.5 or 3@20:current_zero"
-                    )
-                };
-                let (m, rest) = item.trim().split_once('@').ok_or_else(bad)?;
-                let (t, class) = match rest.split_once(':') {
-                    Some((t, c)) => (t, Some(c)),
-                    None => (rest, None),
-                };
-                let motor: usize = m.trim().parse().map_err(|_| bad())?;
-                let time_s: f64 = t.trim().parse().map_err(|_| bad())?;
-                let failure = match class {
-                    Some(c) => c
-                        .parse::<InjectedFault>()
-                        .map_err(|e| format!("bad failure '{item}': {e}"))?,
-                    None => InjectedFault::Motor(MotorFailure::Stop),
-                };
-                if !(1..=MOTORS).contains(&motor) {
-                    return Err(format!("bad failure '{item}': motor {motor} is not 1..8"));
-                }
-                if !time_s.is_finite() || time_s < 0.0 {
-                    return Err(format!("bad failure '{item}': time must be a number >= 0"));
-                }
-                Ok(FailureSpec {
-                    motor,
-                    time_s,
-                    failure,
-                })
-            })
-            .collect(),
+            .map(|item| parse_item(item, flight_s))
+            .collect::<Result<Vec<_>, String>>()?,
+    };
+    check_repeats(&list)?;
+    Ok(list)
+}
+
+/// One `M@T[:CLASS]` entry.
+fn parse_item(item: &str, flight_s: Option<f64>) -> Result<FailureSpec, String> {
+    let bad = || {
+        format!(
+            "bad failure '{item}': expected MOTOR@TIME[:CLASS], CLASS one of {FAILURE_CLASSES}, \
+             e.g. 6@18.28 or 6@18.28:brake or 6@18.28:0.5 or 3@20:current_zero"
+        )
+    };
+    let (m, rest) = item.trim().split_once('@').ok_or_else(bad)?;
+    let (t, class) = match rest.split_once(':') {
+        Some((t, c)) => (t, Some(c)),
+        None => (rest, None),
+    };
+    let motor: usize = m.trim().parse().map_err(|_| bad())?;
+    let time_s: f64 = t.trim().parse().map_err(|_| bad())?;
+    let failure = match class {
+        Some(c) => c
+            .parse::<InjectedFault>()
+            .map_err(|e| format!("bad failure '{item}': {e}"))?,
+        None => InjectedFault::Motor(MotorFailure::Stop),
+    };
+    if !(1..=MOTORS).contains(&motor) {
+        return Err(format!("bad failure '{item}': motor {motor} is not 1..8"));
+    }
+    if !(time_s.is_finite() && (0.0..=MAX_FAILURE_TIME_S).contains(&time_s)) {
+        return Err(format!(
+            "bad failure '{item}': time must be a number of seconds in [0, {MAX_FAILURE_TIME_S:e}]"
+        ));
+    }
+    if let Some(end) = flight_s {
+        if time_s >= end {
+            return Err(format!(
+                "bad failure '{item}': at {time_s} s it comes after the flight's end at {end} s \
+                 (it would never be injected); give a time before {end} s"
+            ));
+        }
+    }
+    Ok(FailureSpec {
+        motor,
+        time_s,
+        failure,
+    })
+}
+
+/// A motor named twice: refused unless each earlier entry (in time) is a partial loss and the
+/// later one comes strictly after it.
+fn check_repeats(list: &[FailureSpec]) -> Result<(), String> {
+    let entry = |f: &FailureSpec| format!("{}@{}:{}", f.motor, f.time_s, f.failure);
+    for motor in 1..=MOTORS {
+        let mut entries: Vec<&FailureSpec> = list.iter().filter(|f| f.motor == motor).collect();
+        entries.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+        for pair in entries.windows(2) {
+            let (first, then) = (pair[0], pair[1]);
+            let partial = matches!(
+                first.failure,
+                InjectedFault::Motor(MotorFailure::Partial { .. })
+            );
+            if !partial || then.time_s <= first.time_s {
+                return Err(format!(
+                    "bad failures '{}' and '{}': motor {motor} is listed twice; a motor may fail \
+                     once, or first lose part of its thrust (a number in (0, 1)) and fail again \
+                     later (e.g. {motor}@20:0.5,{motor}@30)",
+                    entry(first),
+                    entry(then)
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Vec<FailureSpec>, String> {
+        parse_failures(text, &Config::paper())
+    }
+
+    #[test]
+    fn a_motor_listed_twice_is_refused_naming_both_entries_unless_a_partial_loss_comes_first() {
+        for (text, named) in [
+            ("3@10,3@10,3@10", ["'3@10:stop'", "'3@10:stop'"]),
+            ("3@20,6@25,3@30:brake", ["'3@20:stop'", "'3@30:brake'"]),
+            ("3@30:0.5,3@20", ["'3@20:stop'", "'3@30:0.5'"]),
+            (
+                "3@20:current_zero,3@30",
+                ["'3@20:current_zero'", "'3@30:stop'"],
+            ),
+            ("3@20:0.5,3@20:0.4", ["'3@20:0.5'", "'3@20:0.4'"]),
+        ] {
+            let e = parse(text).unwrap_err();
+            assert!(e.contains("motor 3 is listed twice"), "{text}: {e}");
+            for n in named {
+                assert!(e.contains(n), "{text}: {n} not in {e}");
+            }
+        }
+        // A damaged propeller, then worse, then the motor stops: each later, each kept.
+        let f = parse("3@30,3@10:0.7,3@20:0.4").unwrap();
+        assert_eq!(f.len(), 3);
+        // Other motors at one instant are still fine (a dead 4-in-1 ESC).
+        assert_eq!(parse("2@20,4@20,6@20,8@20").unwrap().len(), 4);
+    }
+
+    #[test]
+    fn a_time_beyond_the_bound_or_the_flight_is_refused_with_the_entry() {
+        for text in ["3@1e308", "3@inf", "3@NaN", "3@1000000.5"] {
+            let e = parse(text).unwrap_err();
+            assert!(
+                e.contains(&format!("'{text}'")) && e.contains("[0, 1e6]"),
+                "{e}"
+            );
+        }
+        assert_eq!(parse("3@1e6").unwrap()[0].time_s, MAX_FAILURE_TIME_S);
+        let c = Config::paper();
+        let e = parse_failures_within("6@18.28,2@50", &c, Some(50.0)).unwrap_err();
+        assert!(
+            e.contains("'2@50'") && e.contains("after the flight's end at 50 s"),
+            "{e}"
+        );
+        assert_eq!(
+            parse_failures_within("6@49.9", &c, Some(50.0))
+                .unwrap()
+                .len(),
+            1
+        );
+        // The paper's own failures fit its 50 s scenarios.
+        assert_eq!(
+            parse_failures_within("paper", &c, Some(50.0))
+                .unwrap()
+                .len(),
+            4
+        );
     }
 }

@@ -14,7 +14,7 @@ pub use controller::{FlightController, Measurements, StepOutput};
 pub use metrics::{AxisErrors, ErrorWindow};
 #[cfg(feature = "sim")]
 pub use simulate::{
-    fly, fly_for, parse_failures, DetectionReport, FailureSpec, Flight, FlightError, FlightOutcome,
-    FlightReport, FlightSpec, HandBack, InjectedFault, InjectionReport, LockstepFlight,
-    TelemetryFault, TraceSample, FAILURE_CLASSES,
+    fly, fly_for, parse_failures, parse_failures_within, DetectionReport, FailureSpec, Flight,
+    FlightError, FlightOutcome, FlightReport, FlightSpec, HandBack, InjectedFault, InjectionReport,
+    LockstepFlight, TelemetryFault, TraceSample, FAILURE_CLASSES, MAX_FAILURE_TIME_S,
 };

@@ -22,7 +22,8 @@ use octoftc_sim::{FailureEvent, Simulator, World};
 use tokio::sync::oneshot;
 
 pub use super::failures::{
-    parse_failures, FailureSpec, InjectedFault, TelemetryFault, FAILURE_CLASSES,
+    parse_failures, parse_failures_within, FailureSpec, InjectedFault, TelemetryFault,
+    FAILURE_CLASSES, MAX_FAILURE_TIME_S,
 };
 pub use super::report::{
     DetectionReport, FlightOutcome, FlightReport, HandBack, InjectionReport, TraceSample,
