@@ -118,10 +118,24 @@ impl Bridge {
 
     /// DO_ORBIT: param1 radius (sign: direction, positive clockwise), param2 speed, param3 yaw
     /// behaviour (ORBIT_YAW_BEHAVIOUR), params 5-7 the centre; NaN keeps or defaults each
-    /// (see the supervisor). param4, the number of orbits, is not read: the vehicle circles
-    /// until another command, as PX4's multicopter orbit does.
+    /// (see the supervisor), as MAVLink's DO_ORBIT says ("NaN: use vehicle default radius, or
+    /// current radius if already orbiting", the same for the velocity). An infinite radius or
+    /// speed is no such request: DENIED (an invalid parameter) with a STATUSTEXT, where before
+    /// it fell to the default as NaN does. param4, the number of orbits, is not read: the
+    /// vehicle circles until another command, as PX4's multicopter orbit does.
     pub(super) fn on_orbit(&mut self, c: &Cmd) {
         let p = c.p;
+        for (value, what) in [(p[0], "radius"), (p[1], "speed")] {
+            if value.is_infinite() {
+                return self.refuse_command(
+                    c,
+                    MavResult::MAV_RESULT_DENIED,
+                    &format!(
+                        "orbit refused: {what} {value} (a finite number, or NaN for the default)"
+                    ),
+                );
+            }
+        }
         let yaw = if p[2].is_finite() {
             match p[2].round() as i32 {
                 0 => Some(OrbitYaw::FaceCentre),

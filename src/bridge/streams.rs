@@ -10,6 +10,9 @@ pub(super) struct Stream {
     pub(super) next_s: f64,
 }
 
+/// Largest MAVLink 2 message id (24 bits), as the f32 a command parameter carries.
+const MAX_MESSAGE_ID: f32 = 16_777_215.0;
+
 impl Stream {
     /// Whether the stream is due at vehicle time `now` (s); if so, its next time is set.
     fn take_due(&mut self, now: f64) -> bool {
@@ -141,9 +144,22 @@ impl Bridge {
     }
 
     /// REQUEST_MESSAGE (param1 the id): as PX4, the message, then ACCEPTED; DENIED if there
-    /// is nothing to send (GPS_RAW_INT with MAV_GPS_RAW 0). To the one who asked.
+    /// is nothing to send (GPS_RAW_INT with MAV_GPS_RAW 0). To the one who asked. An id that
+    /// is not a whole number in 0..=16777215 (MAVLink 2's 24-bit ids: NaN, infinite,
+    /// negative, a fraction) is DENIED (an invalid parameter, MAV_RESULT 2) with a STATUSTEXT
+    /// saying why: cast as it came, NaN would be 0, a HEARTBEAT.
     pub(super) fn on_request_message(&mut self, c: &Cmd) {
-        let id = c.p[0] as u32;
+        let raw = c.p[0];
+        if !(raw.is_finite() && (0.0..=MAX_MESSAGE_ID).contains(&raw) && raw.fract() == 0.0) {
+            self.ack(c.command, MavResult::MAV_RESULT_DENIED, c.from);
+            self.text_to(
+                c.from.peer,
+                Severity::Warning,
+                &format!("REQUEST_MESSAGE refused: message id {raw} (a whole number 0..16777215)"),
+            );
+            return;
+        }
+        let id = raw as u32;
         let known = matches!(
             id,
             telemetry::MSG_AUTOPILOT_VERSION | telemetry::MSG_PROTOCOL_VERSION
