@@ -135,6 +135,13 @@ impl FlightController {
         self.strategy.health()
     }
 
+    /// The health of this airframe with the motors giving `effectiveness` (exact LPs: for a
+    /// rare check such as arming with injected failures, never per step).
+    pub fn assess(&self, effectiveness: &[f64; MOTORS]) -> HealthStatus {
+        crate::ftc::HealthAssessor::new(&self.airframe, self.blind_allocator.clone())
+            .assess(&Vector8::from_row_slice(effectiveness))
+    }
+
     pub fn fdi_status(&self) -> &FdiStatus {
         self.fdi.status()
     }

@@ -98,6 +98,10 @@ pub struct Guidance {
 /// Arming, modes and guidance of one vehicle.
 pub struct Supervisor {
     pub(super) settings: VehicleSettings,
+    /// Why the motors failure injection has switched off (or weakened) leave a vehicle that
+    /// cannot fly (health not Continue): arming and a takeoff from the ground are refused
+    /// with it, as for failures the FDI declared. None: nothing injected, or a set it flies.
+    pub(super) injected_unflyable: Option<String>,
     pub(super) armed: bool,
     /// Motors running under control.
     pub(super) engaged: bool,
@@ -151,6 +155,7 @@ impl Supervisor {
     pub fn new(settings: VehicleSettings) -> Self {
         Self {
             settings,
+            injected_unflyable: None,
             armed: false,
             engaged: false,
             took_off: false,
@@ -196,6 +201,12 @@ impl Supervisor {
             s.mission_state = MissionState::NotStarted;
         }
         s
+    }
+
+    /// What failure injection has done to the motors, as the pre-arm checks see it (see
+    /// `injected_unflyable`).
+    pub fn set_injected_failures(&mut self, unflyable: Option<String>) {
+        self.injected_unflyable = unflyable;
     }
 
     /// This step's sensor state (call before [`update`](Self::update)).

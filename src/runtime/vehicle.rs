@@ -15,7 +15,7 @@ use super::{
 use crate::config::Config;
 use crate::fdi::{DetectionKind, FdiMode};
 use crate::flight::{FlightController, Measurements, StepOutput};
-use crate::ftc::StrategyKind;
+use crate::ftc::{HealthDecision, StrategyKind};
 use octoftc_hal::{EscSample, ImuSample, PositionSample, MOTORS};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -149,6 +149,9 @@ pub struct Vehicle<H: FlightHal> {
     imu_stale_said: bool,
     /// Motors whose ESC telemetry is older than FS_ESC_LOSS_T this step.
     esc_stale: [bool; MOTORS],
+    /// What MAV_CMD_INJECT_FAILURE left each motor (1 untouched, 0 off): the pre-arm checks
+    /// see it (a simulated HAL only).
+    injected: [f64; MOTORS],
     esc_seen: bool,
     esc_stale_said: bool,
     settle_until: f64,
@@ -230,6 +233,7 @@ impl<H: FlightHal> Vehicle<H> {
             imu_seen: false,
             imu_stale_said: false,
             esc_stale: [true; MOTORS],
+            injected: [1.0; MOTORS],
             esc_seen: false,
             esc_stale_said: false,
             settle_until: 0.0,
@@ -361,6 +365,38 @@ impl<H: FlightHal> Vehicle<H> {
         self.hal.simulation_ref().is_some_and(|s| s.crashed())
     }
 
+    /// Tells the supervisor whether the motors failure injection switched off leave a vehicle
+    /// that can fly: the health of the injected set together with what the FDI has declared,
+    /// as the pre-arm checks judge failures the FDI declares (arming refused unless health
+    /// says Continue). Run on each injection and restore only (exact LPs).
+    fn assess_injected(&mut self) {
+        let injected: Vec<usize> = (1..=MOTORS)
+            .filter(|m| self.injected[m - 1] < 1.0)
+            .collect();
+        if injected.is_empty() {
+            self.supervisor.set_injected_failures(None);
+            return;
+        }
+        let declared = self
+            .controller
+            .health()
+            .map_or([1.0; MOTORS], |h| h.effectiveness);
+        let mut e = [1.0; MOTORS];
+        for m in 0..MOTORS {
+            e[m] = declared[m].min(self.injected[m]);
+        }
+        let decision = self.controller.assess(&e).decision();
+        let why = (decision != HealthDecision::Continue).then(|| {
+            let list: Vec<String> = injected.iter().map(|m| m.to_string()).collect();
+            format!(
+                "motor {} failed by failure injection, health says {decision:?} (restore with \
+                 MAV_CMD_INJECT_FAILURE, FAILURE_TYPE_OK)",
+                list.join(", ")
+            )
+        });
+        self.supervisor.set_injected_failures(why);
+    }
+
     fn arm_context(&self) -> ArmContext {
         ArmContext {
             position_ok: self.position_ok,
@@ -397,6 +433,10 @@ impl<H: FlightHal> Vehicle<H> {
                         Severity::Warning,
                         format!("failure injected: {motors} {what}"),
                     ));
+                    for m in motors.list() {
+                        self.injected[m - 1] = effectiveness.clamp(0.0, 1.0);
+                    }
+                    self.assess_injected();
                     Reply::Accepted
                 }
                 Err(e) => Reply::Denied(format!("failure injection refused: {e}")),
@@ -408,6 +448,10 @@ impl<H: FlightHal> Vehicle<H> {
                     s.restore_motors(&motors.list())
                 }) {
                 Ok(()) => {
+                    for m in motors.list() {
+                        self.injected[m - 1] = 1.0;
+                    }
+                    self.assess_injected();
                     let kept = match motors {
                         Motors::One(_) => "it",
                         Motors::All => "those it declared",

@@ -128,6 +128,9 @@ impl Supervisor {
                 ctx.tilt_rad.to_degrees()
             ));
         }
+        if let Some(why) = &self.injected_unflyable {
+            return Some(format!("arming refused: {why}"));
+        }
         if ctx.failed_motors > 0 {
             if let Some(h) = ctx.health {
                 if h.decision() != HealthDecision::Continue {

@@ -69,6 +69,12 @@ impl Supervisor {
         if !self.armed {
             return Reply::Denied("takeoff refused: not armed".into());
         }
+        if !self.took_off {
+            // Armed, then motors switched off by failure injection on the ground.
+            if let Some(why) = &self.injected_unflyable {
+                return Reply::Denied(format!("takeoff refused: {why}"));
+            }
+        }
         let z = self.home[2] + altitude_m;
         match Takeoff::activate(z, &self.start()) {
             Ok(m) => {

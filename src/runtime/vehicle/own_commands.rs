@@ -167,6 +167,8 @@ impl<H: FlightHal> Vehicle<H> {
         self.imu_seen = false;
         self.imu_stale_said = false;
         self.esc_stale = [true; MOTORS];
+        // A fresh HAL has no injected failures (the rebooted supervisor forgets them too).
+        self.injected = [1.0; MOTORS];
         self.esc_seen = false;
         self.esc_stale_said = false;
         self.settle_until = 0.0;
