@@ -640,7 +640,7 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
     assert!(s.status_text("refused", Duration::from_secs(2)).is_some());
     // An INT32 parameter set as ArduPilot encodes it (REAL32, the plain float: MAVProxy after
     // param.pck) is refused unless whole and in range (1: refused as an action), then taken
-    // and echoed INT32 bytewise (last: an accepted set is announced again 100 ms later).
+    // and echoed INT32 bytewise (once: the echo is the only PARAM_VALUE a set is answered with).
     let int32 = |s: &mut Sitl, v: f32| s.param_set("COM_LOW_BAT_ACT", v, real32).map(f32::to_bits);
     for refused in [2.5, f32::NAN, 1e9, -1.0, 1.0] {
         assert_eq!(int32(&mut s, refused), Some(3), "{refused}");
@@ -1856,6 +1856,32 @@ fn reposition_flies_to_the_target_and_holds_and_orbit_circles_at_the_asked_radiu
     assert!(s.reach([2.0, 1.0, -1.5], 0.15, Duration::from_secs(15)));
     // MAVSDK's do_orbit: COMMAND_INT, frame 3 with an AMSL altitude, centre 1.5 m north.
     let (clat, clon) = offset_e7(lat0, lon0, 3.5, 1.0);
+    // An infinite radius or speed is refused (before: a 1 m orbit, as NaN asks); the vehicle
+    // stays in Hold.
+    for (p, what) in [
+        ([f32::INFINITY, 0.4, 0.0, nan], "radius inf"),
+        ([f32::NEG_INFINITY, 0.4, 0.0, nan], "radius -inf"),
+        ([1.5, f32::INFINITY, 0.0, nan], "speed inf"),
+    ] {
+        assert_eq!(
+            s.command_int(
+                MavCmd::MAV_CMD_DO_ORBIT,
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                p,
+                clat,
+                clon,
+                alt0 + 1.5
+            ),
+            Some(MavResult::MAV_RESULT_DENIED),
+            "{what}"
+        );
+        assert!(
+            s.status_text(&format!("orbit refused: {what}"), Duration::from_secs(2))
+                .is_some(),
+            "{what}: no STATUSTEXT"
+        );
+    }
+    assert!(!s.wait_mode(ORBIT, Duration::from_millis(500)), "orbiting");
     assert_eq!(
         s.command_int(
             MavCmd::MAV_CMD_DO_ORBIT,
@@ -2420,6 +2446,122 @@ fn esc_rpm_until(s: &mut Sitl, within: Duration, pred: impl Fn(&[[i32; 4]; 2]) -
         }
     }
     false
+}
+
+#[test]
+fn arming_and_takeoff_are_refused_while_injected_failures_leave_a_set_health_says_cannot_fly() {
+    let mut s = Sitl::start(4.0, "inject-arm");
+    assert_eq!(s.param_set_int32("SYS_FAILURE_EN", 1), Some(1));
+    let arm = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let arm_refused = |s: &mut Sitl, what: &str| {
+        assert_eq!(
+            s.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm, 1),
+            Some(MavResult::MAV_RESULT_DENIED),
+            "armed with {what}"
+        );
+        s.status_text("arming refused: motor", Duration::from_secs(2))
+            .unwrap_or_else(|| panic!("{what}: no STATUSTEXT saying why"))
+    };
+    // Three motors off on the ground (the two rotors of one arm and a third): refused, the
+    // text names them and the health decision.
+    for m in [1.0, 2.0, 3.0] {
+        let f = inject_frame(&mut s, 1.0, m);
+        s.send_bytes(&f);
+    }
+    let (results, _) = inject_answers(&mut s, 3, Duration::from_secs(5));
+    assert_eq!(results, [MavResult::MAV_RESULT_ACCEPTED; 3]);
+    let why = arm_refused(&mut s, "motors 1, 2, 3 off");
+    // (The first 50 bytes: the rest of the reason follows in further STATUSTEXT chunks.)
+    assert!(why.contains("motor 1, 2, 3 failed"), "{why}");
+    // Five off: refused too.
+    for m in [5.0, 7.0] {
+        let f = inject_frame(&mut s, 1.0, m);
+        s.send_bytes(&f);
+    }
+    let (results, _) = inject_answers(&mut s, 2, Duration::from_secs(5));
+    assert_eq!(results, [MavResult::MAV_RESULT_ACCEPTED; 2]);
+    let why = arm_refused(&mut s, "five motors off");
+    assert!(why.contains("motor 1, 2, 3, 5, 7"), "{why}");
+    // All restored: arming is taken again.
+    let f = inject_frame(&mut s, 0.0, 0.0);
+    s.send_bytes(&f);
+    assert_eq!(
+        s.ack_of(MavCmd::MAV_CMD_INJECT_FAILURE),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    s.arm();
+    // Armed on the ground, then three motors off: the takeoff is refused with the reason.
+    for m in [1.0, 2.0, 3.0] {
+        let f = inject_frame(&mut s, 1.0, m);
+        s.send_bytes(&f);
+    }
+    let (results, _) = inject_answers(&mut s, 3, Duration::from_secs(5));
+    assert_eq!(results, [MavResult::MAV_RESULT_ACCEPTED; 3]);
+    let nan = f32::NAN;
+    assert_eq!(
+        s.command(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, nan, nan, nan, nan],
+            1
+        ),
+        Some(MavResult::MAV_RESULT_DENIED),
+        "takeoff with three motors off"
+    );
+    assert!(s
+        .status_text("takeoff refused: motor 1, 2, 3", Duration::from_secs(2))
+        .is_some());
+    s.disarm();
+    s.stop();
+}
+
+#[test]
+fn request_message_with_a_nan_negative_or_fractional_id_is_denied_with_a_reason() {
+    let mut s = Sitl::start(1.0, "request-bad-id");
+    // Cast as it came, NaN was id 0: a HEARTBEAT and ACCEPTED.
+    for id in [f32::NAN, f32::INFINITY, -1.0, 0.5, 1e9] {
+        s.send(&request_message(id));
+        assert_eq!(
+            s.ack_of(MavCmd::MAV_CMD_REQUEST_MESSAGE),
+            Some(MavResult::MAV_RESULT_DENIED),
+            "id {id}"
+        );
+        assert!(
+            s.status_text(
+                &format!("REQUEST_MESSAGE refused: message id {id}"),
+                Duration::from_secs(2)
+            )
+            .is_some(),
+            "id {id}: no STATUSTEXT"
+        );
+    }
+    // A whole id still works: the HEARTBEAT asked for by its id 0.
+    s.send(&request_message(0.0));
+    assert_eq!(
+        s.ack_of(MavCmd::MAV_CMD_REQUEST_MESSAGE),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    s.stop();
+}
+
+#[test]
+fn a_param_set_is_echoed_once_to_its_sender() {
+    let mut s = Sitl::start(1.0, "param-echo-once");
+    let real32 = MavParamType::MAV_PARAM_TYPE_REAL32;
+    for v in [1.5f32, 2.0, 2.5] {
+        assert_eq!(s.param_set("MIS_TAKEOFF_ALT", v, real32), Some(v));
+        // No other PARAM_VALUE of it in the next second (there was a second copy 100 ms on).
+        let end = Instant::now() + Duration::from_secs(1);
+        let mut again = 0;
+        while Instant::now() < end {
+            if let Some((_, MavMessage::PARAM_VALUE(p))) = s.recv() {
+                if p.param_id.to_str().ok() == Some("MIS_TAKEOFF_ALT") {
+                    again += 1;
+                }
+            }
+        }
+        assert_eq!(again, 0, "set to {v}: echoed {} times", again + 1);
+    }
+    s.stop();
 }
 
 #[test]

@@ -15,7 +15,7 @@ import time
 import pytest
 
 from conftest import Sitl, binary, free_udp_port
-from mav import decode_param, drain, pause, wait
+from mav import command, decode_param, drain, pause, wait
 
 from pymavlink import mavutil  # noqa: E402
 
@@ -444,3 +444,46 @@ def test_sigterm_and_sigint_stop_the_sitl_even_at_the_slowest_speed(tmp_path):
         sitl.log.close()
         print(f"{sig.name}: stopped in {took:.2f} s")
         assert took < 6.0
+
+
+def statustext(m, needle, timeout=3.0):
+    t = wait(m, "STATUSTEXT", timeout, lambda t: needle in t.text)
+    return None if t is None else t.text
+
+
+def test_small_bad_inputs_are_refused_with_a_reason_and_a_set_is_echoed_once(tmp_path):
+    # Issue 20's "smaller bad inputs", as a careless or hostile GCS sends them.
+    sitl, port = start(tmp_path, "--no-logs")
+    try:
+        m = client(port, 255)
+        # REQUEST_MESSAGE with a NaN id: once a HEARTBEAT and ACCEPTED (NaN cast to id 0).
+        drain(m)
+        assert command(m, M.MAV_CMD_REQUEST_MESSAGE, float("nan")) == M.MAV_RESULT_DENIED
+        assert statustext(m, "REQUEST_MESSAGE refused: message id NaN") is not None
+        # DO_ORBIT with an infinite radius: refused for its radius (once the default 1 m).
+        drain(m)
+        nan = float("nan")
+        assert command(m, M.MAV_CMD_DO_ORBIT, float("inf"), 1.0, 0, nan, nan, nan, nan) == M.MAV_RESULT_DENIED
+        assert statustext(m, "orbit refused: radius inf") is not None
+        # A PARAM_SET is answered with one PARAM_VALUE (once two, the second 100 ms later).
+        assert set_param(m, "MIS_TAKEOFF_ALT", 2.5) == pytest.approx(2.5)
+        again = 0
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+            if p is not None and p.param_id == "MIS_TAKEOFF_ALT":
+                again += 1
+        assert again == 0, f"echoed {again + 1} times"
+        # Three motors off by failure injection: arming refused, the reason said (once armed,
+        # sitting at 0 m without a word).
+        assert set_param(m, "SYS_FAILURE_EN", 1, M.MAV_PARAM_TYPE_INT32) == 1
+        for motor in (1, 2, 3):
+            assert command(m, M.MAV_CMD_INJECT_FAILURE, 101, 1, motor) == M.MAV_RESULT_ACCEPTED
+        drain(m)
+        assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_DENIED
+        assert statustext(m, "arming refused: motor 1, 2, 3 failed") is not None
+        assert command(m, M.MAV_CMD_INJECT_FAILURE, 101, 0, 0) == M.MAV_RESULT_ACCEPTED
+        assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
+    finally:
+        sitl.stop()
