@@ -640,7 +640,7 @@ fn bad_input_is_refused_or_ignored_and_nothing_accepted_is_lost() {
     assert!(s.status_text("refused", Duration::from_secs(2)).is_some());
     // An INT32 parameter set as ArduPilot encodes it (REAL32, the plain float: MAVProxy after
     // param.pck) is refused unless whole and in range (1: refused as an action), then taken
-    // and echoed INT32 bytewise (once: the echo is the only PARAM_VALUE a set is answered with).
+    // and echoed INT32 bytewise (last: an accepted set is announced again 100 ms later).
     let int32 = |s: &mut Sitl, v: f32| s.param_set("COM_LOW_BAT_ACT", v, real32).map(f32::to_bits);
     for refused in [2.5, f32::NAN, 1e9, -1.0, 1.0] {
         assert_eq!(int32(&mut s, refused), Some(3), "{refused}");
@@ -2540,27 +2540,6 @@ fn request_message_with_a_nan_negative_or_fractional_id_is_denied_with_a_reason(
         s.ack_of(MavCmd::MAV_CMD_REQUEST_MESSAGE),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
-    s.stop();
-}
-
-#[test]
-fn a_param_set_is_echoed_once_to_its_sender() {
-    let mut s = Sitl::start(1.0, "param-echo-once");
-    let real32 = MavParamType::MAV_PARAM_TYPE_REAL32;
-    for v in [1.5f32, 2.0, 2.5] {
-        assert_eq!(s.param_set("MIS_TAKEOFF_ALT", v, real32), Some(v));
-        // No other PARAM_VALUE of it in the next second (there was a second copy 100 ms on).
-        let end = Instant::now() + Duration::from_secs(1);
-        let mut again = 0;
-        while Instant::now() < end {
-            if let Some((_, MavMessage::PARAM_VALUE(p))) = s.recv() {
-                if p.param_id.to_str().ok() == Some("MIS_TAKEOFF_ALT") {
-                    again += 1;
-                }
-            }
-        }
-        assert_eq!(again, 0, "set to {v}: echoed {} times", again + 1);
-    }
     s.stop();
 }
 

@@ -193,6 +193,9 @@ pub struct Bridge {
     /// A GCS heartbeat arrived since the last tick (coalesced: one `GcsHeard` per tick).
     gcs_heard: bool,
     ignored: u64,
+    /// Parameters to announce again (a change notification after the echo, as PX4 sends one:
+    /// clients such as MAVSDK's Failure plugin watch for it).
+    announce: Vec<(Instant, usize)>,
     ftp: ftp::Ftp,
     logs: log_protocol::Logs,
     /// Ticks so far (paces bulk data on serial links).
@@ -266,6 +269,7 @@ impl Bridge {
             setpoint: Default::default(),
             gcs_heard: false,
             ignored: 0,
+            announce: Vec::new(),
         }
     }
 
@@ -548,6 +552,7 @@ impl Bridge {
 
     /// Every [`TICK`]: what each microservice has due, in this order.
     fn on_tick(&mut self) {
+        self.announce_due_params();
         self.send_deferred();
         self.flush_setpoint();
         self.ticks = self.ticks.wrapping_add(1);

@@ -188,13 +188,29 @@ impl Bridge {
             }
         }
         tracing::info!(%name, value, "parameter set");
-        // One PARAM_VALUE to every peer, the sender's echo among them, as PX4 answers a set
-        // with one PARAM_VALUE on the link it came from (its later pass over changed
-        // parameters goes to every link). Once only: a second copy 100 ms later made every
-        // set answered twice.
         self.send_param(i, None);
+        self.announce
+            .push((Instant::now() + Duration::from_millis(100), i));
         self.auth.policy = self.store.model().link;
         self.apply(effect, &name);
+    }
+
+    /// The tick's change notifications that are due (see `Bridge::announce`).
+    pub(super) fn announce_due_params(&mut self) {
+        if self.announce.is_empty() {
+            return;
+        }
+        let now = Instant::now();
+        let due: Vec<usize> = self
+            .announce
+            .iter()
+            .filter(|(at, _)| *at <= now)
+            .map(|(_, i)| *i)
+            .collect();
+        self.announce.retain(|(at, _)| *at > now);
+        for i in due {
+            self.send_param(i, None);
+        }
     }
 
     /// What a change does once it is in force: the bridge's own parameters are read where they

@@ -451,7 +451,7 @@ def statustext(m, needle, timeout=3.0):
     return None if t is None else t.text
 
 
-def test_small_bad_inputs_are_refused_with_a_reason_and_a_set_is_echoed_once(tmp_path):
+def test_small_bad_inputs_are_refused_with_a_reason(tmp_path):
     # Issue 20's "smaller bad inputs", as a careless or hostile GCS sends them.
     sitl, port = start(tmp_path, "--no-logs")
     try:
@@ -465,15 +465,6 @@ def test_small_bad_inputs_are_refused_with_a_reason_and_a_set_is_echoed_once(tmp
         nan = float("nan")
         assert command(m, M.MAV_CMD_DO_ORBIT, float("inf"), 1.0, 0, nan, nan, nan, nan) == M.MAV_RESULT_DENIED
         assert statustext(m, "orbit refused: radius inf") is not None
-        # A PARAM_SET is answered with one PARAM_VALUE (once two, the second 100 ms later).
-        assert set_param(m, "MIS_TAKEOFF_ALT", 2.5) == pytest.approx(2.5)
-        again = 0
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline:
-            p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
-            if p is not None and p.param_id == "MIS_TAKEOFF_ALT":
-                again += 1
-        assert again == 0, f"echoed {again + 1} times"
         # Three motors off by failure injection: arming refused, the reason said (once armed,
         # sitting at 0 m without a word).
         assert set_param(m, "SYS_FAILURE_EN", 1, M.MAV_PARAM_TYPE_INT32) == 1
