@@ -101,10 +101,16 @@ def wpl(path, lat, lon):
     return len(rows)
 
 
+MAVPROXY_SPEED = 2.0
+
+
 def test_mavproxy_param_set_at_connect_mission_flight_and_log_download(tmp_path):
     port, obs_port = free_udp_port(), free_udp_port()
     obs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{obs_port}", source_system=254, source_component=190)
-    sitl = Sitl([f"udpin:127.0.0.1:{port}", f"udpout:127.0.0.1:{obs_port}"], tmp_path,
+    # At half the suite's speed: the streams run on vehicle time, so at --speed 4 MAVProxy (one
+    # Python thread, every module on every message) is sent four times the real rates, and on
+    # a loaded machine its replies (LOG_ENTRY, the log download) fell seconds behind.
+    sitl = Sitl([f"udpin:127.0.0.1:{port}", f"udpout:127.0.0.1:{obs_port}"], tmp_path, speed=MAVPROXY_SPEED,
                 extra=["--origin", ",".join(str(v) for v in HOME)])
     mp_dir = tmp_path / "mavproxy"
     mp_dir.mkdir()
