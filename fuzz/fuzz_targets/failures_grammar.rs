@@ -28,8 +28,10 @@ fuzz_target!(|data: &[u8]| {
         for g in &list {
             if g.motor == f.motor && g.time_s >= f.time_s && !std::ptr::eq(f, g) {
                 assert!(
-                    matches!(f.failure, InjectedFault::Motor(MotorFailure::Partial { .. }))
-                        && g.time_s > f.time_s,
+                    matches!(
+                        f.failure,
+                        InjectedFault::Motor(MotorFailure::Partial { .. })
+                    ) && g.time_s > f.time_s,
                     "motor {} accepted twice: {f:?} then {g:?}",
                     f.motor
                 );
