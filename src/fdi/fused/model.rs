@@ -406,6 +406,39 @@ mod tests {
     }
 
     #[test]
+    fn both_bands_in_one_pass_are_the_speed_and_current_bands_each_with_its_fallback() {
+        let (_, mut m) = models();
+        let dt = 0.004;
+        // A climb, a hold and a hard slow-down (regenerating): the bands move apart and back.
+        for k in 1..=300 {
+            let w = match k {
+                0..=100 => 150.0 + 2.0 * k as f64,
+                101..=200 => 350.0,
+                _ => 100.0,
+            };
+            m.advance(k as f64 * dt, dt, &[w; MOTORS], &[1.0; MOTORS]);
+            let s = &m.motors[2];
+            for (time_s, age_s) in [
+                (k as f64 * dt, 0.0),
+                (k as f64 * dt, 0.022),
+                ((k as f64 - 3.5) * dt, 0.01),
+                // Before the history and after the latest entry: both fall back.
+                (-1.0, 0.0),
+                (k as f64 * dt + 1.0, 0.0),
+            ] {
+                assert_eq!(
+                    s.bands_within(time_s, age_s, dt),
+                    (
+                        s.speed_band_within(time_s, age_s, dt),
+                        s.current_band_within(time_s, age_s, dt)
+                    ),
+                    "step {k}, t {time_s}, age {age_s}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn a_small_step_is_followed_with_the_nominal_and_the_slow_lag() {
         let (a, mut m) = models();
         for s in &mut m.motors {
