@@ -143,23 +143,31 @@ impl Bridge {
         }
     }
 
+    /// The message id a command carries in param1, if it is a whole number in `0..=max`;
+    /// otherwise the command is DENIED (an invalid parameter) with a STATUSTEXT saying why,
+    /// and None: cast as it came, NaN would be id 0, a HEARTBEAT.
+    fn whole_message_id(&mut self, c: &Cmd, max: f32, command: &str) -> Option<u32> {
+        let raw = c.p[0];
+        if raw.is_finite() && (0.0..=max).contains(&raw) && raw.fract() == 0.0 {
+            return Some(raw as u32);
+        }
+        self.ack(c.command, MavResult::MAV_RESULT_DENIED, c.from);
+        self.text_to(
+            c.from.peer,
+            Severity::Warning,
+            &format!("{command} refused: message id {raw} (a whole number 0..{max})"),
+        );
+        None
+    }
+
     /// REQUEST_MESSAGE (param1 the id): as PX4, the message, then ACCEPTED; DENIED if there
     /// is nothing to send (GPS_RAW_INT with MAV_GPS_RAW 0). To the one who asked. An id that
     /// is not a whole number in 0..=16777215 (MAVLink 2's 24-bit ids: NaN, infinite,
-    /// negative, a fraction) is DENIED (an invalid parameter, MAV_RESULT 2) with a STATUSTEXT
-    /// saying why: cast as it came, NaN would be 0, a HEARTBEAT.
+    /// negative, a fraction) is DENIED with a STATUSTEXT (`whole_message_id`).
     pub(super) fn on_request_message(&mut self, c: &Cmd) {
-        let raw = c.p[0];
-        if !(raw.is_finite() && (0.0..=MAX_MESSAGE_ID).contains(&raw) && raw.fract() == 0.0) {
-            self.ack(c.command, MavResult::MAV_RESULT_DENIED, c.from);
-            self.text_to(
-                c.from.peer,
-                Severity::Warning,
-                &format!("REQUEST_MESSAGE refused: message id {raw} (a whole number 0..16777215)"),
-            );
+        let Some(id) = self.whole_message_id(c, MAX_MESSAGE_ID, "REQUEST_MESSAGE") else {
             return;
-        }
-        let id = raw as u32;
+        };
         let known = matches!(
             id,
             telemetry::MSG_AUTOPILOT_VERSION | telemetry::MSG_PROTOCOL_VERSION
@@ -178,17 +186,9 @@ impl Bridge {
     /// interval (-1 off; 0 for a message it cannot be streamed), then the acknowledgement, in
     /// PX4's order.
     pub(super) fn on_get_interval(&mut self, c: &Cmd) {
-        let id = c.p[0];
-        if !(id.is_finite() && (0.0..=f32::from(u16::MAX)).contains(&id) && id.fract() == 0.0) {
-            self.ack(c.command, MavResult::MAV_RESULT_DENIED, c.from);
-            self.text_to(
-                c.from.peer,
-                Severity::Warning,
-                &format!("GET_MESSAGE_INTERVAL refused: message id {id}"),
-            );
+        let Some(id) = self.whole_message_id(c, f32::from(u16::MAX), "GET_MESSAGE_INTERVAL") else {
             return;
-        }
-        let id = id as u32;
+        };
         let interval_us = self
             .peers
             .get(&c.from.peer)
