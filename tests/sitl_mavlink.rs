@@ -2482,24 +2482,23 @@ fn arming_and_takeoff_are_refused_while_injected_failures_leave_a_set_health_say
         s.status_text("arming refused: motor", Duration::from_secs(2))
             .unwrap_or_else(|| panic!("{what}: no STATUSTEXT saying why"))
     };
+    // Each motor switched off by failure injection, every injection accepted.
+    let switch_off = |s: &mut Sitl, motors: &[f32]| {
+        for &m in motors {
+            let f = inject_frame(s, 1.0, m);
+            s.send_bytes(&f);
+        }
+        let (results, _) = inject_answers(s, motors.len(), Duration::from_secs(5));
+        assert_eq!(results, vec![MavResult::MAV_RESULT_ACCEPTED; motors.len()]);
+    };
     // Three motors off on the ground (the two rotors of one arm and a third): refused, the
     // text names them and the health decision.
-    for m in [1.0, 2.0, 3.0] {
-        let f = inject_frame(&mut s, 1.0, m);
-        s.send_bytes(&f);
-    }
-    let (results, _) = inject_answers(&mut s, 3, Duration::from_secs(5));
-    assert_eq!(results, [MavResult::MAV_RESULT_ACCEPTED; 3]);
+    switch_off(&mut s, &[1.0, 2.0, 3.0]);
     let why = arm_refused(&mut s, "motors 1, 2, 3 off");
     // (The first 50 bytes: the rest of the reason follows in further STATUSTEXT chunks.)
     assert!(why.contains("motor 1, 2, 3 failed"), "{why}");
     // Five off: refused too.
-    for m in [5.0, 7.0] {
-        let f = inject_frame(&mut s, 1.0, m);
-        s.send_bytes(&f);
-    }
-    let (results, _) = inject_answers(&mut s, 2, Duration::from_secs(5));
-    assert_eq!(results, [MavResult::MAV_RESULT_ACCEPTED; 2]);
+    switch_off(&mut s, &[5.0, 7.0]);
     let why = arm_refused(&mut s, "five motors off");
     assert!(why.contains("motor 1, 2, 3, 5, 7"), "{why}");
     // All restored: arming is taken again.
