@@ -134,6 +134,8 @@ pub fn fixture() -> &'static Fixture {
             signing_key: None,
             signing_key_path: None,
             startup_texts: Vec::new(),
+            require_signing: false,
+            warn_unsigned: false,
         };
         Fixture {
             store,
@@ -173,6 +175,7 @@ impl Harness {
                     name: format!("fuzz peer {peer}"),
                     out,
                     serial: control.serial && peer == 1,
+                    trusted: Default::default(),
                 })
                 .expect("link channel has room");
         }

@@ -14,7 +14,12 @@
 //! with the key in force (rotation). An all-zero key switches signing off (MAVLink's rule).
 //! Policy parameters, PX4's where PX4 has one: MAV_SIGN_CFG (0 off, 1 required except on serial
 //! links, 2 always; PX4 exempts USB where we exempt serial) and MAV_SIGN_RO (ours: 1 lets
-//! unsigned read-only requests through).
+//! unsigned read-only requests through). `--require-signing` requires signing on every network
+//! link whatever MAV_SIGN_CFG says, and even before a key is set (then nothing that changes
+//! the vehicle is taken over the network until one is set on a cable). As PX4's signing
+//! control, a few messages are taken unsigned whatever the policy: RADIO_STATUS, ADSB_VEHICLE,
+//! COLLISION (PX4's list) and HEARTBEAT (PX4 1.18's; an unsigned one is a reader's and does not
+//! hold off the datalink failsafe).
 
 use super::link::InFrame;
 use crate::params::LinkPolicy;
@@ -51,6 +56,9 @@ pub fn is_state_changing(msg: &MavMessage) -> bool {
     use MavMessage as M;
     match msg {
         M::HEARTBEAT(_)
+        | M::RADIO_STATUS(_)
+        | M::ADSB_VEHICLE(_)
+        | M::COLLISION(_)
         | M::PARAM_REQUEST_LIST(_)
         | M::PARAM_REQUEST_READ(_)
         | M::MISSION_REQUEST_LIST(_)
@@ -65,6 +73,16 @@ pub fn is_state_changing(msg: &MavMessage) -> bool {
         M::COMMAND_INT(c) => !read_only_command(c.command),
         _ => true,
     }
+}
+
+/// Messages taken unsigned whatever the signing policy (PX4's exceptions: link and traffic
+/// information, and the heartbeat).
+fn accepted_unsigned(msg: &MavMessage) -> bool {
+    use MavMessage as M;
+    matches!(
+        msg,
+        M::HEARTBEAT(_) | M::RADIO_STATUS(_) | M::ADSB_VEHICLE(_) | M::COLLISION(_)
+    )
 }
 
 /// Commands that only ask for information (or change the asking link's own telemetry).
@@ -161,6 +179,8 @@ pub struct Auth {
     /// Where SETUP_SIGNING stores a new key (None: kept in memory only).
     key_path: Option<PathBuf>,
     pub policy: LinkPolicy,
+    /// `--require-signing`: signing required on every network link, with or without a key.
+    pub require_signing: bool,
     /// Messages refused, by reason (reported in the shutdown log and counted by tests).
     pub refused: u64,
 }
@@ -173,6 +193,7 @@ impl Auth {
             key: None,
             key_path,
             policy: LinkPolicy::default(),
+            require_signing: false,
             refused: 0,
         };
         a.set_key(key);
@@ -259,7 +280,8 @@ impl Auth {
             .is_none_or(|a| a.contains(&f.system_id));
         let signed_enough = !self.required(serial) || signed.is_some();
         if !is_state_changing(msg) {
-            let required = self.required(serial) && !self.policy.unsigned_read_only;
+            let required =
+                self.required(serial) && !self.policy.unsigned_read_only && !accepted_unsigned(msg);
             return if required && signed.is_none() {
                 Err(Refusal::Unsigned)
             } else if allowed && signed_enough {
@@ -278,12 +300,13 @@ impl Auth {
     }
 
     fn required(&self, serial: bool) -> bool {
-        self.signing.is_some()
+        let by_policy = self.signing.is_some()
             && match self.policy.mode {
                 0 => false,
                 1 => !serial,
                 _ => true,
-            }
+            };
+        by_policy || (self.require_signing && !serial)
     }
 
     /// SETUP_SIGNING: taken on a serial link or when signed with the key in force. Returns
@@ -449,6 +472,56 @@ mod tests {
         assert_eq!(
             a.check(&frame(&arm(), 255, None), &arm(), true),
             Err(Refusal::Unsigned)
+        );
+    }
+
+    #[test]
+    fn require_signing_refuses_unsigned_changes_on_the_network_even_without_a_key() {
+        let mut a = Auth::new(Some(vec![255]), None, None);
+        a.require_signing = true;
+        assert_eq!(
+            a.check(&frame(&arm(), 255, None), &arm(), false),
+            Err(Refusal::Unsigned)
+        );
+        // A frame signed with some key cannot be verified without one: still refused.
+        assert_eq!(
+            a.check(&frame(&arm(), 255, Some(&signer(KEY))), &arm(), false),
+            Err(Refusal::Unsigned)
+        );
+        // A cable is exempt, as with MAV_SIGN_CFG 1.
+        assert_eq!(a.check(&frame(&arm(), 255, None), &arm(), true), Ok(()));
+        // Read-only requests are answered (MAV_SIGN_RO 1); without it only PX4's exceptions.
+        let req = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA::default());
+        assert_eq!(
+            a.admit(&frame(&req, 255, None), &req, false),
+            Ok(Sender::Reader)
+        );
+        a.policy.unsigned_read_only = false;
+        assert_eq!(
+            a.check(&frame(&req, 255, None), &req, false),
+            Err(Refusal::Unsigned)
+        );
+        let radio = MavMessage::RADIO_STATUS(RADIO_STATUS_DATA::default());
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        assert_eq!(
+            a.admit(&frame(&radio, 255, None), &radio, false),
+            Ok(Sender::Reader)
+        );
+        assert_eq!(
+            a.admit(&frame(&hb, 255, None), &hb, false),
+            Ok(Sender::Reader)
+        );
+        // With a key, a signed change is taken.
+        let mut a = Auth::new(Some(vec![255]), Some(KEY), None);
+        a.require_signing = true;
+        a.policy.mode = 0;
+        assert_eq!(
+            a.check(&frame(&arm(), 255, None), &arm(), false),
+            Err(Refusal::Unsigned)
+        );
+        assert_eq!(
+            a.check(&frame(&arm(), 255, Some(&signer(KEY))), &arm(), false),
+            Ok(())
         );
     }
 

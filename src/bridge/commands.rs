@@ -67,11 +67,14 @@ impl Bridge {
         p[..n].copy_from_slice(&f.payload[..n]);
         let id = u16::from_le_bytes([p[28], p[29]]);
         let (ts, tc) = (p[30], p[31]);
-        tracing::info!(
-            command = id,
-            from = f.system_id,
-            "unknown command refused: {e}"
-        );
+        if let Some(suppressed) = self.log_allowed(f.peer, "unknown command") {
+            tracing::info!(
+                command = id,
+                from = f.system_id,
+                suppressed,
+                "unknown command refused: {e}"
+            );
+        }
         if (ts == SYSTEM_ID || ts == 0) && (tc == COMPONENT_ID || tc == 0) {
             self.ack_raw(
                 id,

@@ -13,7 +13,7 @@
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavlinkVersion, Message as _};
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::net::UdpSocket;
@@ -24,8 +24,15 @@ pub const OUT_CAPACITY: usize = 2048;
 /// A UDP peer that has not sent anything for this long is no longer answered (the configured
 /// address of a `udpout` link always is), s.
 pub const PEER_TIMEOUT_S: f64 = 10.0;
-/// Most UDP peers answered by one link; when full, the one heard from longest ago makes room.
+/// Most UDP peers answered by one link. When full, a new address takes the place of the
+/// stranger heard from longest ago: a peer whose frames passed authorization (see
+/// [`Trust`]) never makes room for one that has not, so strangers compete only among
+/// themselves for the places the trusted peers leave.
 pub const MAX_PEERS: usize = 64;
+
+/// Set by the bridge once a frame of the peer passed authorization (signed where a key
+/// requires it, from an allowed system id): the link then never evicts it for a stranger.
+pub type Trust = Arc<AtomicBool>;
 
 /// A parsed link address.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -113,6 +120,8 @@ pub enum LinkEvent {
         out: mpsc::Sender<Frame>,
         /// A serial link (a cable: physical access, like PX4's USB link).
         serial: bool,
+        /// Set by the bridge when the peer's frames pass authorization.
+        trusted: Trust,
     },
     Disconnected {
         peer: u32,
@@ -178,15 +187,37 @@ pub fn decode_datagram(peer: u32, data: &[u8]) -> (Vec<InFrame>, usize) {
     (frames, data.len().saturating_sub(used))
 }
 
+/// Bounds of the links besides their peers' budgets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LinkLimits {
+    /// TCP clients a `tcpin` link serves at once; more are accepted and closed at once.
+    pub tcp_max_clients: usize,
+}
+
+/// TCP clients a `tcpin` link serves at once by default (`--tcp-max-clients`): a ground
+/// station, an API client and a few monitors, each one descriptor.
+pub const DEFAULT_TCP_MAX_CLIENTS: usize = 16;
+
+impl Default for LinkLimits {
+    fn default() -> Self {
+        Self {
+            tcp_max_clients: DEFAULT_TCP_MAX_CLIENTS,
+        }
+    }
+}
+
 /// Starts the tasks of one link. Returns the local address of UDP and TCP-server links.
 pub async fn open(
     address: &LinkAddress,
     events: mpsc::Sender<LinkEvent>,
+    limits: LinkLimits,
 ) -> std::io::Result<Option<SocketAddr>> {
     match address {
         LinkAddress::UdpOut(a) => udp(Some(a), None, events).await.map(Some),
         LinkAddress::UdpIn(a) => udp(None, Some(a), events).await.map(Some),
-        LinkAddress::TcpIn(a) => tcp_server(a, events).await.map(Some),
+        LinkAddress::TcpIn(a) => super::tcp_server::serve(a, events, limits.tcp_max_clients)
+            .await
+            .map(Some),
         LinkAddress::TcpOut(a) => {
             let a = a.clone();
             tokio::spawn(tcp_client(a, events));
@@ -262,6 +293,7 @@ struct UdpPeer {
     id: u32,
     heard: Instant,
     budget: Budget,
+    trusted: Trust,
     writer: tokio::task::JoinHandle<()>,
 }
 
@@ -274,12 +306,14 @@ async fn udp_peer(
 ) -> Option<UdpPeer> {
     let id = next_peer();
     let (out_tx, mut out_rx) = mpsc::channel::<Frame>(OUT_CAPACITY);
+    let trusted = Trust::default();
     events
         .send(LinkEvent::Connected {
             peer: id,
             name: format!("udp {addr} on {link}"),
             out: out_tx,
             serial: false,
+            trusted: trusted.clone(),
         })
         .await
         .ok()?;
@@ -294,6 +328,7 @@ async fn udp_peer(
         id,
         heard: Instant::now(),
         budget: Budget::default(),
+        trusted,
         writer,
     })
 }
@@ -340,6 +375,7 @@ async fn udp(
         name,
         events,
         peers: Default::default(),
+        turned_away: 0,
     };
     // The configured address of a udpout link is always answered, whether it talks or not.
     if let Some(f) = fixed {
@@ -359,6 +395,8 @@ struct UdpLink {
     name: String,
     events: mpsc::Sender<LinkEvent>,
     peers: std::collections::HashMap<SocketAddr, UdpPeer>,
+    /// Datagrams of new addresses not answered: the table was full of trusted peers.
+    turned_away: u64,
 }
 
 impl UdpLink {
@@ -434,24 +472,34 @@ impl UdpLink {
         }
     }
 
-    /// One datagram from `from`: a new address becomes a peer (when full, the address heard
-    /// from longest ago makes room, never the configured one, so a new ground station is
-    /// always answered); its frames go to the bridge within the peer's budget. False: the
-    /// bridge is gone.
+    /// The peer to make room for a new address when the table is full: the stranger (not
+    /// trusted, not the configured address) heard from longest ago; None if every place is
+    /// held by a trusted peer.
+    fn evictable(&self) -> Option<SocketAddr> {
+        self.peers
+            .iter()
+            .filter(|(a, p)| Some(**a) != self.fixed && !p.trusted.load(Ordering::Relaxed))
+            .min_by_key(|(_, p)| p.heard)
+            .map(|(a, _)| *a)
+    }
+
+    /// One datagram from `from`: a new address becomes a peer (when full, the stranger heard
+    /// from longest ago makes room, never a trusted peer or the configured one: a new ground
+    /// station competes with strangers only until its first frame passes authorization); its
+    /// frames go to the bridge within the peer's budget. False: the bridge is gone.
     async fn on_datagram(&mut self, from: SocketAddr, data: &[u8]) -> bool {
         let now = Instant::now();
         if !self.peers.contains_key(&from) {
             if self.peers.len() >= MAX_PEERS {
-                let oldest = self
-                    .peers
-                    .iter()
-                    .filter(|(a, _)| Some(**a) != self.fixed)
-                    .min_by_key(|(_, p)| p.heard)
-                    .map(|(a, _)| *a);
-                if let Some(a) = oldest {
-                    if !self.remove(a).await {
-                        return false;
+                let Some(a) = self.evictable() else {
+                    self.turned_away += 1;
+                    if self.turned_away.is_power_of_two() {
+                        tracing::warn!(link = %self.name, count = self.turned_away, "datagrams of new addresses ignored: every place is held by a trusted peer");
                     }
+                    return true;
+                };
+                if !self.remove(a).await {
+                    return false;
                 }
             }
             if !self.add_peer(from).await {
@@ -497,44 +545,6 @@ impl UdpLink {
     }
 }
 
-async fn tcp_server(addr: &str, events: mpsc::Sender<LinkEvent>) -> std::io::Result<SocketAddr> {
-    let listener = tokio::net::TcpListener::bind(addr).await?;
-    let local = listener.local_addr()?;
-    tokio::spawn(async move {
-        loop {
-            match listener.accept().await {
-                Ok((stream, from)) => {
-                    let conn = async {
-                        let std = stream.into_std()?;
-                        let cfg = mavlink::TcpConfig::from_stream(std)?;
-                        mavlink::AsyncConnectable::connect_async::<MavMessage>(&cfg).await
-                    };
-                    match conn.await {
-                        Ok(c) => {
-                            tracing::info!(%from, "MAVLink TCP client connected");
-                            tokio::spawn(stream_peer(
-                                Arc::new(c),
-                                format!("tcp client {from}"),
-                                false,
-                                events.clone(),
-                            ));
-                        }
-                        Err(e) => tracing::warn!(%from, error = %e, "TCP client refused"),
-                    }
-                }
-                Err(e) => {
-                    tracing::warn!(error = %e, "TCP accept failed");
-                    tokio::time::sleep(Duration::from_millis(100)).await;
-                }
-            }
-            if events.is_closed() {
-                break;
-            }
-        }
-    });
-    Ok(local)
-}
-
 async fn tcp_client(addr: String, events: mpsc::Sender<LinkEvent>) {
     let url = format!("tcpout:{addr}");
     while !events.is_closed() {
@@ -550,7 +560,7 @@ async fn tcp_client(addr: String, events: mpsc::Sender<LinkEvent>) {
 }
 
 /// A byte-stream peer (TCP, serial) on the crate's tokio transport, until it disconnects.
-async fn stream_peer(
+pub(super) async fn stream_peer(
     conn: Arc<mavlink::AsyncConnection<MavMessage>>,
     name: String,
     serial: bool,
@@ -565,6 +575,7 @@ async fn stream_peer(
             name: name.clone(),
             out: out_tx,
             serial,
+            trusted: Trust::default(),
         })
         .await
         .is_err()

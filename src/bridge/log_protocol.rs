@@ -215,7 +215,13 @@ impl Bridge {
                 .unwrap_or_default();
         }
         let Some(f) = self.logs.listed.get(usize::from(r.id)).cloned() else {
-            tracing::info!(id = r.id, "LOG_REQUEST_DATA for a log that does not exist");
+            if let Some(suppressed) = self.log_allowed(from.peer, "no such log") {
+                tracing::info!(
+                    id = r.id,
+                    suppressed,
+                    "LOG_REQUEST_DATA for a log that does not exist"
+                );
+            }
             return;
         };
         let file = match std::fs::File::open(&f.path) {

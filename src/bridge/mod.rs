@@ -42,14 +42,18 @@ pub use octoftc_hal::frames;
 pub mod ftp;
 mod guided;
 pub mod link;
+pub mod log_limit;
 pub mod log_protocol;
 pub mod mission;
 mod mission_protocol;
 pub mod modes;
 mod offboard;
+mod param_commit;
 pub mod param_pck;
 mod param_protocol;
+pub mod peer_memory;
 mod streams;
+mod tcp_server;
 pub mod telemetry;
 pub mod tlog;
 
@@ -59,7 +63,7 @@ use crate::runtime::{
 };
 use commands::Cmd;
 use frames::{ned_to_earth, yaw_from_ned, GeoOrigin};
-use link::{Frame, InFrame, LinkEvent};
+use link::{Frame, InFrame, LinkEvent, Trust};
 use mavlink::dialects::common::*;
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, Message};
 use mission_protocol::Upload;
@@ -112,7 +116,16 @@ pub struct BridgeConfig {
     pub signing_key_path: Option<PathBuf>,
     /// Said to every ground station that connects (e.g. a parameter file kept aside at start).
     pub startup_texts: Vec<(Severity, String)>,
+    /// `--require-signing`: unsigned state changes refused on network links, key or not.
+    pub require_signing: bool,
+    /// A network link anyone may reach: while no key is set, each network peer is told at
+    /// connect (STATUSTEXT WARNING) that the link is unsigned.
+    pub warn_unsigned: bool,
 }
+
+/// Said to each network peer at connect while no signing key is set (`warn_unsigned`).
+pub const UNSIGNED_WARNING: &str =
+    "MAVLink link unsigned: anyone who can send on it as an allowed GCS can command the vehicle; set a signing key (docs/safety.md)";
 
 /// Most messages a second a link may ask the streams for (SET_MESSAGE_INTERVAL refuses more).
 pub const LINK_STREAM_BUDGET_HZ: f64 = 1000.0;
@@ -137,6 +150,10 @@ struct Peer {
     streams: Vec<Stream>,
     /// When this peer was last sent the whole parameter list.
     listed: Option<Instant>,
+    /// Set once a frame of the peer passed authorization (the link then keeps its place).
+    trusted: Trust,
+    /// The system id of its first authorized frame (its rates are remembered under it).
+    trusted_sys: Option<u8>,
 }
 
 /// What to do with the vehicle's reply to a request.
@@ -175,6 +192,10 @@ pub struct Bridge {
     auth: auth::Auth,
     /// (system id, reason) of refusals already said (each said once, not per message).
     said_refusals: std::collections::HashSet<(u8, std::mem::Discriminant<auth::Refusal>)>,
+    /// Repeated log lines per peer (or link) and reason, rate-limited.
+    log_limit: log_limit::LogLimit<(u32, &'static str)>,
+    /// The rates of trusted peers that went away, for their return.
+    peer_memory: peer_memory::PeerMemory,
     seq: u8,
     builder: Builder,
     mission: Vec<MISSION_ITEM_INT_DATA>,
@@ -196,6 +217,8 @@ pub struct Bridge {
     /// Parameters to announce again (a change notification after the echo, as PX4 sends one:
     /// clients such as MAVSDK's Failure plugin watch for it).
     announce: Vec<(Instant, usize)>,
+    /// PARAM_SETs gathered for one save (group commit).
+    params: param_commit::ParamCommit,
     ftp: ftp::Ftp,
     logs: log_protocol::Logs,
     /// Ticks so far (paces bulk data on serial links).
@@ -236,6 +259,7 @@ impl Bridge {
             cfg.signing_key_path.clone(),
         );
         auth.policy = store.model().link;
+        auth.require_signing = cfg.require_signing;
         let roots = ftp::Roots {
             logs: cfg.log_dir.clone(),
             params: cfg.params_path.clone(),
@@ -255,6 +279,8 @@ impl Bridge {
             tlog,
             auth,
             said_refusals: Default::default(),
+            log_limit: Default::default(),
+            peer_memory: Default::default(),
             seq: 0,
             mission: Vec::new(),
             fence_items: Vec::new(),
@@ -270,6 +296,7 @@ impl Bridge {
             gcs_heard: false,
             ignored: 0,
             announce: Vec::new(),
+            params: Default::default(),
         }
     }
 
@@ -292,14 +319,43 @@ impl Bridge {
                 _ = tick.tick() => self.on_tick(),
             }
         }
+        // Sets still gathering are saved (and echoed) before the bridge goes.
+        self.commit_params();
+        self.report_suppressed();
         tracing::info!(
+            parameter_saves = self.params.saves,
             sent = self.stats.sent,
             dropped = self.stats.dropped_out,
             garbage = self.stats.garbage_frames,
             ignored = self.ignored,
             refused = self.auth.refused,
+            log_lines_suppressed = self.log_limit.suppressed,
             "MAVLink bridge stopped"
         );
+    }
+
+    /// Whether to log a line of `reason` about `peer` (0: not about one peer) now; `Some(n)`
+    /// with the lines of that kind suppressed since the last (see [`log_limit`]).
+    fn log_allowed(&mut self, peer: u32, reason: &'static str) -> Option<u64> {
+        self.log_limit.allow(&(peer, reason), Instant::now())
+    }
+
+    /// At shutdown: the counts of rate-limited lines not yet reported, one line per kind.
+    fn report_suppressed(&mut self) {
+        for ((peer, reason), suppressed) in self.log_limit.drain() {
+            tracing::warn!(
+                peer,
+                reason,
+                suppressed,
+                "log lines suppressed (rate limit)"
+            );
+        }
+        if self.log_limit.forgotten > 0 {
+            tracing::warn!(
+                suppressed = self.log_limit.forgotten,
+                "log lines suppressed (rate limit) of kinds no longer tracked"
+            );
+        }
     }
 
     /// One outbound frame (signed when a key is set), recorded in the tlog.
@@ -380,21 +436,20 @@ impl Bridge {
                 name,
                 out,
                 serial,
-            } => self.on_connected(peer, name, out, serial),
-            LinkEvent::Disconnected { peer } => {
-                self.ftp.forget_peer(peer);
-                if let Some(p) = self.peers.remove(&peer) {
-                    tracing::info!(name = %p.name, "MAVLink peer gone");
-                }
-            }
+                trusted,
+            } => self.on_connected(peer, name, out, serial, trusted),
+            LinkEvent::Disconnected { peer } => self.on_disconnected(peer),
             LinkEvent::Throttled { peer, frames } => {
                 self.stats.throttled += frames;
                 let name = self.peers.get(&peer).map(|p| p.name.clone());
-                tracing::warn!(
-                    ?name,
-                    frames,
-                    "inbound frames over the peer's budget dropped"
-                );
+                if let Some(suppressed) = self.log_allowed(peer, "throttled") {
+                    tracing::warn!(
+                        ?name,
+                        frames,
+                        suppressed,
+                        "inbound frames over the peer's budget dropped"
+                    );
+                }
             }
             LinkEvent::Garbage { peer, bytes } => {
                 self.stats.garbage_frames += 1;
@@ -416,8 +471,17 @@ impl Bridge {
 
     /// A new peer: the default telemetry rates, and a greeting at once (a heartbeat, so a
     /// client need not wait for the next one, and the startup texts).
-    fn on_connected(&mut self, peer: u32, name: String, out: mpsc::Sender<Frame>, serial: bool) {
-        tracing::info!(%name, "MAVLink peer up");
+    fn on_connected(
+        &mut self,
+        peer: u32,
+        name: String,
+        out: mpsc::Sender<Frame>,
+        serial: bool,
+        trusted: Trust,
+    ) {
+        if let Some(suppressed) = self.log_allowed(0, "peer up") {
+            tracing::info!(%name, suppressed, "MAVLink peer up");
+        }
         let streams = telemetry::DEFAULT_STREAMS
             .iter()
             .map(|&(id, us)| Stream {
@@ -435,6 +499,8 @@ impl Bridge {
                 serial,
                 streams,
                 listed: None,
+                trusted,
+                trusted_sys: None,
             },
         );
         let t = *self.telemetry.borrow();
@@ -442,6 +508,9 @@ impl Bridge {
         self.send_to(peer, &hb);
         for (sev, text) in self.cfg.startup_texts.clone() {
             self.text_to(peer, sev, &text);
+        }
+        if self.cfg.warn_unsigned && !serial && !self.auth.signs() {
+            self.text_to(peer, Severity::Warning, UNSIGNED_WARNING);
         }
     }
 
@@ -467,7 +536,12 @@ impl Bridge {
         };
         let serial = self.peers.get(&f.peer).is_some_and(|p| p.serial);
         match self.auth.admit(&f, &msg, serial) {
-            Ok(sender) => self.dispatch(msg, &f, from, sender),
+            Ok(sender) => {
+                if sender == auth::Sender::Commanding {
+                    self.on_authorized(from);
+                }
+                self.dispatch(msg, &f, from, sender)
+            }
             Err(why) => self.refuse(&msg, from, why),
         }
     }
@@ -552,6 +626,7 @@ impl Bridge {
 
     /// Every [`TICK`]: what each microservice has due, in this order.
     fn on_tick(&mut self) {
+        self.commit_due_params();
         self.announce_due_params();
         self.send_deferred();
         self.flush_setpoint();

@@ -73,7 +73,9 @@ impl Bridge {
         match index {
             Some(i) => self.send_param(i, Some(from.peer)),
             None => {
-                tracing::info!(%name, index = r.param_index, "unknown parameter requested")
+                if let Some(suppressed) = self.log_allowed(from.peer, "unknown parameter") {
+                    tracing::info!(%name, index = r.param_index, suppressed, "unknown parameter requested")
+                }
             }
         }
     }
@@ -154,7 +156,9 @@ impl Bridge {
         };
         let (value, kind) = set_value(def, claimed, s.param_value);
         let refuse = |b: &mut Self, why: String| {
-            tracing::info!(%name, value, why, "parameter change refused");
+            if let Some(suppressed) = b.log_allowed(from.peer, "parameter refused") {
+                tracing::info!(%name, value, why, suppressed, "parameter change refused");
+            }
             b.send_param(index, Some(from.peer));
             b.text_to(
                 from.peer,
@@ -171,28 +175,16 @@ impl Bridge {
                 format!("{name} cannot be changed while armed (not tunable in flight)"),
             );
         }
-        let before = self.store.clone();
-        let (i, effect) = match self.store.set(&name, value, Some(kind)) {
+        let (i, effect) = match self.staged_store().set(&name, value, Some(kind)) {
             Ok(r) => r,
-            Err(e) => return refuse(self, e.to_string()),
-        };
-        // The echo is the acknowledgement: it goes out only once the value is on disk.
-        if let Some(path) = self.cfg.params_path.clone() {
-            if let Err(e) = self.store.save(&path, SYSTEM_ID, COMPONENT_ID) {
-                self.store = before;
-                tracing::error!(path = %path.display(), error = %e, "could not save the parameters");
-                return refuse(
-                    self,
-                    format!("{name} not set: saving to {} failed: {e}", path.display()),
-                );
+            Err(e) => {
+                self.unstage_empty();
+                return refuse(self, e.to_string());
             }
-        }
-        tracing::info!(%name, value, "parameter set");
-        self.send_param(i, None);
-        self.announce
-            .push((Instant::now() + Duration::from_millis(100), i));
-        self.auth.policy = self.store.model().link;
-        self.apply(effect, &name);
+        };
+        // The echo is the acknowledgement: it goes out only once the value is on disk, with
+        // the group of sets it is saved with (`param_commit`).
+        self.stage_set(i, name, value, from, effect);
     }
 
     /// The tick's change notifications that are due (see `Bridge::announce`).

@@ -63,6 +63,22 @@ pub struct StackArgs {
     /// 600). Default: STATE_DIR/signing.key if it exists (SETUP_SIGNING writes it).
     #[arg(long)]
     pub signing_key: Option<PathBuf>,
+    /// TCP clients a tcpin link serves at once; a connection beyond it is closed at once
+    /// (keeping descriptors for the parameter file and the logs).
+    #[arg(long, default_value_t = link::DEFAULT_TCP_MAX_CLIENTS, value_parser = parse_tcp_max_clients)]
+    pub tcp_max_clients: usize,
+    /// Refuse unsigned state-changing messages (commands, parameter writes, missions, modes,
+    /// setpoints) on every network link, whatever MAV_SIGN_CFG says and even before a key is
+    /// set; read-only requests are still answered (MAV_SIGN_RO).
+    #[arg(long)]
+    pub require_signing: bool,
+}
+
+fn parse_tcp_max_clients(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=1000).contains(&n) => Ok(n),
+        _ => Err(format!("'{s}' is not a number of TCP clients 1..1000")),
+    }
 }
 
 /// `--gcs-sysids`: None is any.
@@ -229,13 +245,18 @@ pub fn run<H: FlightHal + 'static>(
         max_speed_rad_s: max_speed,
         hover_speed_rad_s: hover_speed,
     } = facts;
+    let exposed = addresses.iter().any(|a| exposed_link(a, !simulation));
+    warn_if_unsigned(exposed, signing_key.is_some(), args.require_signing);
     let rt = io_runtime()?;
     let stop = Arc::new(AtomicBool::new(false));
     let control = spawn_control_loop(vehicle, clock, stop.clone(), args.duration)?;
 
     let result: anyhow::Result<()> = rt.block_on(async {
         let (link_tx, link_rx) = tokio::sync::mpsc::channel(bridge::LINK_EVENT_CAPACITY);
-        let opened = open_links(&addresses, link_tx).await?;
+        let limits = link::LinkLimits {
+            tcp_max_clients: args.tcp_max_clients,
+        };
+        let opened = open_links(&addresses, link_tx, limits).await?;
         let log_dir = args.state_dir.join("logs");
         let RunLogs {
             tlog,
@@ -264,6 +285,8 @@ pub fn run<H: FlightHal + 'static>(
             signing_key,
             signing_key_path: Some(key_path.clone()),
             startup_texts,
+            require_signing: args.require_signing,
+            warn_unsigned: exposed,
         };
         let bridge = Bridge::new(
             store_cfg,
@@ -290,6 +313,45 @@ pub fn run<H: FlightHal + 'static>(
     print_timing(&timing)?;
     rt.shutdown_timeout(std::time::Duration::from_millis(200));
     result
+}
+
+/// Whether anyone else may reach `a`: on a real vehicle (`all_network`) every UDP and TCP
+/// link; in the SITL, those on an address other than loopback.
+fn exposed_link(a: &LinkAddress, all_network: bool) -> bool {
+    let host_port = match a {
+        LinkAddress::Serial { .. } => return false,
+        LinkAddress::UdpOut(h)
+        | LinkAddress::UdpIn(h)
+        | LinkAddress::TcpIn(h)
+        | LinkAddress::TcpOut(h) => h,
+    };
+    if all_network {
+        return true;
+    }
+    let host = host_port
+        .rsplit_once(':')
+        .map_or(host_port.as_str(), |(h, _)| h);
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let loopback = host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback());
+    !loopback
+}
+
+/// Says loudly at start that an exposed link takes unsigned commands (or, with
+/// `--require-signing` and no key, that none will be taken over the network yet).
+fn warn_if_unsigned(exposed: bool, keyed: bool, require_signing: bool) {
+    if !exposed || keyed {
+        return;
+    }
+    let w = if require_signing {
+        "--require-signing and no signing key: no command, parameter write or mission is taken over the network until a key is set (SETUP_SIGNING on a serial link, or --signing-key)"
+    } else {
+        "MAVLink is unsigned on a network link: anyone who can send on it as an allowed GCS system id can arm, disarm, set parameters and clear the mission; set a signing key (--signing-key, docs/safety.md) and --require-signing"
+    };
+    tracing::warn!("{w}");
+    eprintln!("warning: {w}");
 }
 
 /// The runtime of the links, the bridge and the logs: two worker threads.
@@ -323,10 +385,11 @@ fn spawn_control_loop<H: FlightHal + 'static>(
 async fn open_links(
     addresses: &[LinkAddress],
     link_tx: tokio::sync::mpsc::Sender<LinkEvent>,
+    limits: link::LinkLimits,
 ) -> anyhow::Result<Vec<(LinkAddress, Option<SocketAddr>)>> {
     let mut opened = Vec::new();
     for a in addresses {
-        let local = link::open(a, link_tx.clone())
+        let local = link::open(a, link_tx.clone(), limits)
             .await
             .with_context(|| format!("opening MAVLink link {a}"))?;
         opened.push((a.clone(), local));
