@@ -478,3 +478,275 @@ def test_small_bad_inputs_are_refused_with_a_reason(tmp_path):
         assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
     finally:
         sitl.stop()
+
+
+# Issue 20's hardening: strangers cannot starve the GCS; descriptors, storage and logs stay bounded;
+# an unsigned link on the network is said and `--require-signing` refuses unsigned changes.
+
+
+def vehicle_rate(m, msg_type, seconds):
+    """Messages of `msg_type` per second of vehicle time (their time_boot_ms) received in
+    `seconds` of wall time, reading everything (a GCS's heartbeat each second)."""
+    stamps = []
+    deadline = time.monotonic() + seconds
+    beat = 0.0
+    while time.monotonic() < deadline:
+        if time.monotonic() >= beat:
+            m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            beat = time.monotonic() + 1.0
+        msg = m.recv_match(blocking=True, timeout=0.1)
+        if msg is not None and msg.get_type() == msg_type and msg.get_srcSystem() == 1:
+            stamps.append(msg.time_boot_ms)
+    if len(stamps) < 2 or stamps[-1] <= stamps[0]:
+        return 0.0
+    return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1000.0)
+
+
+@pytest.mark.alone
+def test_a_gcs_keeps_its_place_and_its_attitude_rate_while_200_stranger_ports_heartbeat(tmp_path):
+    sitl, port = start(tmp_path, "--no-logs", speed=1.0)
+    stop = threading.Event()
+    sent = [0]
+
+    def strangers():
+        socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(200)]
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        mav = M.MAVLink(None, srcSystem=99, srcComponent=1)
+        hb = mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0).pack(mav)
+        while not stop.is_set():
+            # Each port twice a second at least, 200 ports: the 64-place table turns over
+            # many times a second.
+            for s in socks:
+                s.sendto(hb, ("127.0.0.1", port))
+                sent[0] += 1
+            time.sleep(0.05)
+        for s in socks:
+            s.close()
+
+    flood = threading.Thread(target=strangers)
+    try:
+        gcs = client(port, 255)
+        set_rate = 50.0
+        assert command(gcs, M.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 1e6 / set_rate) == M.MAV_RESULT_ACCEPTED
+        quiet = vehicle_rate(gcs, "ATTITUDE", 1.0)
+        flood.start()
+        pause(gcs, 0.5)
+        under = vehicle_rate(gcs, "ATTITUDE", 3.0)
+    finally:
+        stop.set()
+        if flood.is_alive():
+            flood.join()
+        sitl.stop()
+    print(f"ATTITUDE set to {set_rate:.0f} Hz: {quiet:.1f} Hz alone, {under:.1f} Hz (vehicle time) while 200 stranger ports sent {sent[0]} heartbeats")
+    assert sent[0] > 200 * 20
+    assert quiet >= 0.8 * set_rate
+    assert under >= 0.8 * set_rate
+
+
+def open_fds(pid):
+    return len(os.listdir(f"/proc/{pid}/fd"))
+
+
+def test_tcp_connections_beyond_the_cap_are_closed_and_a_parameter_save_still_succeeds(tmp_path):
+    import resource
+
+    tcp = socket.socket()
+    tcp.bind(("127.0.0.1", 0))
+    tcp_port = tcp.getsockname()[1]
+    tcp.close()
+    udp_port = free_udp_port()
+    cap = 16  # the default of --tcp-max-clients
+    sitl = Sitl([f"udpin:127.0.0.1:{udp_port}", f"tcpin:127.0.0.1:{tcp_port}"], tmp_path, extra=["--no-logs"])
+    conns = []
+    try:
+        gcs = client(udp_port, 255)
+        # Descriptors for the stack's own files and the capped clients (at most three each),
+        # and no more: 60 connections beyond the cap would exhaust them.
+        limit = open_fds(sitl.proc.pid) + 3 * cap + 8
+        resource.prlimit(sitl.proc.pid, resource.RLIMIT_NOFILE, (limit, limit))
+        for _ in range(cap + 60):
+            c = socket.create_connection(("127.0.0.1", tcp_port), timeout=5)
+            c.settimeout(3.0)
+            conns.append(c)
+        served = closed = stuck = 0
+        for c in conns:
+            try:
+                data = c.recv(4096)
+            except ConnectionResetError:
+                data = b""
+            except socket.timeout:
+                data = None
+            if data is None:
+                stuck += 1
+            elif data:
+                served += 1
+            else:
+                closed += 1
+        # A parameter save still finds a descriptor for its temporary file.
+        text = statustext(gcs, "not set", timeout=0.1)
+        assert text is None, text
+        assert set_param(gcs, "MIS_TAKEOFF_ALT", 3.75) == pytest.approx(3.75)
+        print(f"{cap + 60} TCP connections: {served} served, {closed} closed by the vehicle, {stuck} left unanswered; the parameter save succeeded")
+        assert (served, closed, stuck) == (cap, 60, 0)
+    finally:
+        for c in conns:
+            c.close()
+        sitl.stop()
+
+
+class Renames:
+    """Counts the files renamed into a directory (inotify IN_MOVED_TO): each atomic save of
+    the parameter file is one. IN_MOVED_FROM is watched too: inotify merges an event with an
+    identical one queued just before it, and the temporary file's leaving keeps them apart."""
+
+    IN_MOVED_FROM = 0x40
+    IN_MOVED_TO = 0x80
+
+    def __init__(self, directory, name):
+        import ctypes
+
+        self.libc = ctypes.CDLL(None, use_errno=True)
+        self.fd = self.libc.inotify_init1(os.O_NONBLOCK)
+        assert self.fd >= 0
+        assert self.libc.inotify_add_watch(self.fd, str(directory).encode(), self.IN_MOVED_FROM | self.IN_MOVED_TO) >= 0
+        self.name = name.encode()
+        self.count = 0
+
+    def poll(self):
+        while True:
+            try:
+                data = os.read(self.fd, 65536)
+            except BlockingIOError:
+                return self.count
+            i = 0
+            while i < len(data):
+                _wd, mask, _cookie, n = struct.unpack_from("iIII", data, i)
+                if mask & self.IN_MOVED_TO and data[i + 16:i + 16 + n].rstrip(b"\0") == self.name:
+                    self.count += 1
+                i += 16 + n
+
+    def close(self):
+        os.close(self.fd)
+
+
+def saved_value(path, name):
+    for line in path.read_text().splitlines():
+        f = line.split()
+        if len(f) >= 4 and f[2] == name:
+            return float(f[3])
+    return None
+
+
+def test_a_parameter_write_flood_is_saved_in_groups_and_each_echo_comes_after_its_save(tmp_path):
+    sitl, port = start(tmp_path, "--no-logs")
+    renames = Renames(tmp_path, "parameters.params")
+    try:
+        gcs = client(port, 255)
+        f = tmp_path / "parameters.params"
+        n = 300
+        values = [round(2.0 + 0.001 * (k + 1), 4) for k in range(n)]
+        echoes = []
+        early = []
+        renames.poll()
+        saves0 = renames.count
+        t0 = time.monotonic()
+        for k, v in enumerate(values):
+            gcs.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", v, M.MAV_PARAM_TYPE_REAL32)
+            # Read what has come; each echo's value must already be on disk (or a later one).
+            while True:
+                p = gcs.recv_match(type="PARAM_VALUE", blocking=k % 10 == 9, timeout=0.01)
+                if p is None:
+                    break
+                if p.param_id == "MIS_TAKEOFF_ALT":
+                    echoes.append(p.param_value)
+                    on_disk = saved_value(f, "MIS_TAKEOFF_ALT")
+                    if on_disk is None or on_disk < p.param_value - 1e-6:
+                        early.append((p.param_value, on_disk))
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline and (not echoes or echoes[-1] != pytest.approx(values[-1])):
+            p = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.1)
+            if p is not None and p.param_id == "MIS_TAKEOFF_ALT":
+                echoes.append(p.param_value)
+        took = time.monotonic() - t0
+        saves = renames.poll() - saves0
+        print(f"{n} PARAM_SETs in {took:.2f} s: {saves} saves of the parameter file, {len(echoes)} echoes and notifications, none before its save")
+        assert not early, early[:5]
+        assert echoes and echoes[-1] == pytest.approx(values[-1])
+        assert saved_value(f, "MIS_TAKEOFF_ALT") == pytest.approx(values[-1])
+        # One save per 100 ms window at most (and the first at once).
+        assert 1 <= saves <= took / 0.1 + 2
+    finally:
+        renames.close()
+        sitl.stop()
+
+
+def test_a_stranger_flood_writes_a_bounded_log_and_says_how_many_lines_it_suppressed(tmp_path, monkeypatch):
+    monkeypatch.setenv("RUST_LOG", "info")
+    sitl, port = start(tmp_path, "--no-logs")
+    sent = 0
+    try:
+        gcs = client(port, 255)
+        mav = M.MAVLink(None, srcSystem=99, srcComponent=1)
+        frames = [
+            mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0).pack(mav),
+            mav.param_set_encode(1, 1, b"MIS_TAKEOFF_ALT", 9.0, M.MAV_PARAM_TYPE_REAL32).pack(mav),
+            mav.mission_clear_all_encode(1, 1, M.MAV_MISSION_TYPE_MISSION).pack(mav),
+            mav.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1).pack(mav),
+        ]
+        socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(8)]
+        for r in range(400):
+            for s in socks:
+                s.sendto(frames[r % len(frames)], ("127.0.0.1", port))
+                sent += 1
+            if r % 50 == 49:
+                pause(gcs, 0.05)
+        pause(gcs, 0.5)
+        assert param(gcs, "MIS_TAKEOFF_ALT") != pytest.approx(9.0)
+        for s in socks:
+            s.close()
+    finally:
+        sitl.stop()
+    import re
+
+    log = [re.sub(r"\x1b\[[0-9;]*m", "", l) for l in (tmp_path / "sitl.log").read_text().splitlines()]
+    refused = [l for l in log if "message refused" in l or "unknown parameter" in l]
+    suppressed = 0
+    for l in log:
+        for part in l.split():
+            if part.startswith("suppressed="):
+                suppressed += int(part.split("=", 1)[1])
+    print(f"{sent} stranger frames: {len(log)} log lines ({len(refused)} of refusals), {suppressed} suppressed lines counted")
+    assert sent == 3200
+    assert len(log) < 200
+    assert suppressed > 1000
+
+
+def test_an_unsigned_link_on_the_network_is_said_and_require_signing_refuses_unsigned_changes(tmp_path):
+    port = free_udp_port()
+    # Bound beyond loopback: anyone on the network may reach it.
+    sitl = Sitl([f"udpin:0.0.0.0:{port}"], tmp_path, extra=["--no-logs", "--require-signing"])
+    try:
+        m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+        m.target_system, m.target_component = 1, 1
+        m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        warning = wait(m, "STATUSTEXT", 5.0, lambda t: "unsigned" in t.text)
+        assert warning is not None and warning.severity == M.MAV_SEVERITY_WARNING, warning
+        # Read-only requests are answered; unsigned changes refused, from the GCS's own id.
+        before = param(m, "MIS_TAKEOFF_ALT")
+        assert before is not None
+        drain(m)
+        m.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", before + 1.0, M.MAV_PARAM_TYPE_REAL32)
+        refusal = statustext(m, "refused")
+        assert refusal is not None and "unsigned" in refusal, refusal
+        assert param(m, "MIS_TAKEOFF_ALT") == pytest.approx(before)
+        assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_DENIED
+        m.mav.mission_clear_all_send(1, 1, M.MAV_MISSION_TYPE_MISSION)
+        ack = wait(m, "MISSION_ACK", 3.0)
+        assert ack is not None and ack.type == M.MAV_MISSION_DENIED
+        assert wait(m, "HEARTBEAT", 3.0, lambda h: h.get_srcSystem() == 1) is not None
+        m.close()
+    finally:
+        sitl.stop()
+    log = (tmp_path / "sitl.log").read_text()
+    assert "warning: --require-signing and no signing key" in log, log

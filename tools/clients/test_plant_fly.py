@@ -66,6 +66,8 @@ def test_the_stack_on_its_real_backends_flies_the_square_through_two_plant_failu
                              capture_output=True, text=True, timeout=200)
         logs = f"\n--- square\n{out.stdout[-3000:]}{out.stderr[-2000:]}\n--- fly\n{fly_log.read_text()[-3000:]}\n--- plant\n{plant_log.read_text()[-3000:]}"
         assert "imported 1 parameters" in fly_log.read_text(), logs
+        # A network link and no signing key on a real vehicle: said loudly at start (issue 20.6).
+        assert "warning: MAVLink is unsigned on a network link" in fly_log.read_text(), logs
         assert out.returncode == 0, logs
         assert "landed and disarmed after losing motors" in out.stdout, logs
         assert "6" in out.stdout and "2" in out.stdout
