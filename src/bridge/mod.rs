@@ -15,7 +15,7 @@
 //! - `commands`: COMMAND_LONG / COMMAND_INT, SET_MODE and the loop's replies;
 //! - `guided`: the PX4 guidance and service commands (reposition, orbit, home, pause,
 //!   motor test, reboot);
-//! - `param_protocol`: PARAM_REQUEST_* / PARAM_SET;
+//! - `param_protocol`: PARAM_REQUEST_* / PARAM_SET; `param_commit`: their saves, in groups;
 //! - `mission_protocol`: mission, fence and rally upload and download;
 //! - `offboard`: SET_POSITION_TARGET_* and SET_ATTITUDE_TARGET;
 //! - `streams`: per-peer telemetry rates and requested messages;
@@ -24,8 +24,9 @@
 //!
 //! And the pure parts: [`auth`] (signing, allowlist), [`frames`] (z-up <-> NED/FRD and the
 //! geodetic origin, the one place), [`modes`] (PX4 custom modes), [`link`] (UDP/TCP/serial
-//! peers), [`telemetry`] (message builders), [`mission`] (item conversion and checks),
-//! [`param_pck`] (ArduPilot's packed parameter list), [`tlog`].
+//! peers; `tcp_server`, the capped TCP server), [`telemetry`] (message builders), [`mission`]
+//! (item conversion and checks), [`param_pck`] (ArduPilot's packed parameter list), [`tlog`],
+//! [`log_limit`] (rate-limited log lines), [`peer_memory`] (returning peers' rates).
 //!
 //! Identity: system 1, component 1 (MAV_COMP_ID_AUTOPILOT1), MAV_TYPE_OCTOROTOR,
 //! MAV_AUTOPILOT_PX4 (so that MAVSDK, QGroundControl and pymavlink decode the PX4 modes).

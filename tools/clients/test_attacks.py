@@ -711,11 +711,9 @@ def test_a_stranger_flood_writes_a_bounded_log_and_says_how_many_lines_it_suppre
 
     log = [re.sub(r"\x1b\[[0-9;]*m", "", l) for l in (tmp_path / "sitl.log").read_text().splitlines()]
     refused = [l for l in log if "message refused" in l or "unknown parameter" in l]
-    suppressed = 0
-    for l in log:
-        for part in l.split():
-            if part.startswith("suppressed="):
-                suppressed += int(part.split("=", 1)[1])
+    # Each kind's count (the line after its interval, or the last report at shutdown), not the
+    # shutdown line's total (log_lines_suppressed).
+    suppressed = sum(int(n) for l in log for n in re.findall(r"\bsuppressed=(\d+)", l))
     print(f"{sent} stranger frames: {len(log)} log lines ({len(refused)} of refusals), {suppressed} suppressed lines counted")
     assert sent == 3200
     assert len(log) < 200
