@@ -42,6 +42,8 @@ mod commands;
 pub use octoftc_hal::frames;
 pub mod ftp;
 mod guided;
+#[cfg(all(test, feature = "sim"))]
+mod hardening_tests;
 pub mod link;
 pub mod log_limit;
 pub mod log_protocol;
