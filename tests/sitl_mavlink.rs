@@ -1006,6 +1006,12 @@ fn a_setpoint_sent_right_before_the_offboard_mode_command_counts_20_times_of_20(
 #[test]
 fn a_runaway_offboard_setpoint_stays_in_the_envelope_hold_stops_it_and_a_nan_disarm_is_refused() {
     let mut s = Sitl::start(8.0, "runaway");
+    // A lab-sized fence (the defaults, 600 m and 120 m, are out of reach in 60 s at the
+    // envelope's speeds): the clamp at the fence is what is measured.
+    for (name, v) in [("GF_MAX_HOR_DIST", 50.0), ("GF_MAX_VER_DIST", 20.0)] {
+        let echo = s.param_set(name, v, MavParamType::MAV_PARAM_TYPE_REAL32);
+        assert_eq!(echo, Some(v), "{name}");
+    }
     s.climb_to_1_m();
     // The runaway: 10 km up and 1e30 m away, in one setpoint.
     let setpoint = local_position_target([1e30, 1e30, -10_000.0]);
@@ -1841,8 +1847,8 @@ fn reposition_flies_to_the_target_and_holds_and_orbit_circles_at_the_asked_radiu
         s.reach([2.0, 1.0, -2.0], 0.15, Duration::from_secs(1)),
         "left the target"
     );
-    // Outside the geofence (50 m): refused, the vehicle stays.
-    let (far_lat, far_lon) = offset_e7(lat0, lon0, 80.0, 0.0);
+    // Outside the geofence (600 m): refused, the vehicle stays.
+    let (far_lat, far_lon) = offset_e7(lat0, lon0, 650.0, 0.0);
     assert_eq!(
         s.reposition([nan, 1.0, nan, nan], (far_lat, far_lon), alt0 + 2.0),
         Some(MavResult::MAV_RESULT_DENIED)

@@ -1185,13 +1185,14 @@ pub static PARAMS: &[ParamDef] = &[
         name: "GF_MAX_HOR_DIST",
         kind: ParamType::Real32,
         group: Group::Geofence,
-        default: 50.0,
+        default: 600.0,
         min: 0.0,
         max: 10000.0,
         unit: "m",
         decimals: 0,
         short: "Max horizontal distance from home",
-        long: "0: no limit.",
+        long: "0: no limit. The default fits a survey 500 m from home with 100 m to spare; PX4 \
+               ships the fence off.",
         effect: Effect::Settings,
         access: at!(settings.envelope.fence_horizontal_m),
         ..PLAIN
@@ -1200,13 +1201,14 @@ pub static PARAMS: &[ParamDef] = &[
         name: "GF_MAX_VER_DIST",
         kind: ParamType::Real32,
         group: Group::Geofence,
-        default: 20.0,
+        default: 120.0,
         min: 0.0,
         max: 10000.0,
         unit: "m",
         decimals: 0,
         short: "Max vertical distance from home",
-        long: "The largest altitude above home; 0: no limit.",
+        long: "The largest altitude above home; 0: no limit. The default is the usual legal \
+               ceiling (120 m); a mission item at it is taken, only one above is refused.",
         effect: Effect::Settings,
         access: at!(settings.envelope.fence_vertical_m),
         ..PLAIN

@@ -4,7 +4,9 @@
 
 /// Speed limits and geofence (PX4's parameter names in brackets; PX4's defaults are for
 /// large outdoor vehicles, ours for a 1.6 kg octorotor flown in a lab or a field, and PX4
-/// leaves the fence off by default where we keep one on).
+/// leaves the fence off by default where we keep one on: sized so that the published MAVSDK
+/// examples' plans and a survey 500 m out and 120 m up fly, and a runaway setpoint still stops
+/// at the usual legal ceiling and within visual range).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Envelope {
     /// Horizontal speed, m/s \[MPC_XY_VEL_MAX\]. Default 2 (PX4 12).
@@ -18,9 +20,12 @@ pub struct Envelope {
     /// vertical limits]. Default 1 (PX4 3): a speed step the position loop can track without
     /// overshooting the speed limit.
     pub max_accel_m_s2: f64,
-    /// Largest horizontal distance from home, m; 0: no limit \[GF_MAX_HOR_DIST\]. Default 50.
+    /// Largest horizontal distance from home, m; 0: no limit \[GF_MAX_HOR_DIST\]. Default
+    /// 600: a survey 500 m from home with 100 m to spare (ArduCopter's FENCE_RADIUS is 300).
     pub fence_horizontal_m: f64,
-    /// Largest altitude above home, m; 0: no limit \[GF_MAX_VER_DIST\]. Default 20.
+    /// Largest altitude above home, m; 0: no limit \[GF_MAX_VER_DIST\]. Default 120: the usual
+    /// legal ceiling (EU open category 120 m, FAA 400 ft); a mission item at 120 m is taken
+    /// (only one above is refused) and a breach is more than 1 m over.
     pub fence_vertical_m: f64,
     /// What a breach does \[GF_ACTION\]: 0 nothing, 1 warning, 2 hold, 3 return to launch,
     /// 5 land (PX4's numbering; PX4's 4, flight termination, is not offered). Default 2.
@@ -34,8 +39,8 @@ impl Default for Envelope {
             max_up_speed_m_s: 1.0,
             max_down_speed_m_s: 0.7,
             max_accel_m_s2: 1.0,
-            fence_horizontal_m: 50.0,
-            fence_vertical_m: 20.0,
+            fence_horizontal_m: 600.0,
+            fence_vertical_m: 120.0,
             fence_action: 2,
         }
     }
@@ -118,6 +123,46 @@ impl Envelope {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_default_fence_takes_the_examples_plans_and_a_survey_and_refuses_beyond_the_ceiling() {
+        use crate::bridge::mission::within_envelope;
+        use octoftc_mission::MissionItem;
+        let e = Envelope::default();
+        let wp = |n: f64, east: f64, up: f64| MissionItem::Waypoint {
+            position_m: [n, east, up],
+            hold_s: 0.0,
+            acceptance_radius_m: 1.0,
+            yaw_rad: None,
+        };
+        // MAVSDK-Python's goto (191 m, 20 m up), mission (25 m up), mission_import (50 m up),
+        // do_orbit (54 m), the 4.x mission (56 m); a survey 500 m out at the 120 m ceiling.
+        for (n, east, up) in [
+            (191.0, 0.0, 20.0),
+            (10.0, 10.0, 25.0),
+            (30.0, 0.0, 50.0),
+            (0.0, 54.0, 10.0),
+            (40.0, 39.0, 10.0),
+            (400.0, 300.0, 120.0),
+        ] {
+            assert!(
+                within_envelope(0, wp(n, east, up), &e).is_ok(),
+                "{n} {east} {up}"
+            );
+        }
+        let (_, why) = within_envelope(3, wp(0.0, 0.0, 125.0), &e).unwrap_err();
+        assert_eq!(
+            why,
+            "item 3: outside geofence, 125 m up > GF_MAX_VER_DIST 120"
+        );
+        let (_, why) = within_envelope(4, wp(601.0, 0.0, 10.0), &e).unwrap_err();
+        assert_eq!(why, "item 4: outside geofence, 601 m > GF_MAX_HOR_DIST 600");
+        // The fence stays on: a runaway is clamped to it.
+        assert_eq!(
+            e.fence_clamp([0.0; 3], [1e30, 0.0, 1e4]),
+            [600.0, 0.0, 120.0]
+        );
+    }
 
     #[test]
     fn a_geofence_action_of_flight_termination_is_refused() {

@@ -500,12 +500,12 @@ mod tests {
         );
 
         let (mut s, _) = hovering();
-        let r = s.handle(reposition(Some([60.0, 0.0]), None, true), &ctx());
+        let r = s.handle(reposition(Some([610.0, 0.0]), None, true), &ctx());
         assert!(
             matches!(r, Reply::Denied(ref w) if w.contains("geofence")),
             "{r:?}"
         );
-        let r = s.handle(reposition(None, Some(25.0), true), &ctx());
+        let r = s.handle(reposition(None, Some(125.0), true), &ctx());
         assert!(
             matches!(r, Reply::Denied(ref w) if w.contains("geofence")),
             "{r:?}"
@@ -542,7 +542,7 @@ mod tests {
         );
         let (mut s, _) = hovering();
         let far = OrbitRequest {
-            centre_m: Some([49.5, 0.0]),
+            centre_m: Some([599.5, 0.0]),
             ..req
         };
         let r = s.handle(Command::Orbit(far), &ctx());
@@ -579,7 +579,7 @@ mod tests {
         let (mut s, pos) = hovering();
         assert_eq!(s.handle(Command::SetHome(None), &ctx()), Reply::Accepted);
         assert_eq!(s.home(), pos);
-        let r = s.handle(Command::SetHome(Some([100.0, 0.0, 0.0])), &ctx());
+        let r = s.handle(Command::SetHome(Some([700.0, 0.0, 0.0])), &ctx());
         assert!(
             matches!(r, Reply::Denied(ref w) if w.contains("geofence")),
             "{r:?}"

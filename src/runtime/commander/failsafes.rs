@@ -381,16 +381,16 @@ mod tests {
     #[test]
     fn a_vehicle_carried_outside_the_geofence_holds_at_its_edge_and_says_so_once() {
         let (mut s, _) = hovering();
-        // Blown 60 m away (the fence is 50 m): the breach action (hold) at the fence.
+        // Blown 610 m away (the fence is 600 m): the breach action (hold) at the fence.
         let mut events = Vec::new();
         for k in 0..50 {
-            let p = [60.0 + 0.01 * k as f64, 0.0, 1.0];
+            let p = [610.0 + 0.01 * k as f64, 0.0, 1.0];
             s.update(12.01 + 0.01 * k as f64, 0.01, p, [0.0; 3]);
             events.extend(s.drain_events());
         }
-        let g = s.update(12.6, 0.01, [60.0, 0.0, 1.0], [0.0; 3]);
+        let g = s.update(12.6, 0.01, [610.0, 0.0, 1.0], [0.0; 3]);
         assert_eq!(s.mode(), FlightMode::Hold);
-        assert!((g.reference.position[0] - 50.0).abs() < 1e-9, "{g:?}");
+        assert!((g.reference.position[0] - 600.0).abs() < 1e-9, "{g:?}");
         let breach = said(&events, "geofence");
         assert_eq!(breach.len(), 1, "{breach:?}");
     }

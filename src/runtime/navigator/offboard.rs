@@ -445,13 +445,14 @@ mod tests {
         };
         s.handle(Command::AttitudeTarget(up), &ctx());
         s.handle(Command::SetMode(FlightMode::Offboard), &ctx());
-        let (g, events) = fly_attitude(&mut s, up, 12.0, 30.0, &mut pos);
+        // 125 s at MPC_Z_VEL_MAX_UP (1 m/s) from 1 m: past the 120 m ceiling.
+        let (g, events) = fly_attitude(&mut s, up, 12.0, 125.0, &mut pos);
         let ceiling = s.home()[2] + s.settings().envelope.fence_vertical_m;
         assert!((g.reference.position[2] - ceiling).abs() < 1e-9, "{g:?}");
         assert_eq!(said(&events, "clamped").len(), 1);
         // Carried beyond it (a gust, a bad estimate): GF_ACTION 2 holds, back at the fence.
         s.handle(Command::AttitudeTarget(up), &ctx());
-        let g = s.update(42.01, 0.01, [0.0, 0.0, ceiling + 2.0], [0.0; 3]);
+        let g = s.update(137.01, 0.01, [0.0, 0.0, ceiling + 2.0], [0.0; 3]);
         assert_eq!(s.mode(), FlightMode::Hold);
         assert_eq!(g.tilt_rad, None);
         assert!(said(&s.drain_events().collect::<Vec<_>>(), "geofence breached").len() == 1);
