@@ -1749,6 +1749,56 @@ pub static PARAMS: &[ParamDef] = &[
         values: &[(-1, "Disabled")],
         ..PLAIN
     }),
+    // The pack the battery telemetry models (runtime::vehicle: 4 cells, 3.5 V empty to 4.2 V
+    // charged per cell, when the HAL has no battery monitor); QGroundControl's PX4 power page
+    // reads the three at connect.
+    fixed(ParamDef {
+        name: "BAT1_N_CELLS",
+        kind: ParamType::Int32,
+        group: Group::Battery,
+        default: 4.0,
+        unit: "",
+        decimals: 0,
+        short: "Number of cells for battery 1",
+        long: "The 4S pack the battery telemetry models (fixed).",
+        ..PLAIN
+    }),
+    fixed(ParamDef {
+        name: "BAT1_V_CHARGED",
+        kind: ParamType::Real32,
+        group: Group::Battery,
+        default: 4.2,
+        unit: "V",
+        decimals: 2,
+        short: "Full cell voltage",
+        long: "Per cell, of the pack the battery telemetry models (fixed).",
+        ..PLAIN
+    }),
+    fixed(ParamDef {
+        name: "BAT1_V_EMPTY",
+        kind: ParamType::Real32,
+        group: Group::Battery,
+        default: 3.5,
+        unit: "V",
+        decimals: 2,
+        short: "Empty cell voltage",
+        long: "Per cell, of the pack the battery telemetry models (fixed).",
+        ..PLAIN
+    }),
+    fixed(ParamDef {
+        name: "SYS_HITL",
+        kind: ParamType::Int32,
+        group: Group::System,
+        default: 0.0,
+        unit: "",
+        decimals: 0,
+        short: "Enable HITL/SIH mode",
+        long:
+            "Not hardware in the loop: `octoftc sitl` is a software simulation and `octoftc fly` \
+               flies real devices (fixed).",
+        values: &[(0, "HITL and SIH disabled")],
+        ..PLAIN
+    }),
     fixed(ParamDef {
         name: "RTL_DESCEND_ALT",
         kind: ParamType::Real32,

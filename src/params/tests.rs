@@ -111,6 +111,10 @@ const SERVED: &[(&str, ParamType)] = &[
     ("COM_FLTMODE5", I),
     ("COM_FLTMODE6", I),
     ("BAT1_SOURCE", I),
+    ("BAT1_N_CELLS", I),
+    ("BAT1_V_CHARGED", R),
+    ("BAT1_V_EMPTY", R),
+    ("SYS_HITL", I),
     ("RTL_DESCEND_ALT", R),
     ("RTL_LAND_DELAY", R),
     ("TRIG_MODE", I),
@@ -119,7 +123,7 @@ const SERVED: &[(&str, ParamType)] = &[
 
 #[test]
 fn the_served_list_is_pinned_names_types_order_and_count() {
-    assert_eq!(PARAMS.len(), 106);
+    assert_eq!(PARAMS.len(), 110);
     assert_eq!(PARAMS.len(), SERVED.len());
     for (i, (p, (name, kind))) in PARAMS.iter().zip(SERVED).enumerate() {
         assert_eq!((p.name, p.kind), (*name, *kind), "parameter {i}");
