@@ -974,8 +974,8 @@ fn offboard_setpoints_fly_the_vehicle_and_set_current_and_change_speed_are_confi
     }
     assert!(reached, "did not reach the offboard setpoint");
     // Still in offboard: the setpoints keep streaming while we wait for a heartbeat, as an
-    // offboard client's must (a pause longer than COM_OF_LOSS_T, 1 s of vehicle time, a
-    // quarter second here at speed 4, rightly drops the vehicle to Hold).
+    // offboard client's must (a pause longer than COM_OF_LOSS_T, 1 s of wall time, rightly
+    // drops the vehicle to Hold).
     let hb = s.heartbeat_streaming(&setpoint, Duration::from_millis(60));
     assert_eq!(hb.custom_mode, 393216, "OFFBOARD");
     s.stop();
@@ -987,13 +987,16 @@ fn a_setpoint_sent_right_before_the_offboard_mode_command_counts_20_times_of_20(
     // millisecond: the setpoint must reach the loop before the mode command does.
     let mut s = Sitl::start(8.0, "offboard-race");
     s.climb_to_1_m();
+    // Setpoints go stale after COM_OF_LOSS_T of wall time: 0.1 s, so that each round is short.
+    let v = s.param_set("COM_OF_LOSS_T", 0.1, MavParamType::MAV_PARAM_TYPE_REAL32);
+    assert_eq!(v, Some(0.1));
     let setpoint = local_position_target([0.0, 0.0, -1.0]);
     let mut accepted = 0;
     for _ in 0..20 {
-        // Hold, then longer than COM_OF_LOSS_T (1 s of vehicle time) without a setpoint: only
-        // the one sent next can make the mode command fresh.
+        // Hold, then longer than COM_OF_LOSS_T (0.1 s of wall time here) without a setpoint:
+        // only the one sent next can make the mode command fresh.
         s.expect_mode(HOLD, MavResult::MAV_RESULT_ACCEPTED);
-        s.read_for(Duration::from_millis(250));
+        s.read_for(Duration::from_millis(150));
         s.send(&setpoint);
         if s.set_mode(OFFBOARD) == Some(MavResult::MAV_RESULT_ACCEPTED) {
             accepted += 1;
@@ -1140,99 +1143,96 @@ fn vehicle_ms(m: &MavMessage) -> Option<u32> {
 /// PX4's AUTO.RTL in HEARTBEAT.custom_mode.
 const AUTO_RTL: u32 = custom_mode(RTL);
 
-#[test]
-fn datalink_loss_returns_to_launch_after_com_dl_loss_t_of_vehicle_time_and_says_so_once() {
-    let mut s = Sitl::start(5.0, "datalink");
-    // A GCS's heartbeat (QGroundControl's and MAVSDK's are of MAV_TYPE_GCS).
-    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+/// A GCS heartbeat (QGroundControl's and MAVSDK's are of MAV_TYPE_GCS).
+fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         mavtype: MavType::MAV_TYPE_GCS,
         autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
         system_status: MavState::MAV_STATE_ACTIVE,
         mavlink_version: 3,
         ..Default::default()
-    });
+    })
+}
+
+/// At `speed`: a 1 Hz heartbeat on the wall clock never trips the datalink failsafe (5 s in
+/// the air), and silence trips it within COM_DL_LOSS_T (2 s) of wall time, said once, then
+/// AUTO.RTL; a heartbeat again is "datalink regained". Returns the wall seconds of silence.
+fn datalink_loss_on_the_wall_clock(speed: f64, name: &str) -> f64 {
+    let mut s = Sitl::start(speed, name);
+    let hb = gcs_heartbeat();
     s.send(&hb);
-    // COM_DL_LOSS_T set over MAVLink (5 s instead of 10: a shorter test); NAV_DLL_ACT 5
-    // (terminate) is refused and the default 2, return to launch, stays.
-    let loss_s = 5.0;
+    // COM_DL_LOSS_T set over MAVLink (INT32, bytewise); NAV_DLL_ACT 5 (terminate) is refused
+    // and the default 2, return to launch, stays.
+    let loss_s = 2.0;
     assert_eq!(
-        s.param_set_int32("COM_DL_LOSS_T", 5),
-        Some(5),
-        "INT32, sent bytewise as PX4 does"
+        s.param_set_int32("COM_DL_LOSS_T", 2),
+        Some(2),
+        "INT32, bytewise"
     );
-    let refused = s.param_set_int32("NAV_DLL_ACT", 5);
-    assert_eq!(refused, Some(2), "NAV_DLL_ACT 5 refused");
+    assert_eq!(
+        s.param_set_int32("NAV_DLL_ACT", 5),
+        Some(2),
+        "NAV_DLL_ACT 5 refused"
+    );
     s.send(&hb);
     s.arm();
     s.send(&hb);
     s.ask_takeoff();
-    // Climb, and hover 3 s at 1 m, with a heartbeat every second of vehicle time (the pace
-    // is the telemetry's time stamps, not the test machine's clock). `last_hb_ms` is the
-    // vehicle time of the telemetry just before the last heartbeat went out: the vehicle
-    // heard it at that time or later.
-    let mut now_ms = 0u32;
-    let mut last_hb_ms = 0u32;
-    let mut up_since_ms = None;
-    let end = Instant::now() + Duration::from_secs(30);
-    while Instant::now() < end {
-        let Some((_, m)) = s.recv() else { continue };
-        now_ms = vehicle_ms(&m).unwrap_or(now_ms);
-        if now_ms >= last_hb_ms + 1000 {
+    // Climb, then 5 s at 1 m, a heartbeat every wall second (as a ground station sends it).
+    let mut last_hb = Instant::now();
+    let mut up_since = None;
+    let end = Instant::now() + Duration::from_secs(40);
+    while Instant::now() < end && up_since.is_none_or(|t: Instant| t.elapsed().as_secs() < 5) {
+        if last_hb.elapsed() >= Duration::from_secs(1) {
             s.send(&hb);
-            last_hb_ms = now_ms;
+            last_hb = Instant::now();
         }
-        if let MavMessage::GLOBAL_POSITION_INT(g) = &m {
-            if g.relative_alt > 900 {
-                up_since_ms.get_or_insert(now_ms);
-            }
-        }
-        if up_since_ms.is_some_and(|t| now_ms > t + 3000) {
-            break;
-        }
-        if let MavMessage::STATUSTEXT(t) = &m {
-            let text = t.text.to_str().unwrap_or("");
-            assert!(!text.contains("datalink"), "with heartbeats: {text}");
-        }
-    }
-    assert!(up_since_ms.is_some(), "never reached 1 m");
-    // Silence: NAV_DLL_ACT after COM_DL_LOSS_T of vehicle time, said once; then AUTO.RTL.
-    let mut said = Vec::new();
-    let mut rtl_ms = None;
-    let end = Instant::now() + Duration::from_secs(15);
-    while Instant::now() < end && rtl_ms.is_none_or(|t| now_ms < t + 2000) {
         let Some((_, m)) = s.recv() else { continue };
-        now_ms = vehicle_ms(&m).unwrap_or(now_ms);
         match &m {
-            MavMessage::STATUSTEXT(t) => {
-                let text = t.text.to_str().unwrap_or("").to_string();
-                if text.contains("datalink") {
-                    said.push((now_ms, t.severity, text));
-                }
+            MavMessage::GLOBAL_POSITION_INT(g) if g.relative_alt > 900 => {
+                up_since.get_or_insert_with(Instant::now);
             }
-            MavMessage::HEARTBEAT(h) if h.custom_mode == AUTO_RTL => {
-                rtl_ms.get_or_insert(now_ms);
+            MavMessage::STATUSTEXT(t) => {
+                let text = t.text.to_str().unwrap_or("");
+                assert!(
+                    !text.contains("datalink"),
+                    "speed {speed}, with heartbeats: {text}"
+                );
             }
             _ => {}
         }
     }
-    let [(said_ms, severity, text)] = &said[..] else {
-        panic!("said once: {said:?}")
+    assert!(up_since.is_some(), "never reached 1 m");
+    // Silence: NAV_DLL_ACT after COM_DL_LOSS_T of wall time, said once; then AUTO.RTL.
+    let mut said = Vec::new();
+    let mut rtl = None;
+    let end = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < end && rtl.is_none_or(|t: Instant| t.elapsed().as_millis() < 500) {
+        let Some((_, m)) = s.recv() else { continue };
+        match &m {
+            MavMessage::STATUSTEXT(t) => {
+                let text = t.text.to_str().unwrap_or("").to_string();
+                if text.contains("datalink") {
+                    said.push((last_hb.elapsed().as_secs_f64(), t.severity, text));
+                }
+            }
+            MavMessage::HEARTBEAT(h) if h.custom_mode == AUTO_RTL => {
+                rtl.get_or_insert_with(Instant::now);
+            }
+            _ => {}
+        }
+    }
+    let [(silent_s, severity, text)] = &said[..] else {
+        panic!("speed {speed}: said once: {said:?}")
     };
     assert_eq!(text, "datalink lost: returning to launch");
     assert_eq!(*severity, MavSeverity::MAV_SEVERITY_CRITICAL);
-    let rtl_ms = rtl_ms.expect("never in AUTO.RTL");
+    assert!(rtl.is_some(), "never in AUTO.RTL");
+    // The heartbeat reached the loop within a step of being sent; the text leaves at once.
     assert!(
-        rtl_ms >= *said_ms,
-        "RTL at {rtl_ms} ms before the text at {said_ms} ms"
+        (loss_s - 0.05..loss_s + 0.3).contains(silent_s),
+        "speed {speed}: declared after {silent_s} s of wall time without a heartbeat"
     );
-    // The text's time is the telemetry just before it (at most a telemetry period early);
-    // the heartbeat was heard at `last_hb_ms` or a few wall milliseconds later.
-    let silent_s = f64::from(said_ms - last_hb_ms) / 1000.0;
-    assert!(
-        (loss_s - 0.2..loss_s + 0.5).contains(&silent_s),
-        "declared after {silent_s} s of vehicle time without a heartbeat"
-    );
-    eprintln!("datalink loss declared {silent_s:.3} s of vehicle time after the last heartbeat");
     // The link comes back: said; the vehicle keeps returning (the operator changes the mode).
     s.send(&hb);
     let regained = s.recv_until(
@@ -1242,6 +1242,26 @@ fn datalink_loss_returns_to_launch_after_com_dl_loss_t_of_vehicle_time_and_says_
     assert!(regained.is_some(), "regaining not said");
     assert!(s.wait_mode(RTL, Duration::from_secs(3)), "not returning");
     s.stop();
+    *silent_s
+}
+
+#[test]
+fn datalink_loss_at_speed_10_is_timed_on_the_wall_clock_a_1_hz_heartbeat_holds_it() {
+    // Before: timed on vehicle time, a 1 Hz heartbeat was 0.1 Hz to the vehicle and tripped
+    // COM_DL_LOSS_T at once (the flapping RTL).
+    let silent = datalink_loss_on_the_wall_clock(10.0, "datalink-10");
+    eprintln!(
+        "speed 10: datalink loss declared {silent:.3} s of wall time after the last heartbeat"
+    );
+}
+
+#[test]
+fn datalink_loss_at_speed_half_is_timed_on_the_wall_clock() {
+    // Before: COM_DL_LOSS_T of vehicle time was twice as long on the wall at speed 0.5.
+    let silent = datalink_loss_on_the_wall_clock(0.5, "datalink-half");
+    eprintln!(
+        "speed 0.5: datalink loss declared {silent:.3} s of wall time after the last heartbeat"
+    );
 }
 
 /// The origin's latitude/longitude (PX4's SITL home) moved `north_m`, `east_m`, as 1e7 integers.
@@ -1675,8 +1695,8 @@ fn offboard_global_int_position_flies_there_and_terrain_altitude_is_refused() {
     let terrain = target(MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT);
     let (_, said) = stream(&mut s, &terrain, Duration::from_millis(150), |_| false);
     // Refused: not a setpoint, so nothing keeps offboard alive and the vehicle falls back.
-    // (COM_OF_LOSS_T is 5 s of vehicle time, 2.5 s of wall time at speed 2.)
-    let (_, more) = stream(&mut s, &terrain, Duration::from_millis(4000), |_| false);
+    // (COM_OF_LOSS_T is 5 s, of wall time.)
+    let (_, more) = stream(&mut s, &terrain, Duration::from_millis(5600), |_| false);
     let all: Vec<_> = said.iter().chain(&more).collect();
     let terrain_said: Vec<_> = all.iter().filter(|t| t.contains("terrain")).collect();
     assert_eq!(terrain_said.len(), 1, "said {all:?}");

@@ -3,6 +3,14 @@
 //! [`PacedClock`] at real time or `speed` times faster, on the monotonic clock, and a
 //! [`LockstepClock`] as fast as possible (tests).
 //!
+//! Links are timed on another clock than the vehicle: a ground station's 1 Hz heartbeat and an
+//! offboard client's setpoints are sent on the wall clock, whatever `--speed` the vehicle runs
+//! at, so their silence (COM_DL_LOSS_T, COM_OF_LOSS_T) is measured on the monotonic wall clock
+//! ([`Clock::link_time_s`]: a paced clock's seconds since its start). In lockstep, where the
+//! driver (a test, a lockstep flight) is the only thing sending, the link's clock is the
+//! driver's: vehicle time. The vehicle's own sources (IMU, position, ESC telemetry) are always
+//! timed on vehicle time.
+//!
 //! A loop that wakes late (a descheduled process) either replays the steps it missed back to
 //! back or skips them. A simulated vehicle replays them: the simulator only moves when the loop
 //! steps, so the replay is what would have happened. Real devices do not wait: the ESCs held
@@ -24,6 +32,11 @@ pub trait Clock: Send {
     /// back to back: none unless the clock drives real devices (see the module notes).
     fn steps_to_skip(&self, _late_us: f64, _dt_s: f64) -> u64 {
         0
+    }
+    /// The time links are timed on, s (see the module notes): None for vehicle time (a
+    /// lockstep driver's clock), else monotonic wall seconds.
+    fn link_time_s(&self) -> Option<f64> {
+        None
     }
 }
 
@@ -107,6 +120,12 @@ impl Clock for PacedClock {
         dt_s / self.speed * 1e6
     }
 
+    /// Wall seconds since the clock started (monotonic, never rebased: a stalled loop does
+    /// not stop a link's silence from counting).
+    fn link_time_s(&self) -> Option<f64> {
+        Some(self.start.elapsed().as_secs_f64())
+    }
+
     fn steps_to_skip(&self, late_us: f64, dt_s: f64) -> u64 {
         let period_us = self.wall_us(dt_s);
         if !(self.skip_missed && late_us.is_finite() && period_us > 0.0) {
@@ -152,6 +171,18 @@ mod tests {
         assert_eq!(devices.steps_to_skip(f64::NAN, 0.004), 0);
         assert_eq!(PacedClock::new(1.0).steps_to_skip(100_000.0, 0.004), 0);
         assert_eq!(LockstepClock.steps_to_skip(100_000.0, 0.004), 0);
+    }
+
+    #[test]
+    fn links_are_timed_on_the_wall_when_paced_and_on_vehicle_time_in_lockstep() {
+        let c = PacedClock::new(10.0);
+        std::thread::sleep(Duration::from_millis(50));
+        let t = c
+            .link_time_s()
+            .expect("a paced clock times links on the wall");
+        // Wall seconds, not vehicle seconds (which would be ten times as many).
+        assert!((0.045..0.3).contains(&t), "{t}");
+        assert_eq!(LockstepClock.link_time_s(), None);
     }
 
     #[test]

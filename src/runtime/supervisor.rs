@@ -131,7 +131,11 @@ pub struct Supervisor {
     /// The vehicle is outside the fence and the breach action was taken.
     pub(super) fence_breached: bool,
     pub(super) sensors: SensorState,
-    /// When a GCS heartbeat last arrived, s (None: never, and no datalink loss is counted).
+    /// The link clock's time, s, when the loop has one (a paced loop: wall seconds; see
+    /// `runtime::clock`); None: vehicle time.
+    pub(super) link_t: Option<f64>,
+    /// When a GCS heartbeat last arrived, link time s (None: never, and no datalink loss is
+    /// counted).
     pub(super) gcs_heard_at: Option<f64>,
     /// The datalink loss was declared (and its action taken) and no heartbeat came since.
     pub(super) datalink_lost: bool,
@@ -180,6 +184,7 @@ impl Supervisor {
             clamp_said: false,
             fence_breached: false,
             sensors: SensorState::default(),
+            link_t: None,
             gcs_heard_at: None,
             datalink_lost: false,
             position_lost: false,
@@ -294,6 +299,17 @@ impl Supervisor {
             yaw: self.yaw_ref,
             limits: self.limits(),
         }
+    }
+
+    /// The link clock's time now (see `runtime::clock`): what a heartbeat's and a setpoint's
+    /// arrival and their silence are measured on. Vehicle time unless the loop set one.
+    pub(crate) fn link_now(&self) -> f64 {
+        self.link_t.unwrap_or(self.t)
+    }
+
+    /// Sets the link clock's time (None: links are timed on vehicle time, as in lockstep).
+    pub fn set_link_time(&mut self, t: Option<f64>) {
+        self.link_t = t.filter(|t| t.is_finite());
     }
 
     /// One step at vehicle time `t` with the estimated position and velocity (earth frame).
@@ -413,6 +429,89 @@ impl Supervisor {
 mod tests {
     use super::*;
     use crate::runtime::test_support::*;
+
+    /// Steps `s` for `link_s` of link time with vehicle time `speed` times as fast (a paced
+    /// SITL at `--speed`), a heartbeat every `heartbeat_s` of link time (0: none); the link
+    /// times at which a text containing `needle` was said. `clocks`: vehicle time, link time,
+    /// the link time of the last heartbeat.
+    fn on_the_link_clock(
+        s: &mut Supervisor,
+        clocks: &mut (f64, f64, f64),
+        speed: f64,
+        link_s: f64,
+        heartbeat_s: f64,
+        needle: &str,
+    ) -> Vec<f64> {
+        let (dt_link, pos) = (0.004 / speed, s.measured());
+        let (end, mut next_hb, mut at) = (clocks.1 + link_s, clocks.1, Vec::new());
+        s.set_link_time(Some(clocks.1));
+        while clocks.1 < end {
+            if heartbeat_s > 0.0 && clocks.1 >= next_hb {
+                s.handle(Command::GcsHeard, &ctx());
+                clocks.2 = clocks.1;
+                next_hb += heartbeat_s;
+            }
+            clocks.0 += 0.004;
+            clocks.1 += dt_link;
+            s.set_link_time(Some(clocks.1));
+            s.update(clocks.0, 0.004, pos, [0.0; 3]);
+            let events: Vec<Event> = s.drain_events().collect();
+            at.extend(said(&events, needle).iter().map(|_| clocks.1));
+        }
+        at
+    }
+
+    #[test]
+    fn the_datalink_is_timed_on_the_link_clock_at_any_speed() {
+        for speed in [10.0, 0.5] {
+            let (mut s, _) = hovering();
+            // Link time starts far from vehicle time (a paced clock's wall seconds).
+            let mut clocks = (12.0, 1000.0, 0.0);
+            // A 1 Hz heartbeat for 30 s of link time: never lost (at speed 10 that is 10 s
+            // of vehicle time between heartbeats, past COM_DL_LOSS_T's 10 s).
+            let lost = on_the_link_clock(&mut s, &mut clocks, speed, 30.0, 1.0, "datalink");
+            assert!(lost.is_empty(), "speed {speed}: {lost:?}");
+            // Silent: lost within COM_DL_LOSS_T (10 s) of link time, once.
+            let heard = clocks.2;
+            let lost = on_the_link_clock(&mut s, &mut clocks, speed, 12.0, 0.0, "datalink lost");
+            let [at] = lost[..] else {
+                panic!("speed {speed}: {lost:?}")
+            };
+            let silent = at - heard;
+            assert!((10.0..10.05).contains(&silent), "speed {speed}: {silent}");
+        }
+    }
+
+    #[test]
+    fn offboard_setpoints_are_timed_on_the_link_clock() {
+        let (mut s, _) = hovering();
+        let sp = Setpoint {
+            velocity_m_s: Some([0.0; 3]),
+            ..Default::default()
+        };
+        let mut clocks = (12.0, 500.0, 0.0);
+        s.set_link_time(Some(clocks.1));
+        s.handle(Command::Setpoint(sp), &ctx());
+        assert_eq!(
+            s.handle(Command::SetMode(FlightMode::Offboard), &ctx()),
+            Reply::Accepted
+        );
+        // At speed 10: 0.9 s of link time (9 s of vehicle time) without a new setpoint is
+        // within COM_OF_LOSS_T (1 s); 0.2 s more is not.
+        let lost = on_the_link_clock(&mut s, &mut clocks, 10.0, 0.9, 0.0, "offboard");
+        assert!(lost.is_empty(), "{lost:?}");
+        assert_eq!(s.mode(), FlightMode::Offboard);
+        let lost = on_the_link_clock(
+            &mut s,
+            &mut clocks,
+            10.0,
+            0.2,
+            0.0,
+            "offboard setpoints lost",
+        );
+        assert_eq!(lost.len(), 1, "{lost:?}");
+        assert!((lost[0] - 501.0).abs() < 0.01, "{lost:?}");
+    }
 
     #[test]
     fn a_reboot_keeps_the_settings_and_the_mission_and_forgets_the_flight() {

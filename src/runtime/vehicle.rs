@@ -784,6 +784,8 @@ impl<H: FlightHal> Vehicle<H> {
             let late_us = clock.wait_until(t);
             // Woken late on real devices: the present step, not a replay of the missed ones.
             self.skip_steps(clock.steps_to_skip(late_us, self.dt));
+            // Links (GCS heartbeats, offboard setpoints) are timed on the clock's link time.
+            self.supervisor.set_link_time(clock.link_time_s());
             let started = Instant::now();
             self.step();
             let compute_us = started.elapsed().as_secs_f64() * 1e6;

@@ -251,6 +251,9 @@ def test_offboard_position_ned_starts_right_after_the_first_setpoint_20_of_20(ve
 
     async def example():
         await take_off(drone, 2.0)
+        # Setpoints go stale after COM_OF_LOSS_T of wall time (whatever the SITL's speed): 0.4 s
+        # here, so that the wait between rounds makes each start a fresh one.
+        await drone.param.set_param_float("COM_OF_LOSS_T", 0.4)
         started = 0
         for k in range(20):
             await drone.offboard.set_position_ned(PositionNedYaw(0.5 * (k % 2), 0.0, -2.0, 0.0))

@@ -48,11 +48,11 @@ impl Supervisor {
             Command::SetMission(items) => self.set_mission(items),
             Command::ChangeSpeed(v) => self.change_speed(v),
             Command::Setpoint(sp) => {
-                self.setpoint = Some((sp, self.t));
+                self.setpoint = Some((sp, self.link_now()));
                 Reply::Accepted
             }
             Command::AttitudeTarget(a) => {
-                self.attitude_target = Some((a, self.t));
+                self.attitude_target = Some((a, self.link_now()));
                 Reply::Accepted
             }
             Command::SetSettings(s) => {
@@ -80,9 +80,9 @@ impl Supervisor {
         }
     }
 
-    /// A GCS heartbeat: the datalink counts from now, and a loss is over.
+    /// A GCS heartbeat: the datalink counts from now (link time), and a loss is over.
     fn gcs_heard(&mut self) -> Reply {
-        self.gcs_heard_at = Some(self.t);
+        self.gcs_heard_at = Some(self.link_now());
         if self.datalink_lost {
             self.datalink_lost = false;
             self.text(Severity::Info, "datalink regained");

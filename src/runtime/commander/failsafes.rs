@@ -107,10 +107,10 @@ impl Supervisor {
         }
     }
 
-    /// How long no GCS heartbeat came beyond COM_DL_LOSS_T, s (None: a GCS was never heard,
-    /// or it was heard recently enough).
+    /// How long no GCS heartbeat came, link time s, when beyond COM_DL_LOSS_T (None: a GCS
+    /// was never heard, or it was heard recently enough).
     pub(crate) fn datalink_silence(&self) -> Option<f64> {
-        let silent = self.t - self.gcs_heard_at?;
+        let silent = self.link_now() - self.gcs_heard_at?;
         (silent > self.settings.failsafes.datalink_loss_s).then_some(silent)
     }
 

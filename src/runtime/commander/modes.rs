@@ -245,7 +245,8 @@ impl Supervisor {
     /// offboard control mode.
     pub(crate) fn fresh_offboard(&self) -> Option<bool> {
         let timeout = self.settings.offboard_timeout_s;
-        let fresh = |at: f64| self.t - at <= timeout;
+        let now = self.link_now();
+        let fresh = |at: f64| now - at <= timeout;
         match (self.setpoint, self.attitude_target) {
             (Some((_, p)), Some((_, a))) if fresh(p.max(a)) => Some(a > p),
             (Some((_, p)), None) if fresh(p) => Some(false),
