@@ -8,7 +8,9 @@
 //! and `parameters.params`; nothing else of the state directory (the signing key!) is reachable.
 //! Paths with `.`/`..` components, symlinks and anything resolving outside a root are refused.
 //! Besides, ArduPilot's `@PARAM/param.pck` ([`super::param_pck`]) is served: a snapshot of the
-//! parameters taken at open, held by the session (not listed, as ArduPilot's is not).
+//! parameters taken at open, held by the session (not listed, as ArduPilot's is not), and so are
+//! the component metadata files `/metadata/general.json` and `/metadata/parameters.json`
+//! ([`super::component_metadata`], what QGroundControl downloads at connect; not listed).
 //! Where we differ from PX4: writes are refused (FileProtected; the opcodes are state-changing in
 //! [`super::auth`] as well), a session id is the client's own (MAVProxy keeps using its number
 //! whatever the ACK says: ArduPilot's behaviour), TerminateSession is always ACKed (idempotent for
@@ -16,6 +18,7 @@
 //! `@PARAM/param.pck` is served (PX4 has no such file: MAVProxy would fall back to
 //! PARAM_REQUEST_LIST only at its next 1 Hz check).
 
+use super::component_metadata;
 use super::param_pck;
 use super::*;
 use std::io::{Read, Seek, SeekFrom};
@@ -183,6 +186,8 @@ enum Node {
     File(PathBuf),
     /// `@PARAM/param.pck` with its query.
     ParamPck(param_pck::Query),
+    /// `/metadata/general.json` or `/metadata/parameters.json` ([`super::component_metadata`]).
+    Metadata(component_metadata::File),
 }
 
 /// What a session reads.
@@ -370,6 +375,11 @@ impl Ftp {
                     return Payload::nak(req, err::FAIL);
                 }
             },
+            Ok(Node::Metadata(file)) => {
+                let b = file.bytes(params);
+                let size = b.len() as u64;
+                (Source::Snapshot(b), size)
+            }
             Ok(_) => return Payload::nak(req, err::FAIL),
             Err(code) => return Payload::nak(req, code),
         };
@@ -447,7 +457,9 @@ impl Ftp {
                 }
                 _ => return Payload::nak(req, err::FILE_NOT_FOUND),
             },
-            Ok(Node::File(_) | Node::ParamPck(_)) => return Payload::nak(req, err::FAIL),
+            Ok(Node::File(_) | Node::ParamPck(_) | Node::Metadata(_)) => {
+                return Payload::nak(req, err::FAIL)
+            }
             Err(code) => return Payload::nak(req, code),
         };
         let start = usize::try_from(req.offset).unwrap_or(usize::MAX);
@@ -492,6 +504,9 @@ impl Ftp {
                 let dir = self.roots.logs.as_deref().ok_or(err::FILE_NOT_FOUND)?;
                 confined(dir, &dir.join(name)).map(Node::File)
             }
+            [component_metadata::DIR, name] => component_metadata::File::named(name)
+                .map(Node::Metadata)
+                .ok_or(err::FILE_NOT_FOUND),
             ["parameters.params"] => {
                 let p = self.roots.params.as_deref().ok_or(err::FILE_NOT_FOUND)?;
                 let dir = p.parent().ok_or(err::FILE_NOT_FOUND)?;

@@ -37,6 +37,7 @@
 mod admission;
 pub mod auth;
 mod commands;
+pub mod component_metadata;
 // The stack's frames and MAVLink's, and the geodetic origin: the HAL's one frames module.
 pub use octoftc_hal::frames;
 pub mod ftp;

@@ -3,6 +3,10 @@
 
 use super::*;
 
+/// COMPONENT_INFORMATION (deprecated) and COMPONENT_METADATA, answered to REQUEST_MESSAGE.
+const MSG_COMPONENT_INFORMATION: u32 = 395;
+const MSG_COMPONENT_METADATA: u32 = 397;
+
 pub(super) struct Stream {
     pub(super) id: u32,
     pub(super) interval_us: i64,
@@ -170,7 +174,10 @@ impl Bridge {
         };
         let known = matches!(
             id,
-            telemetry::MSG_AUTOPILOT_VERSION | telemetry::MSG_PROTOCOL_VERSION
+            telemetry::MSG_AUTOPILOT_VERSION
+                | telemetry::MSG_PROTOCOL_VERSION
+                | MSG_COMPONENT_METADATA
+                | MSG_COMPONENT_INFORMATION
         ) || telemetry::is_streamable(id);
         let result = if !known {
             MavResult::MAV_RESULT_UNSUPPORTED
@@ -214,6 +221,15 @@ impl Bridge {
         let msgs = match id {
             telemetry::MSG_AUTOPILOT_VERSION => vec![self.builder.autopilot_version()],
             telemetry::MSG_PROTOCOL_VERSION => vec![self.builder.protocol_version()],
+            // The general metadata file's CRC and URI (served by FTP, see component_metadata).
+            MSG_COMPONENT_METADATA => vec![component_metadata::component_metadata(
+                &self.store,
+                (t.time_s * 1000.0) as u32,
+            )],
+            MSG_COMPONENT_INFORMATION => vec![component_metadata::component_information(
+                &self.store,
+                (t.time_s * 1000.0) as u32,
+            )],
             _ if telemetry::is_streamable(id) => self.stream(id, &t),
             _ => return false,
         };

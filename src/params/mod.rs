@@ -27,7 +27,9 @@ pub mod validate;
 mod tests;
 
 pub use persist::{backup_path, restore, Restored, END_MARKER};
+pub(crate) use store::crc32_part;
 pub use store::{name_from_bytes, ParamStore};
+pub(crate) use table::QGC_VOLATILE;
 pub use table::{Effect, Group, ParamDef, ParamType, PARAMS, VOLATILE};
 pub use validate::ParamError;
 

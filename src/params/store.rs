@@ -21,7 +21,7 @@ pub fn name_from_bytes(bytes: &[u8]) -> String {
 }
 
 /// CRC-32 without the initial and final inversion (QGC's `QGC::crc32`, PX4's `crc32part`).
-fn crc32_part(mut crc: u32, bytes: &[u8]) -> u32 {
+pub(crate) fn crc32_part(mut crc: u32, bytes: &[u8]) -> u32 {
     for &b in bytes {
         crc ^= u32::from(b);
         for _ in 0..8 {

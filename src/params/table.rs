@@ -190,7 +190,7 @@ impl ParamDef {
 pub const VOLATILE: &[&str] = &["SYS_FAILURE_EN"];
 
 /// Our parameters that QGroundControl's PX4 metadata marks volatile (left out of `_HASH_CHECK`).
-pub(super) const QGC_VOLATILE: &[&str] = &["SENS_DPRES_OFF"];
+pub(crate) const QGC_VOLATILE: &[&str] = &["SENS_DPRES_OFF"];
 
 /// The accessors of a field of the [`Model`]: `at!(config.gains.epsilon)` for an f64,
 /// `at!(u8 settings.envelope.fence_action)` for a code, `at!(bool failure_injection)` for a

@@ -2,7 +2,8 @@
 
 The sequence and the timeouts are QGC's (src/Vehicle/InitialConnectStateMachine.cc,
 ParameterManager.cc, PlanManager.cc, the PX4 plugin's setup components): AUTOPILOT_VERSION,
-PROTOCOL_VERSION (4.x), AVAILABLE_MODES, COMPONENT_METADATA / _INFORMATION, the whole parameter
+PROTOCOL_VERSION (4.x), AVAILABLE_MODES, COMPONENT_METADATA / _INFORMATION (the metadata download
+itself: test_qgc_metadata.py), the whole parameter
 list, the mission, then fence and rally when the capability bits say so, SYSTEM_TIME, gimbal
 manager requests. The test fails on a request QGC would wait for in vain, a parameter QGC's PX4
 plugin reads that is missing or of the wrong type, a vehicle QGC would call not set up, or a
@@ -120,8 +121,8 @@ def test_qgroundcontrols_initial_connect_finds_every_answer_parameter_and_capabi
         else:
             raw = struct.pack("<HHH", pv.version, pv.min_version, pv.max_version)
         assert struct.unpack("<HHH", raw[:6])[2] == 200, "max_version 200: MAVLink 2"
-        # 3.-4. Standard modes, component metadata and information, gimbal manager: refused at
-        # once is fine, silence costs the user 9 s each.
+        # 3.-4. Standard modes, component metadata and information (answered, the download is in
+        # test_qgc_metadata.py), gimbal manager: refused at once is fine, silence costs 9 s each.
         for msg_id, p2 in ((435, 1), (397, 0), (395, 0), (280, 0)):
             result, _ = q.request_message(msg_id, p2)
             assert result is not None, f"REQUEST_MESSAGE {msg_id} unanswered within {ACK_WITHIN_S} s"
