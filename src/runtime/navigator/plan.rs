@@ -51,14 +51,16 @@ impl Plan {
 pub fn follower_landed_state(
     follower: &MissionFollower,
     z: f64,
-    takeoff_altitude_m: f64,
+    _takeoff_altitude_m: f64,
 ) -> Option<LandedState> {
     let item = follower
         .current_item()
         .and_then(|i| follower.plan().items().get(i));
     match item {
         Some(MissionItem::Land) => Some(LandedState::Landing),
-        Some(MissionItem::Takeoff { .. }) if z < 0.5 * takeoff_altitude_m => {
+        // Half way up the takeoff's own altitude (a NAV_TAKEOFF may ask for another than
+        // MIS_TAKEOFF_ALT: with 1 m asked and 2.5 m set, it was "taking off" at 1 m for good).
+        Some(MissionItem::Takeoff { altitude_m }) if z < 0.5 * altitude_m => {
             Some(LandedState::Takeoff)
         }
         _ => None,
