@@ -884,7 +884,7 @@ fn parameters_export_and_import_as_qgroundcontrol_files_and_persist() {
     assert!(text.contains("\tFDI_DROP_RATIO\t0.8"), "{text}");
     let edited = text
         .replace("\tFDI_DROP_RATIO\t0.8", "\tFDI_DROP_RATIO\t0.7")
-        .replace("\tMIS_TAKEOFF_ALT\t1\t", "\tMIS_TAKEOFF_ALT\tnan\t");
+        .replace("\tMIS_TAKEOFF_ALT\t2.5\t", "\tMIS_TAKEOFF_ALT\tnan\t");
     std::fs::write(&file, edited).unwrap();
     // Import (the NaN line is refused, the rest applied), run briefly, and it persists.
     run(&[
@@ -901,7 +901,7 @@ fn parameters_export_and_import_as_qgroundcontrol_files_and_persist() {
         saved.contains("\tFDI_DROP_RATIO\t0.699999988079071"),
         "{saved}"
     );
-    assert!(saved.contains("\tMIS_TAKEOFF_ALT\t1\t"), "{saved}");
+    assert!(saved.contains("\tMIS_TAKEOFF_ALT\t2.5\t"), "{saved}");
 }
 
 #[test]
@@ -1011,7 +1011,13 @@ fn a_runaway_offboard_setpoint_stays_in_the_envelope_hold_stops_it_and_a_nan_dis
     let mut s = Sitl::start(8.0, "runaway");
     // A lab-sized fence (the defaults, 600 m and 120 m, are out of reach in 60 s at the
     // envelope's speeds): the clamp at the fence is what is measured.
-    for (name, v) in [("GF_MAX_HOR_DIST", 50.0), ("GF_MAX_VER_DIST", 20.0)] {
+    // And a lab's envelope: 2 m/s across, 1 m/s up (the defaults are PX4's 3 m/s up and 8 m/s).
+    for (name, v) in [
+        ("GF_MAX_HOR_DIST", 50.0),
+        ("GF_MAX_VER_DIST", 20.0),
+        ("MPC_XY_VEL_MAX", 2.0),
+        ("MPC_Z_VEL_MAX_UP", 1.0),
+    ] {
         let echo = s.param_set(name, v, MavParamType::MAV_PARAM_TYPE_REAL32);
         assert_eq!(echo, Some(v), "{name}");
     }
@@ -1802,7 +1808,7 @@ impl Sitl {
         (h.latitude, h.longitude, h.altitude as f32 / 1000.0)
     }
 
-    /// Arms and takes off to MIS_TAKEOFF_ALT (1 m), ending in Hold.
+    /// Arms and takes off to MIS_TAKEOFF_ALT (2.5 m, PX4's), ending in Hold.
     fn take_off(&mut self) {
         self.arm();
         let nan = f32::NAN;
@@ -1981,7 +1987,10 @@ fn pause_holds_the_mission_and_continue_resumes_it() {
         "pause"
     );
     assert!(s.wait_mode(HOLD, Duration::from_secs(2)), "not in Hold");
-    s.read_for(Duration::from_millis(500));
+    // Paused at up to 1.7 m/s (MPC_XY_CRUISE on a 3 m leg): Hold holds where the pause found
+    // the vehicle, which overshoots by 0.6 m and settles in about 10 s of vehicle time (the
+    // paper's position gains; measured, 2026-12-24), so 12 s before the check.
+    s.read_for(Duration::from_secs(3));
     let a = s.local_ned();
     s.read_for(Duration::from_secs(1));
     let b = s.local_ned();

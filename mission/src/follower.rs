@@ -18,7 +18,7 @@
 
 use serde::Serialize;
 
-use crate::limits::check_speed;
+use crate::limits::{check_speed, Climb};
 use crate::trajectory::distance;
 use crate::{
     MissionError, MissionItem, MissionPlan, Reference, SegmentGenerator, TrajectoryLimits,
@@ -225,7 +225,7 @@ impl MissionFollower {
         match self.phase {
             Phase::Start => {
                 let p = self.reference_now().position;
-                self.start_segment([p[0], p[1], altitude_m], t);
+                self.start_segment_for([p[0], p[1], altitude_m], t, Climb::Takeoff);
                 true
             }
             Phase::Moving { .. } => {
@@ -293,7 +293,7 @@ impl MissionFollower {
         match self.phase {
             Phase::Start => {
                 let p = self.reference_now().position;
-                self.start_segment([p[0], p[1], 0.0], t);
+                self.start_segment_for([p[0], p[1], 0.0], t, Climb::Land);
                 true
             }
             Phase::Moving { .. } => self.complete_if_landed(t, pos),
@@ -318,7 +318,7 @@ impl MissionFollower {
             Phase::Moving { .. } => {
                 if self.segment_reached(pos, DEFAULT_ACCEPTANCE_RADIUS_M) {
                     let p = self.reference_now().position;
-                    self.start_segment([p[0], p[1], 0.0], t);
+                    self.start_segment_for([p[0], p[1], 0.0], t, Climb::Land);
                     self.phase = Phase::Moving { leg: 1 };
                     true
                 } else {
@@ -358,11 +358,18 @@ impl MissionFollower {
     /// Starts a segment from the current reference to `goal`, on the step grid at or before `t`,
     /// and enters the moving phase. Any motion clears `landed`.
     fn start_segment(&mut self, goal: [f64; 3], t: f64) {
+        self.start_segment_for(goal, t, Climb::Other);
+    }
+
+    /// A segment to `goal` at the speeds of `climb` (a takeoff's, a landing's, or the climb and
+    /// sink speeds; the same for the paper's limits).
+    fn start_segment_for(&mut self, goal: [f64; 3], t: f64, climb: Climb) {
         let start = self.reference_now().position;
         let dt = self.limits.step_s;
         let t0 = (t / dt + 1e-6).floor() * dt;
         let t0 = if t0.is_finite() { t0 } else { t };
-        let mut seg = SegmentGenerator::new_unchecked(start, goal, self.limits, t0);
+        let limits = self.limits.along(start, goal, climb);
+        let mut seg = SegmentGenerator::new_unchecked(start, goal, limits, t0);
         seg.advance_to(t, [0.0; 3]);
         self.segment = Some(seg);
         self.phase = Phase::Moving { leg: 0 };

@@ -23,6 +23,34 @@ pub struct TrajectoryLimits {
     pub max_speed_m_s: f64,
     /// dT, the fixed generator step, s. Paper: 0.01.
     pub step_s: f64,
+    /// Separate vertical speeds (guided flight as PX4 flies it: MPC_Z_V_AUTO_UP/DN,
+    /// MPC_TKO_SPEED, MPC_LAND_SPEED); with them `max_speed_m_s` is the horizontal speed.
+    /// None (the paper's flights, and any configuration file: not read or written there):
+    /// `max_speed_m_s` along the segment, whatever its direction.
+    #[serde(skip)]
+    pub vertical: Option<VerticalSpeeds>,
+}
+
+/// Vertical speed limits of guided flight, m/s, each in (0, [`MAX_SPEED_LIMIT_M_S`]].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VerticalSpeeds {
+    /// Climb \[MPC_Z_V_AUTO_UP\].
+    pub up_m_s: f64,
+    /// Sink \[MPC_Z_V_AUTO_DN\].
+    pub down_m_s: f64,
+    /// The climb of a takeoff \[MPC_TKO_SPEED\].
+    pub takeoff_m_s: f64,
+    /// The descent of a landing \[MPC_LAND_SPEED\].
+    pub land_m_s: f64,
+}
+
+/// What a segment is flown for: a takeoff climbs at the takeoff speed, a landing descends at
+/// the landing speed, anything else at the climb and sink speeds ([`VerticalSpeeds`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Climb {
+    Takeoff,
+    Land,
+    Other,
 }
 
 impl Default for TrajectoryLimits {
@@ -31,6 +59,7 @@ impl Default for TrajectoryLimits {
             max_accel_m_s2: 0.2,
             max_speed_m_s: 0.3,
             step_s: 0.01,
+            vertical: None,
         }
     }
 }
@@ -49,7 +78,60 @@ impl TrajectoryLimits {
         check_accel(self.max_accel_m_s2).map_err(|r| invalid("max_accel_m_s2", r))?;
         check_speed(self.max_speed_m_s).map_err(|r| invalid("max_speed_m_s", r))?;
         check_step(self.step_s).map_err(|r| invalid("step_s", r))?;
+        if let Some(v) = self.vertical {
+            for (field, s) in [
+                ("up_m_s", v.up_m_s),
+                ("down_m_s", v.down_m_s),
+                ("takeoff_m_s", v.takeoff_m_s),
+                ("land_m_s", v.land_m_s),
+            ] {
+                check_speed(s).map_err(|r| invalid(field, r))?;
+            }
+        }
         Ok(())
+    }
+
+    /// The limits of one straight segment `start` -> `goal` flown for `climb`: with separate
+    /// vertical speeds, the speed along it is the largest whose horizontal part is within
+    /// `max_speed_m_s` and whose vertical part within the climb or sink speed (a pure climb at
+    /// the climb speed, a level leg at the horizontal speed); without, these limits.
+    pub fn along(self, start: [f64; 3], goal: [f64; 3], climb: Climb) -> Self {
+        let Some(v) = self.vertical else {
+            return self;
+        };
+        let d = [goal[0] - start[0], goal[1] - start[1], goal[2] - start[2]];
+        let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if !(length.is_finite() && length > 1e-9) {
+            return self;
+        }
+        let (h, z) = (d[0].hypot(d[1]) / length, d[2] / length);
+        let up = if climb == Climb::Takeoff {
+            v.takeoff_m_s
+        } else {
+            v.up_m_s
+        };
+        let down = if climb == Climb::Land {
+            v.land_m_s
+        } else {
+            v.down_m_s
+        };
+        let mut speed = f64::INFINITY;
+        if h > 1e-6 {
+            speed = speed.min(self.max_speed_m_s / h);
+        }
+        if z > 1e-6 {
+            speed = speed.min(up / z);
+        } else if z < -1e-6 {
+            speed = speed.min(down / -z);
+        }
+        Self {
+            max_speed_m_s: if speed.is_finite() {
+                speed.clamp(1e-3, MAX_SPEED_LIMIT_M_S)
+            } else {
+                self.max_speed_m_s
+            },
+            ..self
+        }
     }
 
     /// These limits with every invalid field replaced by the paper's value.
@@ -66,6 +148,11 @@ impl TrajectoryLimits {
             max_accel_m_s2: keep(self.max_accel_m_s2, check_accel, d.max_accel_m_s2),
             max_speed_m_s: keep(self.max_speed_m_s, check_speed, d.max_speed_m_s),
             step_s: keep(self.step_s, check_step, d.step_s),
+            vertical: self.vertical.filter(|v| {
+                [v.up_m_s, v.down_m_s, v.takeoff_m_s, v.land_m_s]
+                    .iter()
+                    .all(|s| check_speed(*s).is_ok())
+            }),
         }
     }
 }
@@ -127,6 +214,36 @@ mod tests {
                 .try_into()
                 .unwrap();
         assert_eq!(parsed.trajectory, TrajectoryLimits::default());
+    }
+
+    #[test]
+    fn with_vertical_speeds_a_climb_a_level_leg_and_a_slope_each_keep_their_axis_limit() {
+        let l = TrajectoryLimits {
+            max_speed_m_s: 5.0,
+            vertical: Some(VerticalSpeeds {
+                up_m_s: 3.0,
+                down_m_s: 1.5,
+                takeoff_m_s: 1.5,
+                land_m_s: 0.7,
+            }),
+            ..Default::default()
+        };
+        let o = [0.0; 3];
+        let speed = |goal, climb| l.along(o, goal, climb).max_speed_m_s;
+        assert_eq!(speed([100.0, 0.0, 0.0], Climb::Other), 5.0);
+        assert_eq!(speed([0.0, 0.0, 20.0], Climb::Other), 3.0);
+        assert_eq!(speed([0.0, 0.0, 20.0], Climb::Takeoff), 1.5);
+        assert_eq!(speed([0.0, 0.0, -20.0], Climb::Other), 1.5);
+        assert_eq!(speed([0.0, 0.0, -20.0], Climb::Land), 0.7);
+        // 30 m across and 40 m up: 5 m/s along is 3 across and 4 up; the climb limits it to
+        // 3 m/s up, 3.75 m/s along.
+        assert!((speed([30.0, 0.0, 40.0], Climb::Other) - 3.75).abs() < 1e-12);
+        // The paper's limits (no vertical speeds) are unchanged in every direction.
+        let paper = TrajectoryLimits::default();
+        assert_eq!(paper.along(o, [0.0, 0.0, 9.0], Climb::Takeoff), paper);
+        let mut bad = l;
+        bad.vertical.as_mut().unwrap().land_m_s = f64::NAN;
+        assert!(bad.validate().unwrap_err().to_string().contains("land_m_s"));
     }
 
     #[test]

@@ -959,7 +959,7 @@ mod tests {
         assert_eq!(size, want.len());
         // A change after the open is not seen by this session: a retried read gets the same
         // bytes. A new open sees it.
-        store.set("MIS_TAKEOFF_ALT", 2.5, None).unwrap();
+        store.set("MIS_TAKEOFF_ALT", 3.5, None).unwrap();
         let mut b = req(2, 1, op::BURST_READ_FILE, 0, b"");
         b.size = 100;
         assert!(ftp.handle(A, Instant::now(), &b, &store).is_none());

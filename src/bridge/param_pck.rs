@@ -395,7 +395,7 @@ mod tests {
     #[test]
     fn the_snapshot_holds_every_parameter_as_param_value_sends_it() {
         let mut s = store();
-        s.set("MIS_TAKEOFF_ALT", 2.5, None).unwrap();
+        s.set("MIS_TAKEOFF_ALT", 3.5, None).unwrap();
         s.set("COM_DL_LOSS_T", 12.0, None).unwrap();
         let (magic, num, total, got) = decode(&snapshot(&s, &Query::default()).unwrap());
         assert_eq!(
@@ -411,7 +411,7 @@ mod tests {
         }
         let at = |name| got[s.index_of(name).unwrap()].1;
         assert_eq!(at("COM_DL_LOSS_T"), Value::Int32(12));
-        assert_eq!(at("MIS_TAKEOFF_ALT"), Value::Float(2.5));
+        assert_eq!(at("MIS_TAKEOFF_ALT"), Value::Float(3.5));
         assert_eq!(at("CAL_MAG0_ROT"), Value::Int32(-1), "fixed ones too");
         assert_eq!(at("SYS_FAILURE_EN"), Value::Int32(0), "volatile ones too");
 

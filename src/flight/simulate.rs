@@ -207,7 +207,8 @@ impl LockstepFlight {
         let dt = controller.period_s();
         let pilot = ScenarioPilot::new(spec.scenario, &config)?;
         let (channels, links) = lockstep_channels();
-        // The supervisor settings SITL starts with (`params::Model::of`).
+        // The supervisor settings SITL starts with (`params::Model::of`) but the speeds: the
+        // paper's scenarios fly every motion at the trajectory's limits (0.3 m/s), not PX4's.
         let settings = VehicleSettings {
             trajectory: config.trajectory,
             ..Default::default()

@@ -143,6 +143,11 @@ impl HealthAssessor {
         out
     }
 
+    /// The vehicle's weight, N.
+    pub fn weight_n(&self) -> f64 {
+        self.weight
+    }
+
     pub fn assess(&self, effectiveness: &Vector8) -> HealthStatus {
         let b = self.allocator.effective_b(effectiveness);
         let (peak, rank) = hover_peak_and_rank(&b, self.weight);

@@ -8,6 +8,7 @@
 pub mod adaptive;
 pub mod health;
 pub mod multiplexing;
+pub mod stopping;
 pub mod stsmc;
 
 pub use adaptive::{Adaptive, AdaptiveConfig};

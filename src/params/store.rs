@@ -176,10 +176,10 @@ mod tests {
         ));
         assert_eq!(s.value(i), before);
         assert_eq!(
-            s.set("MIS_TAKEOFF_ALT", 2.5, Some(ParamType::Real32)),
+            s.set("MIS_TAKEOFF_ALT", 3.5, Some(ParamType::Real32)),
             Ok((i, Effect::Settings))
         );
-        assert_eq!(s.model().settings.takeoff_altitude_m, 2.5);
+        assert_eq!(s.model().settings.takeoff_altitude_m, 3.5);
         // The default is the value the store was made with, whatever is set since.
         assert_eq!(s.default_value(i), before);
         assert_eq!(s.clone().default_value(i), before);
@@ -204,7 +204,7 @@ mod tests {
         let h = s.qgc_hash();
         assert_eq!(store().qgc_hash(), h, "the same values give the same hash");
         let before = s.value(s.index_of("MIS_TAKEOFF_ALT").unwrap()).unwrap();
-        s.set("MIS_TAKEOFF_ALT", 2.5, None).unwrap();
+        s.set("MIS_TAKEOFF_ALT", 3.5, None).unwrap();
         assert_ne!(s.qgc_hash(), h);
         s.set("MIS_TAKEOFF_ALT", f64::from(before), None).unwrap();
         assert_eq!(s.qgc_hash(), h);

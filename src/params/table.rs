@@ -10,6 +10,7 @@
 
 use super::Model;
 use crate::ftc::StrategyKind;
+use crate::runtime::AutoSpeeds;
 
 /// Types a parameter can have (MAVLink MAV_PARAM_TYPE numbering in [`ParamType::mav_code`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -251,6 +252,15 @@ const fn fixed(p: ParamDef) -> ParamDef {
 }
 
 const DISABLED_ENABLED: &[(i32, &str)] = &[(0, "Disabled"), (1, "Enabled")];
+
+/// The guided flight speeds a model flies (PX4's where the model has none).
+fn auto(m: &Model) -> AutoSpeeds {
+    m.settings.auto_speeds.unwrap_or(AutoSpeeds::PX4)
+}
+
+fn auto_mut(m: &mut Model) -> &mut AutoSpeeds {
+    m.settings.auto_speeds.get_or_insert(AutoSpeeds::PX4)
+}
 
 fn strategy_code(s: StrategyKind) -> f64 {
     match s {
@@ -855,7 +865,7 @@ pub static PARAMS: &[ParamDef] = &[
         name: "MIS_TAKEOFF_ALT",
         kind: ParamType::Real32,
         group: Group::Mission,
-        default: 1.0,
+        default: 2.5,
         min: 0.2,
         max: 100.0,
         unit: "m",
@@ -1124,13 +1134,14 @@ pub static PARAMS: &[ParamDef] = &[
         name: "MPC_XY_VEL_MAX",
         kind: ParamType::Real32,
         group: Group::MulticopterPosition,
-        default: 2.0,
+        default: 8.0,
         min: 0.1,
         max: 20.0,
         unit: "m/s",
         decimals: 2,
         short: "Maximum horizontal velocity",
-        long: "The largest horizontal speed of an offboard setpoint.",
+        long: "The largest horizontal speed of an offboard setpoint, a reposition and guided \
+               flight (MPC_XY_CRUISE above it flies at it; MAVSDK's set_maximum_speed sets it).",
         effect: Effect::Settings,
         access: at!(settings.envelope.max_xy_speed_m_s),
         ..PLAIN
@@ -1139,13 +1150,13 @@ pub static PARAMS: &[ParamDef] = &[
         name: "MPC_Z_VEL_MAX_UP",
         kind: ParamType::Real32,
         group: Group::MulticopterPosition,
-        default: 1.0,
+        default: 3.0,
         min: 0.1,
         max: 8.0,
         unit: "m/s",
         decimals: 2,
         short: "Maximum ascent velocity",
-        long: "The largest climb rate of an offboard setpoint.",
+        long: "The largest climb rate of an offboard setpoint and of guided flight.",
         effect: Effect::Settings,
         access: at!(settings.envelope.max_up_speed_m_s),
         ..PLAIN
@@ -1154,13 +1165,13 @@ pub static PARAMS: &[ParamDef] = &[
         name: "MPC_Z_VEL_MAX_DN",
         kind: ParamType::Real32,
         group: Group::MulticopterPosition,
-        default: 0.7,
+        default: 1.5,
         min: 0.1,
         max: 4.0,
         unit: "m/s",
         decimals: 2,
         short: "Maximum descent velocity",
-        long: "The largest sink rate of an offboard setpoint.",
+        long: "The largest sink rate of an offboard setpoint and of guided flight.",
         effect: Effect::Settings,
         access: at!(settings.envelope.max_down_speed_m_s),
         ..PLAIN
@@ -1179,6 +1190,100 @@ pub static PARAMS: &[ParamDef] = &[
                separate vertical limits).",
         effect: Effect::Settings,
         access: at!(settings.envelope.max_accel_m_s2),
+        ..PLAIN
+    },
+    ParamDef {
+        name: "MPC_XY_CRUISE",
+        kind: ParamType::Real32,
+        group: Group::MulticopterPosition,
+        default: 5.0,
+        min: 0.1,
+        max: 20.0,
+        unit: "m/s",
+        decimals: 2,
+        short: "Default horizontal velocity in mission",
+        long: "Missions without DO_CHANGE_SPEED, DO_REPOSITION without a speed and returns fly \
+               at it (at most MPC_XY_VEL_MAX). Not the paper's scenarios: `simulate` and \
+               `experiment` fly at TRJ_MAX_VEL.",
+        effect: Effect::Settings,
+        access: Access::Model {
+            get: |m| auto(m).cruise_m_s,
+            set: |m, v| auto_mut(m).cruise_m_s = v,
+        },
+        ..PLAIN
+    },
+    ParamDef {
+        name: "MPC_Z_V_AUTO_UP",
+        kind: ParamType::Real32,
+        group: Group::MulticopterPosition,
+        default: 3.0,
+        min: 0.1,
+        max: 8.0,
+        unit: "m/s",
+        decimals: 2,
+        short: "Automatic ascent velocity",
+        long: "The climb of missions and guided flight (at most MPC_Z_VEL_MAX_UP).",
+        effect: Effect::Settings,
+        access: Access::Model {
+            get: |m| auto(m).up_m_s,
+            set: |m, v| auto_mut(m).up_m_s = v,
+        },
+        ..PLAIN
+    },
+    ParamDef {
+        name: "MPC_Z_V_AUTO_DN",
+        kind: ParamType::Real32,
+        group: Group::MulticopterPosition,
+        default: 1.5,
+        min: 0.1,
+        max: 4.0,
+        unit: "m/s",
+        decimals: 2,
+        short: "Automatic descent velocity",
+        long: "The descent of missions and guided flight above the landing (at most \
+               MPC_Z_VEL_MAX_DN).",
+        effect: Effect::Settings,
+        access: Access::Model {
+            get: |m| auto(m).down_m_s,
+            set: |m, v| auto_mut(m).down_m_s = v,
+        },
+        ..PLAIN
+    },
+    ParamDef {
+        name: "MPC_TKO_SPEED",
+        kind: ParamType::Real32,
+        group: Group::MulticopterPosition,
+        default: 1.5,
+        min: 0.1,
+        max: 5.0,
+        unit: "m/s",
+        decimals: 2,
+        short: "Takeoff climb rate",
+        long: "A takeoff's climb to MIS_TAKEOFF_ALT (at most MPC_Z_VEL_MAX_UP).",
+        effect: Effect::Settings,
+        access: Access::Model {
+            get: |m| auto(m).takeoff_m_s,
+            set: |m, v| auto_mut(m).takeoff_m_s = v,
+        },
+        ..PLAIN
+    },
+    ParamDef {
+        name: "MPC_LAND_SPEED",
+        kind: ParamType::Real32,
+        group: Group::MulticopterPosition,
+        default: 0.7,
+        min: 0.1,
+        max: 0.95,
+        unit: "m/s",
+        decimals: 2,
+        short: "Landing descend rate",
+        long: "The descent of a landing, to the ground (under the simulator's 1 m/s crash \
+               touchdown; at most MPC_Z_VEL_MAX_DN).",
+        effect: Effect::Settings,
+        access: Access::Model {
+            get: |m| auto(m).land_m_s,
+            set: |m, v| auto_mut(m).land_m_s = v,
+        },
         ..PLAIN
     },
     ParamDef {

@@ -67,6 +67,11 @@ const SERVED: &[(&str, ParamType)] = &[
     ("MPC_Z_VEL_MAX_UP", R),
     ("MPC_Z_VEL_MAX_DN", R),
     ("MPC_ACC_HOR", R),
+    ("MPC_XY_CRUISE", R),
+    ("MPC_Z_V_AUTO_UP", R),
+    ("MPC_Z_V_AUTO_DN", R),
+    ("MPC_TKO_SPEED", R),
+    ("MPC_LAND_SPEED", R),
     ("GF_MAX_HOR_DIST", R),
     ("GF_MAX_VER_DIST", R),
     ("GF_ACTION", I),
@@ -123,7 +128,7 @@ const SERVED: &[(&str, ParamType)] = &[
 
 #[test]
 fn the_served_list_is_pinned_names_types_order_and_count() {
-    assert_eq!(PARAMS.len(), 110);
+    assert_eq!(PARAMS.len(), 115);
     assert_eq!(PARAMS.len(), SERVED.len());
     for (i, (p, (name, kind))) in PARAMS.iter().zip(SERVED).enumerate() {
         assert_eq!((p.name, p.kind), (*name, *kind), "parameter {i}");

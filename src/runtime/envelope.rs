@@ -9,12 +9,13 @@
 /// at the usual legal ceiling and within visual range).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Envelope {
-    /// Horizontal speed, m/s \[MPC_XY_VEL_MAX\]. Default 2 (PX4 12).
+    /// Horizontal speed, m/s \[MPC_XY_VEL_MAX\]. Default 8 (PX4 12): see docs/sitl-mavlink.md,
+    /// *Speeds*, for what a failure at this speed leaves.
     pub max_xy_speed_m_s: f64,
-    /// Climb rate, m/s \[MPC_Z_VEL_MAX_UP\]. Default 1 (PX4 3).
+    /// Climb rate, m/s \[MPC_Z_VEL_MAX_UP\]. Default 3 (PX4's).
     pub max_up_speed_m_s: f64,
-    /// Sink rate, m/s \[MPC_Z_VEL_MAX_DN\]. Default 0.7 (PX4 1.5): PX4's landing speed, under
-    /// the 1 m/s at which the simulator calls a touchdown a crash.
+    /// Sink rate, m/s \[MPC_Z_VEL_MAX_DN\]. Default 1.5 (PX4's); landings descend at
+    /// MPC_LAND_SPEED, 0.7, under the 1 m/s at which the simulator calls a touchdown a crash.
     pub max_down_speed_m_s: f64,
     /// Acceleration of the reference, every axis, m/s^2 [MPC_ACC_HOR; PX4 has separate
     /// vertical limits]. Default 1 (PX4 3): a speed step the position loop can track without
@@ -35,9 +36,9 @@ pub struct Envelope {
 impl Default for Envelope {
     fn default() -> Self {
         Self {
-            max_xy_speed_m_s: 2.0,
-            max_up_speed_m_s: 1.0,
-            max_down_speed_m_s: 0.7,
+            max_xy_speed_m_s: 8.0,
+            max_up_speed_m_s: 3.0,
+            max_down_speed_m_s: 1.5,
             max_accel_m_s2: 1.0,
             fence_horizontal_m: 600.0,
             fence_vertical_m: 120.0,

@@ -45,7 +45,7 @@ pub use envelope::Envelope;
 pub use failsafe::FailsafeSettings;
 pub use geofence::{Geofence, Zone};
 pub use hal::{FlightHal, HalKind, InjectError, SimulatedHal, Truth};
-pub use supervisor::{SensorState, Supervisor, VehicleSettings};
+pub use supervisor::{AutoSpeeds, SensorState, Supervisor, VehicleSettings};
 pub use timing::{LoopTiming, TimingSummary};
 pub use vehicle::{lockstep_channels, LockstepLinks};
 pub use vehicle::{LogSample, Vehicle, VehicleChannels, VehicleLinks};

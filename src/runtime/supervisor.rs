@@ -14,7 +14,7 @@ use super::navigator::{Guide, Phase, Start, StepInput, StepOutput, GROUND_ALTITU
 use super::{
     AttitudeTarget, Event, Failsafe, FlightMode, LandedState, MissionState, Setpoint, Severity,
 };
-use octoftc_mission::{MissionItem, Reference, TrajectoryLimits};
+use octoftc_mission::{MissionItem, Reference, TrajectoryLimits, VerticalSpeeds};
 
 /// Settings of the supervisor (MAVLink parameters in brackets). Units in the names.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +41,37 @@ pub struct VehicleSettings {
     pub envelope: Envelope,
     /// Datalink, offboard, position, IMU and battery failsafes.
     pub failsafes: FailsafeSettings,
+    /// Guided, mission, takeoff, land and return speeds as PX4 flies them (the SITL's and a
+    /// real vehicle's: `params::Model`); None: every motion at `trajectory`'s limits (the
+    /// paper's scenarios in `simulate` and `experiment`, 0.3 m/s).
+    pub auto_speeds: Option<AutoSpeeds>,
+}
+
+/// Guided flight's speeds, m/s, PX4's parameters in brackets; each is capped by the envelope's
+/// limit of its axis (PX4 constrains them so too), and the acceleration is the envelope's
+/// \[MPC_ACC_HOR\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoSpeeds {
+    /// Horizontal \[MPC_XY_CRUISE\]: of missions, DO_REPOSITION without a speed, returns.
+    pub cruise_m_s: f64,
+    /// Climb \[MPC_Z_V_AUTO_UP\] and sink \[MPC_Z_V_AUTO_DN\].
+    pub up_m_s: f64,
+    pub down_m_s: f64,
+    /// Takeoff climb \[MPC_TKO_SPEED\] and landing descent \[MPC_LAND_SPEED\].
+    pub takeoff_m_s: f64,
+    pub land_m_s: f64,
+}
+
+impl AutoSpeeds {
+    /// PX4's defaults: 5, 3, 1.5, 1.5 and 0.7 m/s (the landing speed is also under the 1 m/s at
+    /// which the simulator calls a touchdown a crash).
+    pub const PX4: AutoSpeeds = AutoSpeeds {
+        cruise_m_s: 5.0,
+        up_m_s: 3.0,
+        down_m_s: 1.5,
+        takeoff_m_s: 1.5,
+        land_m_s: 0.7,
+    };
 }
 
 impl Default for VehicleSettings {
@@ -55,6 +86,7 @@ impl Default for VehicleSettings {
             descend_speed_m_s: 0.7,
             envelope: Envelope::default(),
             failsafes: FailsafeSettings::default(),
+            auto_speeds: None,
         }
     }
 }
@@ -283,8 +315,22 @@ impl Supervisor {
         ]
     }
 
+    /// The trajectory generator's limits of a mode started now: the auto speeds (each within
+    /// the envelope's limit of its axis) where set, else the trajectory's; a DO_CHANGE_SPEED's
+    /// speed over either.
     pub(crate) fn limits(&self) -> TrajectoryLimits {
         let mut l = self.settings.trajectory;
+        if let Some(a) = self.settings.auto_speeds {
+            let e = &self.settings.envelope;
+            l.max_speed_m_s = a.cruise_m_s.min(e.max_xy_speed_m_s);
+            l.max_accel_m_s2 = e.max_accel_m_s2;
+            l.vertical = Some(VerticalSpeeds {
+                up_m_s: a.up_m_s.min(e.max_up_speed_m_s),
+                down_m_s: a.down_m_s.min(e.max_down_speed_m_s),
+                takeoff_m_s: a.takeoff_m_s.min(e.max_up_speed_m_s),
+                land_m_s: a.land_m_s.min(e.max_down_speed_m_s),
+            });
+        }
         if let Some(v) = self.speed_override {
             l.max_speed_m_s = v;
         }

@@ -29,6 +29,7 @@ def main():
     ap.add_argument("--url", default="udpin:0.0.0.0:14550")
     ap.add_argument("--side", type=float, default=2.0)
     ap.add_argument("--altitude", type=float, default=1.0)
+    ap.add_argument("--speed", type=float, default=0.3)
     ap.add_argument("--failures", default="6,2,4,8")
     ap.add_argument("--timeout", type=float, default=300.0)
     ap.add_argument("--plant-failures", default=None,
@@ -52,6 +53,10 @@ def main():
 
     rel = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     items = [m.mav.mission_item_int_encode(1, 1, 0, rel, MAV.MAV_CMD_NAV_TAKEOFF, 0, 1, 0, 0, 0, math.nan, 0, 0, a.altitude)]
+    # The paper's 0.3 m/s (DO_CHANGE_SPEED, ground speed): without it the vehicle flies PX4's
+    # MPC_XY_CRUISE and the square is over before the failures.
+    items.append(m.mav.mission_item_int_encode(1, 1, 1, MAV.MAV_FRAME_MISSION, MAV.MAV_CMD_DO_CHANGE_SPEED, 0, 1,
+                                               1, a.speed, -1, 0, 0, 0, 0))
     s = a.side
     for n, e in [(0, 0), (s, 0), (s, s), (0, s), (0, 0)]:
         x, y = ll(n, e)
@@ -98,8 +103,8 @@ def main():
             armed = bool(msg.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
         elif kind == "COMMAND_ACK" and msg.command == MAV.MAV_CMD_INJECT_FAILURE:
             print(f"failure injection: {'accepted' if msg.result == MAV.MAV_RESULT_ACCEPTED else f'result {msg.result}'}")
-        elif kind == "MISSION_CURRENT" and 2 <= msg.seq <= 5 and msg.seq not in sides_seen:
-            # Items 2..5 are the sides A-B, B-C, C-D, D-A: one failure per side, 3 s into it
+        elif kind == "MISSION_CURRENT" and 3 <= msg.seq <= 6 and msg.seq not in sides_seen:
+            # Items 3..6 are the sides A-B, B-C, C-D, D-A: one failure per side, 3 s into it
             # (vehicle time, so it works at any --speed).
             sides_seen.add(msg.seq)
             if pending:

@@ -129,9 +129,9 @@ def test_mavproxy_param_set_at_connect_mission_flight_and_log_download(tmp_path)
         # COM_DL_LOSS_T (INT32) goes as REAL32 12.0; its echo is INT32 bytewise.
         m, t_fetch = mp.expect_at(r"Received \d+ parameters.*", LIMIT_S)
         assert "(ftp)" in m.group(0), m.group(0)
-        mp.send("param set MIS_TAKEOFF_ALT 2.5")
+        mp.send("param set MIS_TAKEOFF_ALT 3.5")
         mp.send("param set COM_DL_LOSS_T 12")
-        want = {"MIS_TAKEOFF_ALT": 2.5, "COM_DL_LOSS_T": 12}
+        want = {"MIS_TAKEOFF_ALT": 3.5, "COM_DL_LOSS_T": 12}
         done = {}
         asked = 0.0
         # The echo goes to every link (the observer too); a read now and then in case it was lost.
@@ -151,7 +151,7 @@ def test_mavproxy_param_set_at_connect_mission_flight_and_log_download(tmp_path)
             assert t - t0 <= LIMIT_S, f"{name} set {t - t0:.2f} s after detection (limit {LIMIT_S} s)"
         # Persisted too (the file is written before the echo).
         params = (tmp_path / "parameters.params").read_text()
-        assert "\tMIS_TAKEOFF_ALT\t2.5\t9" in params and "\tCOM_DL_LOSS_T\t12\t6" in params, params
+        assert "\tMIS_TAKEOFF_ALT\t3.5\t9" in params and "\tCOM_DL_LOSS_T\t12\t6" in params, params
         assert not any("Failed to set" in l or "Unable to find" in l for l in mp.lines), "\n".join(mp.lines)
 
         # 2. Mission upload with `wp load`.
@@ -224,7 +224,7 @@ def test_param_pck_decodes_with_mavproxys_own_decoder_to_the_parameter_list(pyma
     from MAVProxy.modules.lib import param_ftp
 
     m, _ = pymav
-    assert decode_param(set_and_echo(m, "MIS_TAKEOFF_ALT", 2.5, MAV.MAV_PARAM_TYPE_REAL32)) == 2.5
+    assert decode_param(set_and_echo(m, "MIS_TAKEOFF_ALT", 3.5, MAV.MAV_PARAM_TYPE_REAL32)) == 3.5
     # The parameter list as PARAM_REQUEST_LIST gives it (PX4 bytewise INT32 decoded).
     m.mav.param_request_list_send(1, 1)
     listed = {}
@@ -255,7 +255,7 @@ def test_param_pck_decodes_with_mavproxys_own_decoder_to_the_parameter_list(pyma
             continue
         defaults = {n.decode(): v for n, v, _ in pdata.defaults}
         changed = {n: v for n, v in defaults.items() if v != listed[n][1]}
-        assert changed == {"MIS_TAKEOFF_ALT": 1.0}, changed
+        assert changed == {"MIS_TAKEOFF_ALT": 2.5}, changed
 
 
 def set_and_echo(m, name, value, ptype):

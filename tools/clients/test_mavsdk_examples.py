@@ -33,11 +33,25 @@ def ne(lat0, lon0, lat, lon):
     return math.radians(lat - lat0) * R, math.radians(lon - lon0) * R * math.cos(math.radians(lat0))
 
 
+# The examples' own distances and altitudes (hundreds of metres, 20-50 m up) fly at this speed.
+FAR_SPEED = 10.0
+
+
 @pytest.fixture
 def vehicle(tmp_path):
     """(SITL, a connected drone with global position and home, home, event loop)."""
+    yield from _vehicle(tmp_path, EXAMPLE_SPEED)
+
+
+@pytest.fixture
+def vehicle_fast(tmp_path):
+    """As `vehicle`, at --speed 10 (PX4's own SITL tests run sped up too)."""
+    yield from _vehicle(tmp_path, FAR_SPEED)
+
+
+def _vehicle(tmp_path, speed):
     port = free_udp_port()
-    sitl = Sitl([f"udpout:127.0.0.1:{port}"], tmp_path, speed=EXAMPLE_SPEED)
+    sitl = Sitl([f"udpout:127.0.0.1:{port}"], tmp_path, speed=speed)
     loop = asyncio.new_event_loop()
 
     async def ready():
@@ -194,7 +208,9 @@ def test_geofence_upload_and_a_breach_is_stopped(vehicle):
             farthest = max(farthest, n)
             if farthest > 7 or (await first(drone.telemetry.velocity_ned())).north_m_s < 0.05 and farthest > 3:
                 break
-        assert farthest < 6.5, f"{farthest:.1f} m north, the fence is at 5 m"
+        # At MPC_XY_CRUISE the vehicle reaches the fence at about 3 m/s (1 m/s^2 from rest over
+        # 5 m) and the breach (1 m of slack) holds it where it is, braking: 2-3 m beyond.
+        assert farthest < 8.5, f"{farthest:.1f} m north, the fence is at 5 m"
         await drone.action.land()
         await wait_landed_disarmed(drone)
 
@@ -363,3 +379,84 @@ def test_all_params_and_firmware_version(vehicle):
         assert getattr(version.flight_sw_version_type, "name", str(version.flight_sw_version_type)).endswith("DEV")
 
     run(loop, example(), 60)
+
+
+# The examples' flights at their own sizes, at --speed 10 (issue 19): goto.py flies 191 m away
+# and 20 m up, mission.py's items are 25 m up, mission_import.py's 50 m up, do_orbit.py's centre
+# 54 m away; a survey 500 m out at 120 m is the fence's other case (src/runtime/envelope.rs).
+GOTO_LAT, GOTO_LON = 47.397606, 8.543060  # goto.py's target, ~191 m from PX4 SITL's home
+
+
+def px4_time(distance_m, cruise=5.0, accel=1.0):
+    """How long a straight leg takes at PX4's cruise speed, accelerating and braking at MPC_ACC_HOR."""
+    return distance_m / cruise + cruise / accel
+
+
+def test_goto_py_191_m_away_20_m_up_arrives_within_the_time_px4s_speeds_give(vehicle_fast):
+    _, drone, home, loop = vehicle_fast
+
+    async def example():
+        await take_off(drone)  # MIS_TAKEOFF_ALT, PX4's 2.5 m, at MPC_TKO_SPEED
+        n, e = ne(home.latitude_deg, home.longitude_deg, GOTO_LAT, GOTO_LON)
+        distance = math.hypot(n, e)
+        assert 185 < distance < 195, distance
+        start = await first(drone.telemetry.position())
+        clock = asyncio.get_running_loop().time
+        await drone.action.goto_location(GOTO_LAT, GOTO_LON, home.absolute_altitude_m + 20.0, 0.0)
+        t0 = clock()
+        async for p in drone.telemetry.position():
+            dn, de = ne(home.latitude_deg, home.longitude_deg, p.latitude_deg, p.longitude_deg)
+            if math.hypot(dn - n, de - e) < 1.0 and abs(p.relative_altitude_m - 20.0) < 1.0:
+                break
+        # Vehicle seconds: the SITL runs FAR_SPEED times the wall clock.
+        vehicle_s = (clock() - t0) * FAR_SPEED
+        # 191 m at 5 m/s with 1 m/s^2 to speed up and to brake: 43 s; 20 % and 3 s to settle.
+        budget = 1.2 * px4_time(distance) + 3.0
+        assert vehicle_s < budget, f"arrived after {vehicle_s:.0f} s of vehicle time, PX4's speeds give {budget:.0f} s"
+        assert start.relative_altitude_m > 2.0
+        await drone.action.land()
+
+    run(loop, example(), 120)
+
+
+def test_mission_py_and_mission_import_altitudes_25_and_50_m_up_and_the_return_altitude(vehicle_fast):
+    _, drone, home, loop = vehicle_fast
+
+    async def example():
+        lat0, lon0 = home.latitude_deg, home.longitude_deg
+        # mission.py's three items, 25 m up, ~40-60 m from home; then one 50 m up (mission_import).
+        items = []
+        for (n, e, alt) in [(33.0, -2.4, 25.0), (33.0, 40.0, 25.0), (0.0, 56.0, 25.0), (20.0, 20.0, 50.0)]:
+            lat, lon = offset(lat0, lon0, n, e)
+            items.append(MissionItem(lat, lon, alt, 10.0, True, float("nan"), float("nan"),
+                                     MissionItem.CameraAction.NONE, float("nan"), float("nan"), 1.0,
+                                     float("nan"), float("nan"), MissionItem.VehicleAction.NONE))
+        # MAVSDK's takeoff and return altitudes (MIS_TAKEOFF_ALT, RTL_RETURN_ALT). Its maximum
+        # speed, MPC_XY_VEL_MAX: set_maximum_speed is gone from both lines (3.15, 4.1), which
+        # set the parameter; here the parameter itself, and set_current_speed below.
+        await drone.action.set_takeoff_altitude(5.0)
+        assert abs(await drone.action.get_takeoff_altitude() - 5.0) < 1e-3
+        await drone.action.set_return_to_launch_altitude(30.0)
+        assert abs(await drone.action.get_return_to_launch_altitude() - 30.0) < 1e-3
+        await drone.param.set_param_float("MPC_XY_VEL_MAX", 6.0)
+        assert abs(await drone.param.get_param_float("MPC_XY_VEL_MAX") - 6.0) < 1e-3
+        await drone.mission.set_return_to_launch_after_mission(True)
+        await drone.mission.upload_mission(MissionPlan(items))
+        top = [0.0]
+
+        async def watch():
+            async for p in drone.telemetry.position():
+                top[0] = max(top[0], p.relative_altitude_m)
+
+        watcher = asyncio.ensure_future(watch())
+        await drone.action.arm()
+        await drone.mission.start_mission()
+        # DO_CHANGE_SPEED in flight (MAVSDK's set_current_speed): taken, capped at MPC_XY_VEL_MAX.
+        await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > 10.0)
+        await drone.action.set_current_speed(4.0)
+        await first(drone.mission.mission_progress(), lambda p: p.current == p.total)
+        await wait_landed_disarmed(drone)
+        watcher.cancel()
+        assert top[0] > 49.0, f"climbed to {top[0]:.1f} m of the last item's 50 m"
+
+    run(loop, example(), 240)

@@ -28,7 +28,8 @@ INT32 = ["SYS_AUTOSTART", "MAV_SYS_ID", "SYS_PARAM_VER", "SYS_HAS_MAG", "CAL_GYR
          "UAVCAN_ENABLE", "BAT1_N_CELLS", "SYS_HITL"]
 REAL32 = ["RTL_RETURN_ALT", "RTL_DESCEND_ALT", "RTL_LAND_DELAY", "COM_RC_LOSS_T", "BAT_LOW_THR", "BAT_CRIT_THR",
           "BAT_EMERGEN_THR", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST", "SENS_DPRES_OFF", "SENS_BOARD_X_OFF",
-          "SENS_BOARD_Y_OFF", "SENS_BOARD_Z_OFF", "BAT1_V_CHARGED", "BAT1_V_EMPTY"]
+          "SENS_BOARD_Y_OFF", "SENS_BOARD_Z_OFF", "BAT1_V_CHARGED", "BAT1_V_EMPTY",
+          "COM_DISARM_LAND", "MPC_LAND_SPEED"]  # the last two: the Safety page
 
 # QGC waits 3 s for a COMMAND_ACK (then retries twice): an answer after 1 s is already a stall.
 ACK_WITHIN_S = 1.0

@@ -158,6 +158,11 @@ impl Supervisor {
         if !(v.is_finite() && v > 0.0 && v <= octoftc_mission::MAX_SPEED_LIMIT_M_S) {
             return Reply::Denied(format!("speed {v} m/s refused: must be in (0, 20]"));
         }
+        // Capped by MPC_XY_VEL_MAX in guided flight at PX4's speeds, as PX4 caps it.
+        let v = match self.settings.auto_speeds {
+            Some(_) => v.min(self.settings.envelope.max_xy_speed_m_s),
+            None => v,
+        };
         self.speed_override = Some(v);
         self.guide.set_max_speed(v);
         self.text(Severity::Info, format!("cruise speed {v:.2} m/s"));

@@ -201,8 +201,24 @@ impl Supervisor {
         if self.jump_counts.len() != self.mission.len() {
             self.jump_counts = vec![0; self.mission.len()];
         }
+        // In guided flight at PX4's speeds a mission's DO_CHANGE_SPEED is capped by
+        // MPC_XY_VEL_MAX, as PX4 caps it (the paper's scenarios fly theirs as given).
+        let cap = self
+            .settings
+            .auto_speeds
+            .map_or(f64::INFINITY, |_| self.settings.envelope.max_xy_speed_m_s);
+        let items = self
+            .mission
+            .iter()
+            .map(|item| match *item {
+                MissionItem::ChangeSpeed { speed_m_s } => MissionItem::ChangeSpeed {
+                    speed_m_s: speed_m_s.min(cap),
+                },
+                other => other,
+            })
+            .collect();
         let request = MissionRequest {
-            items: self.mission.clone(),
+            items,
             seq,
             from_ground: !self.engaged,
             takeoff_altitude_m: self.home[2] + self.settings.takeoff_altitude_m,

@@ -397,16 +397,17 @@ mod tests {
         assert_eq!(g.yaw_rad, 0.3);
         assert!((g.reference.position[2] - z0).abs() < 1e-9);
         assert_eq!(s.mode(), FlightMode::Offboard);
-        // Full thrust: the envelope's climb rate (1 m/s), once the acceleration limit let it.
+        // Full thrust: the envelope's climb rate (3 m/s), once the acceleration limit let it.
         let up = AttitudeTarget {
             thrust: Some(1.0),
             ..a
         };
-        let (g, _) = fly_attitude(&mut s, up, 14.0, 2.0, &mut pos);
-        assert!((g.reference.velocity[2] - 1.0).abs() < 1e-9, "{g:?}");
+        let (g, _) = fly_attitude(&mut s, up, 14.0, 4.0, &mut pos);
+        let climb = s.settings().envelope.max_up_speed_m_s;
+        assert!((g.reference.velocity[2] - climb).abs() < 1e-9, "{g:?}");
         // Throttle ignored: the altitude stops (at the acceleration limit) and is kept.
         let keep = AttitudeTarget { thrust: None, ..a };
-        let (g, _) = fly_attitude(&mut s, keep, 16.0, 2.0, &mut pos);
+        let (g, _) = fly_attitude(&mut s, keep, 18.0, 4.0, &mut pos);
         assert_eq!(g.reference.velocity[2], 0.0);
         // A position setpoint takes over from where the vehicle is, position loop back.
         s.handle(
@@ -416,11 +417,11 @@ mod tests {
             }),
             &ctx(),
         );
-        let g = s.update(18.01, 0.01, pos, [0.0; 3]);
+        let g = s.update(22.01, 0.01, pos, [0.0; 3]);
         assert_eq!(g.tilt_rad, None);
         assert_eq!(s.mode(), FlightMode::Offboard);
         // Lost: COM_OF_LOSS_T later, held (the default action), tilt given back.
-        let g = s.update(19.5, 0.01, pos, [0.0; 3]);
+        let g = s.update(23.5, 0.01, pos, [0.0; 3]);
         assert_eq!(s.mode(), FlightMode::Hold);
         assert_eq!(g.tilt_rad, None);
     }
