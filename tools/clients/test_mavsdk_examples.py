@@ -412,6 +412,8 @@ def test_goto_py_191_m_away_20_m_up_arrives_within_the_time_px4s_speeds_give(veh
         vehicle_s = (clock() - t0) * FAR_SPEED
         # 191 m at 5 m/s with 1 m/s^2 to speed up and to brake: 43 s; 20 % and 3 s to settle.
         budget = 1.2 * px4_time(distance) + 3.0
+        print(f"goto.py: {distance:.0f} m and 20 m up in {vehicle_s:.1f} s of vehicle time (PX4's speeds: "
+              f"{px4_time(distance):.1f} s, budget {budget:.1f} s)")
         assert vehicle_s < budget, f"arrived after {vehicle_s:.0f} s of vehicle time, PX4's speeds give {budget:.0f} s"
         assert start.relative_altitude_m > 2.0
         await drone.action.land()
