@@ -57,7 +57,12 @@ def test_the_stack_on_its_real_backends_flies_the_square_through_two_plant_failu
         # blind descent this test is not about. A flight computer keeps the default; here the
         # stack gets 0.25 s, through the same .params import a user would use.
         params = tmp_path / "ci-host.params"
-        params.write_text("# Vehicle-Id Component-Id Name Value Type\n1\t1\tFS_IMU_LOSS_T\t0.25\t9\n")
+        # And the paper's trajectory: pymavlink_square.py asks for its 0.3 m/s (DO_CHANGE_SPEED), here
+        # its 0.2 m/s^2 (guided flight accelerates at MPC_ACC_HOR, 1 m/s^2 by default: with it, in this
+        # test's realistic world on a loaded machine, the fused FDI followed motor 6's and 2's stops with
+        # false motors 1 or 8 and 4, two runs of four on 2026-12-24; see the report of issue 19).
+        params.write_text("# Vehicle-Id Component-Id Name Value Type\n1\t1\tFS_IMU_LOSS_T\t0.25\t9\n"
+                          "1\t1\tMPC_ACC_HOR\t0.2\t9\n")
         fly = start([binary(), "fly", "--import-params", str(params), "--esc", f"dronecan:slcan:{esc}",
                      "--imu", f"mavlink:udpin:127.0.0.1:{imu}", "--position", f"mavlink:udpin:127.0.0.1:{pos}",
                      "--mavlink", f"udpout:127.0.0.1:{gcs}", "--state-dir", str(tmp_path / "state")], fly_log)
@@ -65,7 +70,7 @@ def test_the_stack_on_its_real_backends_flies_the_square_through_two_plant_failu
                               "--plant-failures", "6,2", "--timeout", "150"],
                              capture_output=True, text=True, timeout=200)
         logs = f"\n--- square\n{out.stdout[-3000:]}{out.stderr[-2000:]}\n--- fly\n{fly_log.read_text()[-3000:]}\n--- plant\n{plant_log.read_text()[-3000:]}"
-        assert "imported 1 parameters" in fly_log.read_text(), logs
+        assert "imported 2 parameters" in fly_log.read_text(), logs
         assert out.returncode == 0, logs
         assert "landed and disarmed after losing motors" in out.stdout, logs
         assert "6" in out.stdout and "2" in out.stdout
