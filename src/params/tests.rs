@@ -67,6 +67,11 @@ const SERVED: &[(&str, ParamType)] = &[
     ("MPC_Z_VEL_MAX_UP", R),
     ("MPC_Z_VEL_MAX_DN", R),
     ("MPC_ACC_HOR", R),
+    ("MPC_XY_CRUISE", R),
+    ("MPC_Z_V_AUTO_UP", R),
+    ("MPC_Z_V_AUTO_DN", R),
+    ("MPC_TKO_SPEED", R),
+    ("MPC_LAND_SPEED", R),
     ("GF_MAX_HOR_DIST", R),
     ("GF_MAX_VER_DIST", R),
     ("GF_ACTION", I),
@@ -111,6 +116,10 @@ const SERVED: &[(&str, ParamType)] = &[
     ("COM_FLTMODE5", I),
     ("COM_FLTMODE6", I),
     ("BAT1_SOURCE", I),
+    ("BAT1_N_CELLS", I),
+    ("BAT1_V_CHARGED", R),
+    ("BAT1_V_EMPTY", R),
+    ("SYS_HITL", I),
     ("RTL_DESCEND_ALT", R),
     ("RTL_LAND_DELAY", R),
     ("TRIG_MODE", I),
@@ -119,7 +128,7 @@ const SERVED: &[(&str, ParamType)] = &[
 
 #[test]
 fn the_served_list_is_pinned_names_types_order_and_count() {
-    assert_eq!(PARAMS.len(), 106);
+    assert_eq!(PARAMS.len(), 115);
     assert_eq!(PARAMS.len(), SERVED.len());
     for (i, (p, (name, kind))) in PARAMS.iter().zip(SERVED).enumerate() {
         assert_eq!((p.name, p.kind), (*name, *kind), "parameter {i}");

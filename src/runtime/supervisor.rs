@@ -14,7 +14,7 @@ use super::navigator::{Guide, Phase, Start, StepInput, StepOutput, GROUND_ALTITU
 use super::{
     AttitudeTarget, Event, Failsafe, FlightMode, LandedState, MissionState, Setpoint, Severity,
 };
-use octoftc_mission::{MissionItem, Reference, TrajectoryLimits};
+use octoftc_mission::{MissionItem, Reference, TrajectoryLimits, VerticalSpeeds};
 
 /// Settings of the supervisor (MAVLink parameters in brackets). Units in the names.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +41,37 @@ pub struct VehicleSettings {
     pub envelope: Envelope,
     /// Datalink, offboard, position, IMU and battery failsafes.
     pub failsafes: FailsafeSettings,
+    /// Guided, mission, takeoff, land and return speeds as PX4 flies them (the SITL's and a
+    /// real vehicle's: `params::Model`); None: every motion at `trajectory`'s limits (the
+    /// paper's scenarios in `simulate` and `experiment`, 0.3 m/s).
+    pub auto_speeds: Option<AutoSpeeds>,
+}
+
+/// Guided flight's speeds, m/s, PX4's parameters in brackets; each is capped by the envelope's
+/// limit of its axis (PX4 constrains them so too), and the acceleration is the envelope's
+/// \[MPC_ACC_HOR\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoSpeeds {
+    /// Horizontal \[MPC_XY_CRUISE\]: of missions, DO_REPOSITION without a speed, returns.
+    pub cruise_m_s: f64,
+    /// Climb \[MPC_Z_V_AUTO_UP\] and sink \[MPC_Z_V_AUTO_DN\].
+    pub up_m_s: f64,
+    pub down_m_s: f64,
+    /// Takeoff climb \[MPC_TKO_SPEED\] and landing descent \[MPC_LAND_SPEED\].
+    pub takeoff_m_s: f64,
+    pub land_m_s: f64,
+}
+
+impl AutoSpeeds {
+    /// PX4's defaults: 5, 3, 1.5, 1.5 and 0.7 m/s (the landing speed is also under the 1 m/s at
+    /// which the simulator calls a touchdown a crash).
+    pub const PX4: AutoSpeeds = AutoSpeeds {
+        cruise_m_s: 5.0,
+        up_m_s: 3.0,
+        down_m_s: 1.5,
+        takeoff_m_s: 1.5,
+        land_m_s: 0.7,
+    };
 }
 
 impl Default for VehicleSettings {
@@ -55,6 +86,7 @@ impl Default for VehicleSettings {
             descend_speed_m_s: 0.7,
             envelope: Envelope::default(),
             failsafes: FailsafeSettings::default(),
+            auto_speeds: None,
         }
     }
 }
@@ -131,7 +163,11 @@ pub struct Supervisor {
     /// The vehicle is outside the fence and the breach action was taken.
     pub(super) fence_breached: bool,
     pub(super) sensors: SensorState,
-    /// When a GCS heartbeat last arrived, s (None: never, and no datalink loss is counted).
+    /// The link clock's time, s, when the loop has one (a paced loop: wall seconds; see
+    /// `runtime::clock`); None: vehicle time.
+    pub(super) link_t: Option<f64>,
+    /// When a GCS heartbeat last arrived, link time s (None: never, and no datalink loss is
+    /// counted).
     pub(super) gcs_heard_at: Option<f64>,
     /// The datalink loss was declared (and its action taken) and no heartbeat came since.
     pub(super) datalink_lost: bool,
@@ -180,6 +216,7 @@ impl Supervisor {
             clamp_said: false,
             fence_breached: false,
             sensors: SensorState::default(),
+            link_t: None,
             gcs_heard_at: None,
             datalink_lost: false,
             position_lost: false,
@@ -278,8 +315,22 @@ impl Supervisor {
         ]
     }
 
+    /// The trajectory generator's limits of a mode started now: the auto speeds (each within
+    /// the envelope's limit of its axis) where set, else the trajectory's; a DO_CHANGE_SPEED's
+    /// speed over either.
     pub(crate) fn limits(&self) -> TrajectoryLimits {
         let mut l = self.settings.trajectory;
+        if let Some(a) = self.settings.auto_speeds {
+            let e = &self.settings.envelope;
+            l.max_speed_m_s = a.cruise_m_s.min(e.max_xy_speed_m_s);
+            l.max_accel_m_s2 = e.max_accel_m_s2;
+            l.vertical = Some(VerticalSpeeds {
+                up_m_s: a.up_m_s.min(e.max_up_speed_m_s),
+                down_m_s: a.down_m_s.min(e.max_down_speed_m_s),
+                takeoff_m_s: a.takeoff_m_s.min(e.max_up_speed_m_s),
+                land_m_s: a.land_m_s.min(e.max_down_speed_m_s),
+            });
+        }
         if let Some(v) = self.speed_override {
             l.max_speed_m_s = v;
         }
@@ -294,6 +345,17 @@ impl Supervisor {
             yaw: self.yaw_ref,
             limits: self.limits(),
         }
+    }
+
+    /// The link clock's time now (see `runtime::clock`): what a heartbeat's and a setpoint's
+    /// arrival and their silence are measured on. Vehicle time unless the loop set one.
+    pub(crate) fn link_now(&self) -> f64 {
+        self.link_t.unwrap_or(self.t)
+    }
+
+    /// Sets the link clock's time (None: links are timed on vehicle time, as in lockstep).
+    pub fn set_link_time(&mut self, t: Option<f64>) {
+        self.link_t = t.filter(|t| t.is_finite());
     }
 
     /// One step at vehicle time `t` with the estimated position and velocity (earth frame).
@@ -413,6 +475,89 @@ impl Supervisor {
 mod tests {
     use super::*;
     use crate::runtime::test_support::*;
+
+    /// Steps `s` for `link_s` of link time with vehicle time `speed` times as fast (a paced
+    /// SITL at `--speed`), a heartbeat every `heartbeat_s` of link time (0: none); the link
+    /// times at which a text containing `needle` was said. `clocks`: vehicle time, link time,
+    /// the link time of the last heartbeat.
+    fn on_the_link_clock(
+        s: &mut Supervisor,
+        clocks: &mut (f64, f64, f64),
+        speed: f64,
+        link_s: f64,
+        heartbeat_s: f64,
+        needle: &str,
+    ) -> Vec<f64> {
+        let (dt_link, pos) = (0.004 / speed, s.measured());
+        let (end, mut next_hb, mut at) = (clocks.1 + link_s, clocks.1, Vec::new());
+        s.set_link_time(Some(clocks.1));
+        while clocks.1 < end {
+            if heartbeat_s > 0.0 && clocks.1 >= next_hb {
+                s.handle(Command::GcsHeard, &ctx());
+                clocks.2 = clocks.1;
+                next_hb += heartbeat_s;
+            }
+            clocks.0 += 0.004;
+            clocks.1 += dt_link;
+            s.set_link_time(Some(clocks.1));
+            s.update(clocks.0, 0.004, pos, [0.0; 3]);
+            let events: Vec<Event> = s.drain_events().collect();
+            at.extend(said(&events, needle).iter().map(|_| clocks.1));
+        }
+        at
+    }
+
+    #[test]
+    fn the_datalink_is_timed_on_the_link_clock_at_any_speed() {
+        for speed in [10.0, 0.5] {
+            let (mut s, _) = hovering();
+            // Link time starts far from vehicle time (a paced clock's wall seconds).
+            let mut clocks = (12.0, 1000.0, 0.0);
+            // A 1 Hz heartbeat for 30 s of link time: never lost (at speed 10 that is 10 s
+            // of vehicle time between heartbeats, past COM_DL_LOSS_T's 10 s).
+            let lost = on_the_link_clock(&mut s, &mut clocks, speed, 30.0, 1.0, "datalink");
+            assert!(lost.is_empty(), "speed {speed}: {lost:?}");
+            // Silent: lost within COM_DL_LOSS_T (10 s) of link time, once.
+            let heard = clocks.2;
+            let lost = on_the_link_clock(&mut s, &mut clocks, speed, 12.0, 0.0, "datalink lost");
+            let [at] = lost[..] else {
+                panic!("speed {speed}: {lost:?}")
+            };
+            let silent = at - heard;
+            assert!((10.0..10.05).contains(&silent), "speed {speed}: {silent}");
+        }
+    }
+
+    #[test]
+    fn offboard_setpoints_are_timed_on_the_link_clock() {
+        let (mut s, _) = hovering();
+        let sp = Setpoint {
+            velocity_m_s: Some([0.0; 3]),
+            ..Default::default()
+        };
+        let mut clocks = (12.0, 500.0, 0.0);
+        s.set_link_time(Some(clocks.1));
+        s.handle(Command::Setpoint(sp), &ctx());
+        assert_eq!(
+            s.handle(Command::SetMode(FlightMode::Offboard), &ctx()),
+            Reply::Accepted
+        );
+        // At speed 10: 0.9 s of link time (9 s of vehicle time) without a new setpoint is
+        // within COM_OF_LOSS_T (1 s); 0.2 s more is not.
+        let lost = on_the_link_clock(&mut s, &mut clocks, 10.0, 0.9, 0.0, "offboard");
+        assert!(lost.is_empty(), "{lost:?}");
+        assert_eq!(s.mode(), FlightMode::Offboard);
+        let lost = on_the_link_clock(
+            &mut s,
+            &mut clocks,
+            10.0,
+            0.2,
+            0.0,
+            "offboard setpoints lost",
+        );
+        assert_eq!(lost.len(), 1, "{lost:?}");
+        assert!((lost[0] - 501.0).abs() < 0.01, "{lost:?}");
+    }
 
     #[test]
     fn a_reboot_keeps_the_settings_and_the_mission_and_forgets_the_flight() {

@@ -2,7 +2,8 @@
 
 The sequence and the timeouts are QGC's (src/Vehicle/InitialConnectStateMachine.cc,
 ParameterManager.cc, PlanManager.cc, the PX4 plugin's setup components): AUTOPILOT_VERSION,
-PROTOCOL_VERSION (4.x), AVAILABLE_MODES, COMPONENT_METADATA / _INFORMATION, the whole parameter
+PROTOCOL_VERSION (4.x), AVAILABLE_MODES, COMPONENT_METADATA / _INFORMATION (the metadata download
+itself: test_qgc_metadata.py), the whole parameter
 list, the mission, then fence and rally when the capability bits say so, SYSTEM_TIME, gimbal
 manager requests. The test fails on a request QGC would wait for in vain, a parameter QGC's PX4
 plugin reads that is missing or of the wrong type, a vehicle QGC would call not set up, or a
@@ -24,10 +25,11 @@ INT32 = ["SYS_AUTOSTART", "MAV_SYS_ID", "SYS_PARAM_VER", "SYS_HAS_MAG", "CAL_GYR
          "RC_MAP_YAW", "RC_MAP_THROTTLE", "RC_MAP_FLAPS", "RC_MAP_AUX1", "RC_MAP_AUX2", "COM_FLTMODE1",
          "COM_FLTMODE2", "COM_FLTMODE3", "COM_FLTMODE4", "COM_FLTMODE5", "COM_FLTMODE6", "BAT1_SOURCE",
          "COM_LOW_BAT_ACT", "NAV_RCL_ACT", "NAV_DLL_ACT", "COM_DL_LOSS_T", "GF_ACTION", "TRIG_MODE",
-         "UAVCAN_ENABLE"]
+         "UAVCAN_ENABLE", "BAT1_N_CELLS", "SYS_HITL"]
 REAL32 = ["RTL_RETURN_ALT", "RTL_DESCEND_ALT", "RTL_LAND_DELAY", "COM_RC_LOSS_T", "BAT_LOW_THR", "BAT_CRIT_THR",
           "BAT_EMERGEN_THR", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST", "SENS_DPRES_OFF", "SENS_BOARD_X_OFF",
-          "SENS_BOARD_Y_OFF", "SENS_BOARD_Z_OFF"]
+          "SENS_BOARD_Y_OFF", "SENS_BOARD_Z_OFF", "BAT1_V_CHARGED", "BAT1_V_EMPTY",
+          "COM_DISARM_LAND", "MPC_LAND_SPEED"]  # the last two: the Safety page
 
 # QGC waits 3 s for a COMMAND_ACK (then retries twice): an answer after 1 s is already a stall.
 ACK_WITHIN_S = 1.0
@@ -120,8 +122,8 @@ def test_qgroundcontrols_initial_connect_finds_every_answer_parameter_and_capabi
         else:
             raw = struct.pack("<HHH", pv.version, pv.min_version, pv.max_version)
         assert struct.unpack("<HHH", raw[:6])[2] == 200, "max_version 200: MAVLink 2"
-        # 3.-4. Standard modes, component metadata and information, gimbal manager: refused at
-        # once is fine, silence costs the user 9 s each.
+        # 3.-4. Standard modes, component metadata and information (answered, the download is in
+        # test_qgc_metadata.py), gimbal manager: refused at once is fine, silence costs 9 s each.
         for msg_id, p2 in ((435, 1), (397, 0), (395, 0), (280, 0)):
             result, _ = q.request_message(msg_id, p2)
             assert result is not None, f"REQUEST_MESSAGE {msg_id} unanswered within {ACK_WITHIN_S} s"

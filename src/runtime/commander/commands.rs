@@ -48,11 +48,11 @@ impl Supervisor {
             Command::SetMission(items) => self.set_mission(items),
             Command::ChangeSpeed(v) => self.change_speed(v),
             Command::Setpoint(sp) => {
-                self.setpoint = Some((sp, self.t));
+                self.setpoint = Some((sp, self.link_now()));
                 Reply::Accepted
             }
             Command::AttitudeTarget(a) => {
-                self.attitude_target = Some((a, self.t));
+                self.attitude_target = Some((a, self.link_now()));
                 Reply::Accepted
             }
             Command::SetSettings(s) => {
@@ -80,9 +80,9 @@ impl Supervisor {
         }
     }
 
-    /// A GCS heartbeat: the datalink counts from now, and a loss is over.
+    /// A GCS heartbeat: the datalink counts from now (link time), and a loss is over.
     fn gcs_heard(&mut self) -> Reply {
-        self.gcs_heard_at = Some(self.t);
+        self.gcs_heard_at = Some(self.link_now());
         if self.datalink_lost {
             self.datalink_lost = false;
             self.text(Severity::Info, "datalink regained");
@@ -158,6 +158,11 @@ impl Supervisor {
         if !(v.is_finite() && v > 0.0 && v <= octoftc_mission::MAX_SPEED_LIMIT_M_S) {
             return Reply::Denied(format!("speed {v} m/s refused: must be in (0, 20]"));
         }
+        // Capped by MPC_XY_VEL_MAX in guided flight at PX4's speeds, as PX4 caps it.
+        let v = match self.settings.auto_speeds {
+            Some(_) => v.min(self.settings.envelope.max_xy_speed_m_s),
+            None => v,
+        };
         self.speed_override = Some(v);
         self.guide.set_max_speed(v);
         self.text(Severity::Info, format!("cruise speed {v:.2} m/s"));
@@ -500,12 +505,12 @@ mod tests {
         );
 
         let (mut s, _) = hovering();
-        let r = s.handle(reposition(Some([60.0, 0.0]), None, true), &ctx());
+        let r = s.handle(reposition(Some([610.0, 0.0]), None, true), &ctx());
         assert!(
             matches!(r, Reply::Denied(ref w) if w.contains("geofence")),
             "{r:?}"
         );
-        let r = s.handle(reposition(None, Some(25.0), true), &ctx());
+        let r = s.handle(reposition(None, Some(125.0), true), &ctx());
         assert!(
             matches!(r, Reply::Denied(ref w) if w.contains("geofence")),
             "{r:?}"
@@ -542,7 +547,7 @@ mod tests {
         );
         let (mut s, _) = hovering();
         let far = OrbitRequest {
-            centre_m: Some([49.5, 0.0]),
+            centre_m: Some([599.5, 0.0]),
             ..req
         };
         let r = s.handle(Command::Orbit(far), &ctx());
@@ -579,7 +584,7 @@ mod tests {
         let (mut s, pos) = hovering();
         assert_eq!(s.handle(Command::SetHome(None), &ctx()), Reply::Accepted);
         assert_eq!(s.home(), pos);
-        let r = s.handle(Command::SetHome(Some([100.0, 0.0, 0.0])), &ctx());
+        let r = s.handle(Command::SetHome(Some([700.0, 0.0, 0.0])), &ctx());
         assert!(
             matches!(r, Reply::Denied(ref w) if w.contains("geofence")),
             "{r:?}"
