@@ -28,6 +28,10 @@ enum Command {
     /// Run the paper's comparison campaign (strategies x scenarios x trials) and report it beside the paper's tables.
     #[cfg(feature = "campaign")]
     Experiment(cli::experiment::ExperimentArgs),
+    /// Check MPC_XY_VEL_MAX's derivation: every set health continues on, lost at full speed
+    /// over a range of seeds, against the derived stopping distance.
+    #[cfg(feature = "campaign")]
+    StoppingCampaign(cli::stopping::StoppingArgs),
     /// Run the stack in real time on the simulated HAL with its MAVLink bridge (like PX4 SITL).
     #[cfg(feature = "sim")]
     Sitl(cli::sitl::SitlArgs),
@@ -51,6 +55,8 @@ fn main() -> ExitCode {
         Some(Command::Simulate(a)) => cli::simulate::run(a),
         #[cfg(feature = "campaign")]
         Some(Command::Experiment(a)) => cli::experiment::run(a),
+        #[cfg(feature = "campaign")]
+        Some(Command::StoppingCampaign(a)) => cli::stopping::run(a),
         #[cfg(feature = "sim")]
         Some(Command::Sitl(a)) => cli::sitl::run(a),
         Some(Command::Fly(a)) => cli::fly::run(a),

@@ -10,6 +10,8 @@ pub mod simulate;
 #[cfg(feature = "sim")]
 pub mod sitl;
 pub mod stack;
+#[cfg(feature = "campaign")]
+pub mod stopping;
 
 #[cfg(feature = "sim")]
 use octoftc::config::Config;

@@ -9,6 +9,10 @@ pub mod metrics;
 pub mod report;
 #[cfg(feature = "sim")]
 pub mod simulate;
+#[cfg(feature = "sim")]
+pub mod stop_after_failure;
+#[cfg(feature = "sim")]
+pub mod stopping_campaign;
 
 pub use controller::{FlightController, Measurements, StepOutput};
 pub use metrics::{AxisErrors, ErrorWindow};
