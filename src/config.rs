@@ -156,6 +156,8 @@ pub struct AllocationConfig {
     pub eta1: f64,
     pub eta2: f64,
     pub iterations: usize,
+    /// Seconds after a newly declared loss during which roll and pitch come before thrust.
+    pub recovery_s: f64,
 }
 
 impl Default for AllocationConfig {
@@ -165,6 +167,7 @@ impl Default for AllocationConfig {
             eta1: a.eta1,
             eta2: a.eta2,
             iterations: a.iterations,
+            recovery_s: a.recovery_s,
         }
     }
 }
@@ -175,6 +178,7 @@ impl AllocationConfig {
             eta1: self.eta1,
             eta2: self.eta2,
             iterations: self.iterations,
+            recovery_s: self.recovery_s,
         }
     }
 }
@@ -407,6 +411,7 @@ impl Config {
         let a = &self.allocation;
         check("allocation.eta1", a.eta1, 0.0, 10.0)?;
         check("allocation.eta2", a.eta2, 0.01, 1.0)?;
+        check("allocation.recovery_s", a.recovery_s, 0.0, 3600.0)?;
         if a.iterations > 20 {
             return Err(format!(
                 "allocation.iterations: must be at most 20, got {}",

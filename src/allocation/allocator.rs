@@ -13,6 +13,11 @@ use octoftc_hal::{Airframe, MOTORS};
 /// times more readily than the other axes.
 const YAW_PRIORITY: f64 = 0.1;
 
+/// Default of [`AntiSaturation::recovery_s`]: long enough for the attitude and the climb back to
+/// settle after an abrupt loss (the paper's attitude loops settle in about a second), short
+/// enough that a set which leaves the vehicle at its limits does not sink for good.
+pub const RECOVERY_S: f64 = 1.5;
+
 /// Effectiveness below which a motor is treated as dead (its column is dropped).
 pub const DEAD_EFFECTIVENESS: f64 = 0.05;
 
@@ -24,6 +29,9 @@ pub struct AntiSaturation {
     pub eta2: f64,
     /// Reweighting passes before the limits are enforced: the paper applies eq. (53) once.
     pub iterations: usize,
+    /// For this long after a newly declared loss, s, roll and pitch come before thrust where
+    /// the three do not fit (see [`Allocator::allocate_prioritised`]); 0: never.
+    pub recovery_s: f64,
 }
 
 impl Default for AntiSaturation {
@@ -32,6 +40,7 @@ impl Default for AntiSaturation {
             eta1: 0.2,
             eta2: 0.8,
             iterations: 1,
+            recovery_s: RECOVERY_S,
         }
     }
 }
@@ -109,6 +118,11 @@ impl Allocator {
 
     pub fn b(&self) -> &Matrix4x8 {
         &self.b
+    }
+
+    /// How long roll and pitch come before thrust after a newly declared loss, s.
+    pub fn recovery_s(&self) -> f64 {
+        self.anti.recovery_s
     }
 
     pub fn max_force(&self) -> f64 {
@@ -203,6 +217,23 @@ impl Allocator {
         w_inv: &Vector8,
         prepared: Option<&PreparedSolve>,
     ) -> Allocation {
+        self.allocate_prioritised(demand, effectiveness, w_inv, prepared, false)
+    }
+
+    /// [`allocate`](Self::allocate), and with `attitude_first`, where thrust, roll and pitch do
+    /// not fit together, roll and pitch first: the thrust closest to the demand at which they
+    /// fit, no lower than the motors' mid-range thrust (below it less thrust frees no torque),
+    /// then as much yaw as the motors left free can give. Just after an abrupt loss the
+    /// vehicle falls a little rather than tilting away: a tilted vehicle loses its lift and its
+    /// position, a level one only height, which the climb back restores.
+    pub fn allocate_prioritised(
+        &self,
+        demand: &Vector4,
+        effectiveness: &Vector8,
+        w_inv: &Vector8,
+        prepared: Option<&PreparedSolve>,
+        attitude_first: bool,
+    ) -> Allocation {
         let mut w_inv = self.used(effectiveness, w_inv);
         // A solve prepared for other motors is of no use.
         let prepared = prepared.filter(|p| p.effectiveness == *effectiveness);
@@ -258,7 +289,7 @@ impl Allocator {
         let first = self.finish(&b, physical, whole.forces);
         // Errors compared in scaled units too: relative to each axis's authority.
         let scaled = |a: &Allocation| a.unallocated.component_mul(&self.row_scale);
-        if scaled(&first).norm() <= tol || yaw == 0.0 {
+        if scaled(&first).norm() <= tol || (yaw == 0.0 && !attitude_first) {
             return first;
         }
         let first = (!whole.gave_up).then_some(first);
@@ -273,7 +304,24 @@ impl Allocator {
             _ => without,
         };
         if err(&without) >= tol {
-            return best;
+            if !attitude_first {
+                return best;
+            }
+            let (level, fits) = self.roll_pitch_first(&b, &reduced, &base, tol);
+            if !fits {
+                // Roll and pitch fit at no thrust: whichever comes closer to them.
+                let level = self.finish(&b, physical, level.forces);
+                let rp = |a: &Allocation| scaled(a).fixed_rows::<2>(1).norm();
+                return if rp(&level) + 1e-12 < rp(&best) {
+                    level
+                } else {
+                    best
+                };
+            }
+            let Some(free) = level.free else {
+                return self.finish(&b, physical, level.forces);
+            };
+            return self.finish(&b, physical, self.add_yaw(&b, yaw, level.forces, free));
         }
         let Some(free) = part.free else { return best };
         let with = self.finish(&b, physical, self.add_yaw(&b, yaw, part.forces, free));
@@ -282,6 +330,49 @@ impl Allocator {
         } else {
             best
         }
+    }
+
+    /// Roll and pitch before thrust (scaled units, `reduced` without yaw): the largest thrust
+    /// between the motors' mid-range thrust and the demand's at which roll and pitch are met,
+    /// by bisection (the thrusts at which they fit form an interval: the feasible set is
+    /// convex); with `false`, the mid-range one, where they do not fit even there.
+    fn roll_pitch_first(
+        &self,
+        b: &Matrix4x8,
+        reduced: &Vector4,
+        base: &WeightedLeastNorm,
+        tol: f64,
+    ) -> (Redistribution, bool) {
+        let w = base.w_inv();
+        let mid = 0.5 * (self.f_max + self.f_min);
+        let t_mid: f64 = (0..MOTORS)
+            .filter(|&i| w[i] > 0.0)
+            .map(|i| b[(0, i)] * mid)
+            .sum();
+        let at = |t: f64| {
+            let mut d = *reduced;
+            d[0] = t;
+            let r = self.redistribute(b, &d, base, base.forces(b, &d), false);
+            let got = self.finish(b, &Vector4::zeros(), r.forces).achieved;
+            (r, d - got.component_mul(&self.row_scale))
+        };
+        let (low, missed) = at(t_mid.min(reduced[0]));
+        let fits = |m: &Vector4| m.fixed_rows::<3>(0).norm() < tol;
+        if !fits(&missed) {
+            return (low, false);
+        }
+        let (mut ok, mut bad, mut best) = (t_mid.min(reduced[0]), reduced[0], low);
+        // 12 halvings: the thrust to 1/4096 of the interval (under 0.1 % of the weight).
+        for _ in 0..12 {
+            let t = 0.5 * (ok + bad);
+            let (r, missed) = at(t);
+            if fits(&missed) {
+                (ok, best) = (t, r);
+            } else {
+                bad = t;
+            }
+        }
+        (best, true)
     }
 
     /// Adds up to `yaw` of yaw torque to `forces` along the solve of the motors left free, a
@@ -587,5 +678,76 @@ mod tests {
                 "failed {failed:?}: thrust {thrust:.3} vs roll {roll:.3} of authority"
             );
         }
+    }
+
+    /// The four bottom motors lost: thrust near the top four's limit and a roll demand.
+    fn four_bottom_lost_overloaded(a: &Airframe) -> (Vector8, Vector8, Vector4) {
+        let mut eff = Vector8::repeat(1.0);
+        for m in [1, 3, 5, 7] {
+            eff[m - 1] = 0.0;
+        }
+        let w = Allocator::weights_from_effectiveness(&eff);
+        // All four top motors at their limit give this much thrust (lone rotors, alpha -> 1).
+        let full = 4.0 * a.max_motor_force_n;
+        (eff, w, Vector4::new(1.05 * full, 0.4, -0.3, 0.0))
+    }
+
+    #[test]
+    fn just_after_a_loss_roll_and_pitch_come_before_thrust() {
+        let (a, al) = paper();
+        let (eff, w, v) = four_bottom_lost_overloaded(&a);
+        let balanced = al.allocate_prioritised(&v, &eff, &w, None, false);
+        let level = al.allocate_prioritised(&v, &eff, &w, None, true);
+        // Balanced: the relative errors are traded, roll and pitch pay part.
+        assert!(
+            balanced.unallocated.fixed_rows::<2>(1).norm() > 1e-3,
+            "{balanced:?}"
+        );
+        // Attitude first: roll and pitch met, the thrust short instead.
+        assert!(
+            level.unallocated.fixed_rows::<2>(1).norm() < 1e-6,
+            "{level:?}"
+        );
+        assert!(level.unallocated[0] > 0.0);
+        assert!(level
+            .forces
+            .iter()
+            .all(|f| *f <= a.max_motor_force_n + 1e-12 && *f >= 0.0));
+        // The thrust kept is the most at which roll and pitch still fit: 1 % more does not.
+        let more = Vector4::new(level.achieved[0] + 0.01 * a.weight_n(), v[1], v[2], 0.0);
+        let tried = al.allocate_prioritised(&more, &eff, &w, None, false);
+        assert!(
+            tried.unallocated.fixed_rows::<3>(0).norm() > 1e-6,
+            "{tried:?}"
+        );
+    }
+
+    #[test]
+    fn a_demand_that_fits_is_allocated_the_same_whatever_the_priority() {
+        let (a, al) = paper();
+        let mut eff = Vector8::repeat(1.0);
+        eff[5] = 0.0;
+        let w = Allocator::weights_from_effectiveness(&eff);
+        for v in [
+            Vector4::new(a.weight_n(), 0.0, 0.0, 0.0),
+            Vector4::new(1.2 * a.weight_n(), 0.3, -0.2, 0.01),
+        ] {
+            let balanced = al.allocate_prioritised(&v, &eff, &w, None, false);
+            let level = al.allocate_prioritised(&v, &eff, &w, None, true);
+            assert!(balanced.unallocated.norm() < 1e-9);
+            assert_eq!(balanced, level);
+        }
+    }
+
+    #[test]
+    fn roll_and_pitch_beyond_every_thrust_are_served_as_well_as_the_limits_allow() {
+        let (a, al) = paper();
+        let (eff, w, mut v) = four_bottom_lost_overloaded(&a);
+        v[1] = 50.0 * a.max_roll_pitch_torque_nm;
+        let balanced = al.allocate_prioritised(&v, &eff, &w, None, false);
+        let level = al.allocate_prioritised(&v, &eff, &w, None, true);
+        let rp = |x: &Allocation| x.unallocated.fixed_rows::<2>(1).norm();
+        assert!(rp(&level) <= rp(&balanced) + 1e-12);
+        assert!(level.forces.iter().all(|f| f.is_finite()));
     }
 }

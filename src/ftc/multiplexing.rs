@@ -172,6 +172,8 @@ pub struct Multiplexing {
     health: HealthStatus,
     mask: u8,
     revision: Option<u32>,
+    /// Time since the failure set last grew, s (infinite: it has not).
+    since_loss_s: f64,
     effectiveness: Vector8,
     w_inv: Vector8,
     k_sw: [f64; 4],
@@ -204,6 +206,7 @@ impl Multiplexing {
             health,
             mask: 0,
             revision: None,
+            since_loss_s: f64::INFINITY,
             effectiveness: Vector8::repeat(1.0),
             w_inv: Vector8::repeat(1.0),
             k_sw: gains.map(|g| g.switching),
@@ -252,7 +255,7 @@ impl FtcStrategy for Multiplexing {
         StrategyKind::Multiplexing
     }
 
-    fn step(&mut self, core: &CoreOutput, fdi: &FdiStatus, _dt: f64) -> FtcStep {
+    fn step(&mut self, core: &CoreOutput, fdi: &FdiStatus, dt: f64) -> FtcStep {
         if self.revision != Some(fdi.revision) {
             self.revision = Some(fdi.revision);
             let failed: Vec<usize> = (0..MOTORS)
@@ -261,15 +264,24 @@ impl FtcStrategy for Multiplexing {
                 .collect();
             let mask = mask_of(&failed);
             if mask != self.mask {
+                if mask & !self.mask != 0 {
+                    self.since_loss_s = 0.0;
+                }
                 self.switch_to(mask);
             }
         }
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
         let fast = self.table.law(self.mask).and_then(|l| l.solve.as_ref());
-        let allocation = self
-            .allocator
-            .allocate(&demand, &self.effectiveness, &self.w_inv, fast);
+        let recovering = self.since_loss_s < self.allocator.recovery_s();
+        self.since_loss_s += dt;
+        let allocation = self.allocator.allocate_prioritised(
+            &demand,
+            &self.effectiveness,
+            &self.w_inv,
+            fast,
+            recovering,
+        );
         FtcStep { demand, allocation }
     }
 
@@ -279,6 +291,7 @@ impl FtcStrategy for Multiplexing {
 
     fn reset(&mut self) {
         self.revision = None;
+        self.since_loss_s = f64::INFINITY;
         self.switch_to(0);
     }
 }

@@ -48,6 +48,8 @@ pub struct Stsmc {
     revision: Option<u32>,
     effectiveness: Vector8,
     w_inv: Vector8,
+    /// Time since a motor last lost effectiveness, s (infinite: none has).
+    since_loss_s: f64,
     k_sw: [f64; 4],
     eps: [f64; 4],
 }
@@ -80,6 +82,7 @@ impl Stsmc {
             revision: None,
             effectiveness: Vector8::repeat(1.0),
             w_inv: Vector8::repeat(1.0),
+            since_loss_s: f64::INFINITY,
             k_sw: gains.map(|g| g.switching),
             eps: gains.map(|g| g.epsilon),
         };
@@ -93,7 +96,15 @@ impl Stsmc {
     }
 
     fn retune(&mut self, fdi: &FdiStatus) {
-        self.effectiveness = Vector8::from_fn(|i, _| fdi.effectiveness[i]);
+        let effectiveness = Vector8::from_fn(|i, _| fdi.effectiveness[i]);
+        if effectiveness
+            .iter()
+            .zip(self.effectiveness.iter())
+            .any(|(new, old)| new < old)
+        {
+            self.since_loss_s = 0.0;
+        }
+        self.effectiveness = effectiveness;
         self.w_inv = Allocator::weights_from_effectiveness(&self.effectiveness);
         let loss: f64 = (0..MOTORS)
             .map(|i| 1.0 - fdi.effectiveness[i].clamp(0.0, 1.0))
@@ -117,15 +128,21 @@ impl FtcStrategy for Stsmc {
         StrategyKind::Stsmc
     }
 
-    fn step(&mut self, core: &CoreOutput, fdi: &FdiStatus, _dt: f64) -> FtcStep {
+    fn step(&mut self, core: &CoreOutput, fdi: &FdiStatus, dt: f64) -> FtcStep {
         if self.revision != Some(fdi.revision) {
             self.retune(fdi);
         }
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
-        let allocation = self
-            .allocator
-            .allocate(&demand, &self.effectiveness, &self.w_inv, None);
+        let recovering = self.since_loss_s < self.allocator.recovery_s();
+        self.since_loss_s += dt;
+        let allocation = self.allocator.allocate_prioritised(
+            &demand,
+            &self.effectiveness,
+            &self.w_inv,
+            None,
+            recovering,
+        );
         FtcStep { demand, allocation }
     }
 
@@ -135,6 +152,7 @@ impl FtcStrategy for Stsmc {
 
     fn reset(&mut self) {
         self.retune(&FdiStatus::default());
+        self.since_loss_s = f64::INFINITY;
     }
 }
 
@@ -173,5 +191,42 @@ mod tests {
         let out = s.step(&core, &fdi, 0.004);
         assert_eq!(out.allocation.forces[1], 0.0);
         assert!((out.allocation.achieved[0] - a.weight_n()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn roll_and_pitch_come_before_thrust_for_the_recovery_time_after_a_new_loss_only() {
+        let a = Airframe::paper();
+        let mut s = Stsmc::new(&a, &paper_gains(), Default::default(), Default::default());
+        let mut fdi = FdiStatus::default();
+        for m in [1, 3, 5, 7] {
+            fdi.effectiveness[m - 1] = 0.0;
+            fdi.failed[m - 1] = true;
+        }
+        fdi.revision = 1;
+        // More thrust than the four top motors give, and a roll torque.
+        let mut core = hover_core(&a);
+        core.nu[0] = 1.05 * 4.0 * a.max_motor_force_n * core.g[0];
+        core.nu[1] = 0.4 * core.g[1];
+        let roll_missed = |s: &mut Stsmc, fdi: &FdiStatus| {
+            s.step(&core, fdi, 0.004).allocation.unallocated[1].abs()
+        };
+        let window = AntiSaturation::default().recovery_s;
+        let steps = (window / 0.004).round() as usize;
+        for _ in 0..steps - 1 {
+            assert!(roll_missed(&mut s, &fdi) < 1e-6);
+        }
+        // (the window's last steps: sums of 4 ms steps round either way)
+        roll_missed(&mut s, &fdi);
+        roll_missed(&mut s, &fdi);
+        assert!(
+            roll_missed(&mut s, &fdi) > 1e-3,
+            "balanced again after {window} s"
+        );
+        // The same set reported again is no new loss; one more motor lost is.
+        fdi.revision = 2;
+        assert!(roll_missed(&mut s, &fdi) > 1e-3);
+        fdi.effectiveness[1] = 0.5;
+        fdi.revision = 3;
+        assert!(roll_missed(&mut s, &fdi) < 1e-6);
     }
 }

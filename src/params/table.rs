@@ -700,6 +700,23 @@ pub static PARAMS: &[ParamDef] = &[
         ..PLAIN
     },
     ParamDef {
+        name: "ALLOC_RECOV_S",
+        kind: ParamType::Real32,
+        group: Group::Allocation,
+        default: crate::allocation::RECOVERY_S,
+        min: 0.0,
+        max: 3600.0,
+        unit: "s",
+        decimals: 1,
+        short: "Attitude-first time after a loss",
+        long: "For this long after a newly declared loss, where thrust, roll and pitch do not \
+               fit together, roll and pitch come before thrust (the vehicle sinks rather than \
+               tilts). 0: never (the paper's allocation).",
+        effect: Effect::Controller,
+        access: at!(config.allocation.recovery_s),
+        ..PLAIN
+    },
+    ParamDef {
         name: "MPX_MAX_GAIN",
         kind: ParamType::Real32,
         group: Group::Multiplexing,
