@@ -13,10 +13,11 @@ use octoftc_hal::{Airframe, MOTORS};
 /// times more readily than the other axes.
 const YAW_PRIORITY: f64 = 0.1;
 
-/// Default of [`AntiSaturation::recovery_s`]: long enough for the attitude and the climb back to
-/// settle after an abrupt loss (the paper's attitude loops settle in about a second), short
-/// enough that a set which leaves the vehicle at its limits does not sink for good.
-pub const RECOVERY_S: f64 = 1.5;
+/// Default of [`AntiSaturation::recovery_s`]: off, the paper's allocation. Switched on (1.5 s,
+/// the value swept on the tuning seeds) it saves most vehicles that lose three or four motors
+/// of a level at one instant, and loses some that lose them seconds apart by sinking while at
+/// their limits: docs/robustness.md has both figures.
+pub const RECOVERY_S: f64 = 0.0;
 
 /// Effectiveness below which a motor is treated as dead (its column is dropped).
 pub const DEAD_EFFECTIVENESS: f64 = 0.05;

@@ -37,6 +37,7 @@ const SERVED: &[(&str, ParamType)] = &[
     ("POS_TILT_MAX", R),
     ("ALLOC_ETA1", R),
     ("ALLOC_ETA2", R),
+    ("ALLOC_RECOV_S", R),
     ("MPX_MAX_GAIN", R),
     ("ADP_GAMMA_Z", R),
     ("ADP_GAMMA_R", R),
