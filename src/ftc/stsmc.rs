@@ -196,7 +196,12 @@ mod tests {
     #[test]
     fn roll_and_pitch_come_before_thrust_for_the_recovery_time_after_a_new_loss_only() {
         let a = Airframe::paper();
-        let mut s = Stsmc::new(&a, &paper_gains(), Default::default(), Default::default());
+        let window = 1.5;
+        let anti = AntiSaturation {
+            recovery_s: window,
+            ..Default::default()
+        };
+        let mut s = Stsmc::new(&a, &paper_gains(), anti, Default::default());
         let mut fdi = FdiStatus::default();
         for m in [1, 3, 5, 7] {
             fdi.effectiveness[m - 1] = 0.0;
@@ -210,7 +215,6 @@ mod tests {
         let roll_missed = |s: &mut Stsmc, fdi: &FdiStatus| {
             s.step(&core, fdi, 0.004).allocation.unallocated[1].abs()
         };
-        let window = AntiSaturation::default().recovery_s;
         let steps = (window / 0.004).round() as usize;
         for _ in 0..steps - 1 {
             assert!(roll_missed(&mut s, &fdi) < 1e-6);

@@ -120,7 +120,7 @@ const SERVED: &[(&str, ParamType)] = &[
 
 #[test]
 fn the_served_list_is_pinned_names_types_order_and_count() {
-    assert_eq!(PARAMS.len(), 106);
+    assert_eq!(PARAMS.len(), 107);
     assert_eq!(PARAMS.len(), SERVED.len());
     for (i, (p, (name, kind))) in PARAMS.iter().zip(SERVED).enumerate() {
         assert_eq!((p.name, p.kind), (*name, *kind), "parameter {i}");
