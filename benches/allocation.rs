@@ -23,9 +23,10 @@ fn saturated(c: &mut Criterion) {
     ];
     for (label, v) in ["roll_fits", "roll_beyond"].iter().zip(demands) {
         for (mode, first) in [("balanced", false), ("attitude_first", true)] {
-            c.bench_function(&format!("allocation/four_bottom_lost/{label}/{mode}"), |b| {
-                b.iter(|| al.allocate_prioritised(black_box(&v), &eff, &w, None, first))
-            });
+            c.bench_function(
+                &format!("allocation/four_bottom_lost/{label}/{mode}"),
+                |b| b.iter(|| al.allocate_prioritised(black_box(&v), &eff, &w, None, first)),
+            );
         }
     }
 }
