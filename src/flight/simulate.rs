@@ -88,7 +88,7 @@ struct ScenarioPilot {
     /// (time, command), in order.
     script: Vec<(f64, Command)>,
     next: usize,
-    pending: Vec<(String, oneshot::Receiver<Reply>)>,
+    pending: PendingCommands,
 }
 
 impl ScenarioPilot {
@@ -115,7 +115,7 @@ impl ScenarioPilot {
                 (start_at, Command::StartMission { first: Some(0) }),
             ],
             next: 0,
-            pending: Vec::with_capacity(3),
+            pending: PendingCommands::default(),
         })
     }
 
@@ -128,23 +128,39 @@ impl ScenarioPilot {
             let (_, command) =
                 std::mem::replace(&mut self.script[self.next], (f64::INFINITY, Command::Land));
             self.next += 1;
-            let name = format!("{command:?}");
-            let (request, reply) = Request::new(command);
-            links
-                .requests
-                .try_send(request)
-                .map_err(|_| FlightError::Refused {
-                    command: name.clone(),
-                    reason: "request channel full".into(),
-                })?;
-            self.pending.push((name, reply));
+            self.pending.send(links, command)?;
         }
+        Ok(())
+    }
+}
+
+/// Commands sent through the request channel whose answers the next step gives.
+#[derive(Default)]
+pub(crate) struct PendingCommands(Vec<(String, oneshot::Receiver<Reply>)>);
+
+impl PendingCommands {
+    /// Sends `command` (taken by the next step).
+    pub(crate) fn send(
+        &mut self,
+        links: &LockstepLinks,
+        command: Command,
+    ) -> Result<(), FlightError> {
+        let name = format!("{command:?}");
+        let (request, reply) = Request::new(command);
+        links
+            .requests
+            .try_send(request)
+            .map_err(|_| FlightError::Refused {
+                command: name.clone(),
+                reason: "request channel full".into(),
+            })?;
+        self.0.push((name, reply));
         Ok(())
     }
 
     /// Checks the answers to the commands the last step took.
-    fn check_replies(&mut self) -> Result<(), FlightError> {
-        for (name, mut rx) in self.pending.drain(..) {
+    pub(crate) fn check_replies(&mut self) -> Result<(), FlightError> {
+        for (name, mut rx) in self.0.drain(..) {
             match rx.try_recv() {
                 Ok(Reply::Accepted) => {}
                 Ok(Reply::Denied(reason)) | Ok(Reply::TemporarilyRejected(reason)) => {
@@ -228,7 +244,7 @@ impl LockstepFlight {
         let half_period = 0.5 / self.config.control.rate_hz;
         self.pilot.send_due(t, &self.links, half_period)?;
         self.vehicle.step();
-        self.pilot.check_replies()?;
+        self.pilot.pending.check_replies()?;
         // Texts are for an operator; a lockstep flight has none. Drained so none is dropped.
         while self.links.events.try_recv().is_ok() {}
         Ok(())

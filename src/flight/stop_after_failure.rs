@@ -8,16 +8,13 @@
 //! Deterministic: the same configuration, world and seed give the same flight bit for bit.
 
 use super::controller::FlightController;
-use super::simulate::FlightError;
+use super::simulate::{FlightError, PendingCommands};
 use crate::config::Config;
 use crate::fdi::FdiMode;
 use crate::ftc::StrategyKind;
-use crate::runtime::{
-    lockstep_channels, Command, LockstepLinks, Motors, Reply, Request, Vehicle, VehicleSettings,
-};
+use crate::runtime::{lockstep_channels, Command, LockstepLinks, Motors, Vehicle, VehicleSettings};
 use octoftc_hal::MOTORS;
 use octoftc_sim::{Simulator, World};
-use tokio::sync::oneshot;
 
 /// The user arms at this time, s (the first position fix has long arrived).
 const ARM_AT_S: f64 = 0.5;
@@ -75,43 +72,17 @@ pub struct StopResult {
 /// The commands sent and the answers still to read.
 struct User {
     links: LockstepLinks,
-    pending: Vec<(String, oneshot::Receiver<Reply>)>,
+    pending: PendingCommands,
 }
 
 impl User {
     fn send(&mut self, command: Command) -> Result<(), FlightError> {
-        let name = format!("{command:?}");
-        let (request, reply) = Request::new(command);
-        self.links
-            .requests
-            .try_send(request)
-            .map_err(|_| FlightError::Refused {
-                command: name.clone(),
-                reason: "request channel full".into(),
-            })?;
-        self.pending.push((name, reply));
-        Ok(())
+        self.pending.send(&self.links, command)
     }
 
-    /// Checks the answers to the commands the last step took.
+    /// Checks the answers to the commands the last step took, and drops its events.
     fn check_replies(&mut self) -> Result<(), FlightError> {
-        for (name, mut rx) in self.pending.drain(..) {
-            match rx.try_recv() {
-                Ok(Reply::Accepted) => {}
-                Ok(Reply::Denied(reason)) | Ok(Reply::TemporarilyRejected(reason)) => {
-                    return Err(FlightError::Refused {
-                        command: name,
-                        reason,
-                    })
-                }
-                Err(_) => {
-                    return Err(FlightError::Refused {
-                        command: name,
-                        reason: "no answer from the vehicle".into(),
-                    })
-                }
-            }
-        }
+        self.pending.check_replies()?;
         while self.links.events.try_recv().is_ok() {}
         Ok(())
     }
@@ -162,7 +133,7 @@ pub fn fly_stop(config: &Config, spec: &StopSpec) -> Result<StopResult, FlightEr
     let mut v = Vehicle::new(sim, controller, settings, channels, dt * 1e6);
     let mut user = User {
         links,
-        pending: Vec::new(),
+        pending: PendingCommands::default(),
     };
     let step = |v: &mut Vehicle<Simulator>, user: &mut User| -> Result<(), FlightError> {
         v.step();
