@@ -241,3 +241,76 @@ fn trace_one_flight() {
     }
     println!("crashed {} max error {:.3}", o.crashed, o.max_error_m);
 }
+
+/// When each of the partial-loss decision's gates first held after a partial loss, per
+/// effectiveness: in the best set, pair told, current low (z), partial, declared.
+/// `FDI_SEEDS_FROM`/`FDI_SEEDS` as above; motors 2, 3, 5, 6 in turn.
+#[test]
+#[ignore]
+fn measure_partial_gates() {
+    use octoftc::fdi::fused::decision::flags;
+    use octoftc::fdi::Fdi;
+    for eff in [0.25, 0.45, 0.65] {
+        let mut rows: Vec<[f64; 5]> = Vec::new();
+        // `FDI_GATES_SET` (e.g. "2,4,6,8"): that set fails at once; else motors 2, 3, 5, 6 in
+        // turn, alone.
+        let set: Option<Vec<usize>> = std::env::var("FDI_GATES_SET")
+            .ok()
+            .map(|v| v.split(',').map(|m| m.trim().parse().unwrap()).collect());
+        for (k, seed) in seeds().enumerate() {
+            let motors = set.clone().unwrap_or_else(|| vec![[2, 3, 5, 6][k % 4]]);
+            let mut s = Setup::hover(seed, 22.5);
+            for &motor in &motors {
+                s = s.with_fault(
+                    20.0,
+                    Fault::MotorFailure {
+                        motor,
+                        failure: MotorFailure::Partial { effectiveness: eff },
+                    },
+                );
+            }
+            let mut first = vec![[f64::NAN; 5]; motors.len()];
+            fdi_common::fly_with(&s, |t, _sim, c| {
+                if t < 20.0 {
+                    return;
+                }
+                let Fdi::Fused(f) = c.fdi() else { return };
+                for (k, &motor) in motors.iter().enumerate() {
+                    let i = motor - 1;
+                    let fl = f.decision_flags()[i];
+                    let z = f.motor_residuals()[i].z_current_low;
+                    let conds = [
+                        fl & flags::IN_BEST != 0,
+                        fl & flags::PAIR_OK != 0,
+                        z >= 4.0,
+                        fl & flags::PARTIAL != 0,
+                        c.fdi_status().effectiveness[i] < 1.0,
+                    ];
+                    for (n, ok) in conds.iter().enumerate() {
+                        if *ok && first[k][n].is_nan() {
+                            first[k][n] = t - 20.0;
+                        }
+                    }
+                }
+            });
+            rows.extend(first);
+        }
+        let med = |n: usize| {
+            let mut v: Vec<f64> = rows
+                .iter()
+                .map(|r| r[n])
+                .filter(|x| x.is_finite())
+                .collect();
+            v.sort_by(f64::total_cmp);
+            (v.get(v.len() / 2).copied().unwrap_or(f64::NAN), v.len())
+        };
+        println!(
+            "eff {eff}: in_best {:?} pair_ok {:?} current_z4 {:?} partial {:?} declared {:?}",
+            med(0),
+            med(1),
+            med(2),
+            med(3),
+            med(4)
+        );
+    }
+}

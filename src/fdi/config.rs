@@ -133,6 +133,12 @@ pub struct FdiConfig {
     /// Fused detector: a motor's telemetry is suspect (a candidate of the isolation) this many
     /// standard deviations off the model. Default 4.
     pub suspect_z: f64,
+    /// Fused detector: a motor's current corroborates a partial loss the body has placed on
+    /// it (in the best set, told from its coaxial partner) this many standard deviations below
+    /// its band. Default 2: the body has already rejected the healthy hypothesis, so the
+    /// reading confirms rather than detects (two standard deviations, as the fits' lower
+    /// bounds).
+    pub partial_corroboration_z: f64,
     /// Fused detector: the telemetry corroborates a thrust loss (or says a sensor is wrong)
     /// this many standard deviations off the model. Default 6.
     pub corroborated_z: f64,
@@ -238,6 +244,7 @@ impl Default for FdiConfig {
             alarm_max_s: 0.3,
             set_penalty: 9.0,
             suspect_z: 4.0,
+            partial_corroboration_z: 2.0,
             corroborated_z: 6.0,
             loss_share_corroborated: 0.3,
             loss_share_body: 0.6,
@@ -348,6 +355,12 @@ impl FdiConfig {
             ("alarm_max_s", self.alarm_max_s, 0.0, 60.0),
             ("set_penalty", self.set_penalty, 0.0, 1e6),
             ("suspect_z", self.suspect_z, 0.5, 1000.0),
+            (
+                "partial_corroboration_z",
+                self.partial_corroboration_z,
+                0.5,
+                1000.0,
+            ),
             ("corroborated_z", self.corroborated_z, 0.5, 1000.0),
             (
                 "loss_share_corroborated",

@@ -32,6 +32,7 @@ use crate::fdi::{DetectionKind, FaultClass};
 #[derive(Debug, Clone, Copy)]
 pub struct DecisionSettings {
     pub suspect_z: f64,
+    pub partial_corroboration_z: f64,
     pub corroborated_z: f64,
     pub current_gone_ratio: f64,
     pub loss_share_corroborated: f64,
@@ -50,6 +51,7 @@ impl DecisionSettings {
     pub fn from_config(c: &crate::fdi::FdiConfig) -> Self {
         Self {
             suspect_z: c.suspect_z,
+            partial_corroboration_z: c.partial_corroboration_z,
             corroborated_z: c.corroborated_z,
             current_gone_ratio: 1.0 - c.current_drop_ratio,
             loss_share_corroborated: c.loss_share_corroborated,
@@ -260,11 +262,10 @@ impl Decision {
                 in_best: iso.alarm.then(|| iso.best.share_of(i)).flatten(),
             };
             // Thrust loss.
+            let loss = rules.thrust_loss(v, &m);
             let Loss {
-                complete,
-                partial,
-                share,
-            } = rules.thrust_loss(v, &m);
+                complete, share, ..
+            } = loss;
             v.loss_for = if complete { v.loss_for + dt } else { 0.0 };
             let class = loss_class(r, m.is_slow, &s);
             if complete && v.loss_for < s.loss_confirmation_s {
@@ -282,7 +283,7 @@ impl Decision {
                 v.partial_for = 0.0;
                 continue;
             }
-            if rules.partial_loss(v, &m, partial, share, class, out) {
+            if rules.partial_loss(v, &m, loss, class, out) {
                 continue;
             }
             rules.sensor_faults(v, &m, out);
@@ -380,6 +381,10 @@ struct MemberFit {
 struct Loss {
     complete: bool,
     partial: bool,
+    /// Its fitted shares say a partial loss (body and fit, less two standard deviations),
+    /// whatever the pair and the telemetry say yet: the estimate's settling is timed from
+    /// here, alongside the other conditions rather than after them.
+    settling: bool,
     /// Its share in the best set (NaN: not in it).
     share: f64,
 }
@@ -416,6 +421,7 @@ impl Rules<'_> {
         let s = &self.s;
         let mut complete = false;
         let mut partial = false;
+        let mut settling = false;
         let mut share = f64::NAN;
         if let Some((theta, sd)) = m.in_best {
             share = theta;
@@ -458,6 +464,8 @@ impl Rules<'_> {
                     let (c, p, pf) = self.propeller_loss(v, m, fit);
                     complete = c;
                     partial = p;
+                    settling =
+                        fit.lower >= s.partial_min_share && fit.body_lower >= s.partial_min_share;
                     f |= pf;
                 }
             }
@@ -470,6 +478,7 @@ impl Rules<'_> {
         Loss {
             complete,
             partial,
+            settling,
             share,
         }
     }
@@ -491,8 +500,14 @@ impl Rules<'_> {
         let mute = !r.fresh || (!v.current_trusted && !v.rpm_trusted);
         // A damaged propeller's current falls by its share of the drag
         // current only: a smaller drop than a lost one's says it too.
-        let current_says_partial =
-            r.fresh && v.current_trusted && r.current_known && r.z_current_low >= s.suspect_z;
+        // It corroborates a loss the body has placed on this motor and not on its partner:
+        // the healthy hypothesis is already rejected by the body, so the reading need only
+        // lie clearly below the band (`fdi.partial_corroboration_z`), not raise suspicion
+        // alone (`fdi.suspect_z`).
+        let current_says_partial = r.fresh
+            && v.current_trusted
+            && r.current_known
+            && r.z_current_low >= s.partial_corroboration_z;
         if paired && (self.body_allowed || m.is_low) {
             let floor = if m.is_low {
                 s.loss_share_corroborated
@@ -524,26 +539,30 @@ impl Rules<'_> {
         (complete, partial, f)
     }
 
-    /// Partial loss: a share below the complete one that settles for `fdi.partial_settle_s`
-    /// is declared (complete if it settled at the whole force). True when a verdict was given.
+    /// Partial loss: a share below the complete one that has settled for
+    /// `fdi.partial_settle_s` is declared once the loss holds (complete if it settled at the
+    /// whole force). The settling is timed while the fits say a loss, so that it runs alongside
+    /// the pair's and the telemetry's evidence. True when a verdict was given.
     fn partial_loss(
         &self,
         v: &mut MotorVerdict,
         m: &MotorStep,
-        partial: bool,
-        share: f64,
+        loss: Loss,
         class: FaultClass,
         out: &mut Vec<Verdict>,
     ) -> bool {
         let s = &self.s;
-        if partial {
-            // Below the complete share: partial if it settles there.
-            if !v.partial_ref.is_finite() || (share - v.partial_ref).abs() > 0.1 {
+        let share = loss.share;
+        if loss.settling || loss.partial {
+            // Partial if it settles below the complete share, complete if at or above it: a
+            // share that crosses it has not settled into either.
+            let crossed = (share >= s.complete_share) != (v.partial_ref >= s.complete_share);
+            if !v.partial_ref.is_finite() || (share - v.partial_ref).abs() > 0.1 || crossed {
                 v.partial_ref = share;
                 v.partial_for = 0.0;
             }
             v.partial_for += self.dt;
-            if v.partial_for >= s.partial_settle_s {
+            if loss.partial && v.partial_for >= s.partial_settle_s {
                 v.partial_for = 0.0;
                 v.partial_ref = f64::NAN;
 
@@ -575,10 +594,17 @@ impl Rules<'_> {
         let s = &self.s;
         let (r, inp, dt) = (m.r, &m.inp, self.dt);
         let (single, single_sd) = self.iso.single[m.i];
+        // On the body's motion alone (the best set's fit without the telemetry rows): a
+        // reading that says failing pulls the fit with its own row towards a loss, and must
+        // not be what vouches against itself.
         let body_ok = inp.judged
             && single.is_finite()
             && single + 2.0 * single_sd < s.body_ok_share
-            && m.in_best.is_none_or(|(th, _)| th < s.body_ok_share);
+            && (m.in_best.is_none()
+                || self
+                    .body
+                    .share_of(m.i)
+                    .is_none_or(|(tb, sb)| tb + 2.0 * sb < s.body_ok_share));
         let current_says = v.current_trusted
             && r.fresh
             && ((r.current_known && r.z_current_low > s.corroborated_z)

@@ -54,6 +54,9 @@ pub use super::sets::{fit_shares, CandidateSet, MotorRows, MotorSet, Row, SetFit
 pub const MAX_CANDIDATES: usize = 8;
 /// Largest set size.
 pub const MAX_SET: usize = 4;
+/// Sensor-lag cases the current drops are tracked under: the nominal lag, and `1 -+
+/// current_lag_margin` times it.
+const LAG_CASES: usize = 3;
 /// Steps of signature history kept for replay from the onset.
 const REPLAY: usize = 16;
 /// Onset hypotheses: 0, 2, ... 12 steps (0-48 ms at 250 Hz) before the alarm opened.
@@ -187,10 +190,11 @@ pub struct Bank {
     /// How long the open alarm has had no suspect telemetry, s.
     unsupported_for: f64,
     /// Each motor's drag current seen through the current sensor's lag since the alarm's
-    /// onset (what a lost propeller's reading has lost by now), A, and its recent values with
-    /// their times (telemetry is a latency old).
-    drop: [f64; MOTORS],
-    drop_history: [(f64, [f64; MOTORS]); REPLAY],
+    /// onset (what a lost propeller's reading has lost by now), A, under the nominal lag and
+    /// under the lag `1 -+ current_lag_margin` times it ([`LAG_CASES`]), and its recent values
+    /// with their times (telemetry is a latency old).
+    drop: [[f64; MOTORS]; LAG_CASES],
+    drop_history: [(f64, [[f64; MOTORS]; LAG_CASES]); REPLAY],
     drop_next: usize,
     /// Motors declared in this alarm: the part of the residual each one explains (its
     /// onset-aligned signature at its decision, times the share declared, decaying since
@@ -216,8 +220,8 @@ impl Bank {
             opened_s: f64::NAN,
             quiet_for: 0.0,
             unsupported_for: 0.0,
-            drop: [0.0; MOTORS],
-            drop_history: [(f64::NEG_INFINITY, [0.0; MOTORS]); REPLAY],
+            drop: [[0.0; MOTORS]; LAG_CASES],
+            drop_history: [(f64::NEG_INFINITY, [[0.0; MOTORS]; LAG_CASES]); REPLAY],
             drop_next: 0,
             frozen: [None; MOTORS],
             pair,
@@ -242,8 +246,8 @@ impl Bank {
         self.stored = 0;
         self.aligned = [Aligned::default(); ONSETS];
         self.chosen = 0;
-        self.drop = [0.0; MOTORS];
-        self.drop_history = [(f64::NEG_INFINITY, [0.0; MOTORS]); REPLAY];
+        self.drop = [[0.0; MOTORS]; LAG_CASES];
+        self.drop_history = [(f64::NEG_INFINITY, [[0.0; MOTORS]; LAG_CASES]); REPLAY];
         self.frozen = [None; MOTORS];
     }
 
@@ -281,7 +285,7 @@ impl Bank {
     pub fn restart_body(&mut self, t: f64) {
         self.clean = false;
         if !self.alarm {
-            self.drop = [0.0; MOTORS];
+            self.drop = [[0.0; MOTORS]; LAG_CASES];
             self.onset_s = t;
             self.opened_s = t;
         }
@@ -301,15 +305,23 @@ impl Bank {
         }
     }
 
-    /// The drop of motor `i`'s current at time `at` (a telemetry sample's), A.
-    fn drop_at(&self, i: usize, at: f64) -> f64 {
-        let mut best: Option<(f64, f64)> = None;
-        for &(t, d) in &self.drop_history {
-            if t.is_finite() && t <= at + 1e-9 && best.is_none_or(|(bt, _)| t > bt) {
-                best = Some((t, d[i]));
+    /// The drop of motor `i`'s current at time `at` (a telemetry sample's) under the nominal
+    /// lag, and half its spread over the lag's margin (the drop's uncertainty from the sensor's
+    /// lag: large while the reading is still falling, none once it has settled), A.
+    fn drop_at(&self, i: usize, at: f64) -> (f64, f64) {
+        let mut best: Option<(f64, [f64; LAG_CASES])> = None;
+        for (t, d) in &self.drop_history {
+            if t.is_finite() && *t <= at + 1e-9 && best.is_none_or(|(bt, _)| *t > bt) {
+                best = Some((*t, std::array::from_fn(|c| d[c][i])));
             }
         }
-        best.map_or(0.0, |(_, d)| d)
+        best.map_or((0.0, 0.0), |(_, d)| (d[0], 0.5 * (d[1] - d[2]).abs()))
+    }
+
+    /// The sensor lag of each of [`LAG_CASES`], s.
+    fn lags(&self) -> [f64; LAG_CASES] {
+        let (tau, m) = (self.s.current_lag_s, self.s.current_lag_margin);
+        [tau, tau * (1.0 - m), tau * (1.0 + m)]
     }
 
     /// Motor `i`'s own rows under a hypothesis that holds it lost.
@@ -332,8 +344,8 @@ impl Bank {
                 w: 1.0 / (r.speed_share_std * r.speed_share_std),
             })
         } else if r.current_residual_a.is_finite() && r.current_std_a > 0.0 {
-            let d = self.drop_at(i, r.sample_s);
-            let sd = super::rss(r.current_std_a, self.s.current_lag_margin * d);
+            let (d, lag_sd) = self.drop_at(i, r.sample_s);
+            let sd = super::rss(r.current_std_a, lag_sd);
             Some(Row {
                 coef: -d,
                 y: r.current_residual_a,
@@ -465,18 +477,22 @@ impl Bank {
             steps += 1;
         }
         // The currents have fallen for as long.
-        let a = (back / self.s.current_lag_s).min(1.0);
-        for i in 0..MOTORS {
-            self.drop[i] = rows[i].drag_current_a * a;
+        for (c, lag) in self.lags().into_iter().enumerate() {
+            let a = (back / lag).min(1.0);
+            for i in 0..MOTORS {
+                self.drop[c][i] = rows[i].drag_current_a * a;
+            }
         }
     }
 
     /// Steps each motor's drag current through the current sensor's lag over `dt` and keeps
     /// it, stamped `t`, for the telemetry samples that are a latency old.
     fn step_current_drops(&mut self, t: f64, dt: f64, rows: &[MotorRows; MOTORS]) {
-        let a = (dt / self.s.current_lag_s).min(1.0);
-        for i in 0..MOTORS {
-            self.drop[i] += (rows[i].drag_current_a - self.drop[i]) * a;
+        for (c, lag) in self.lags().into_iter().enumerate() {
+            let a = (dt / lag).min(1.0);
+            for i in 0..MOTORS {
+                self.drop[c][i] += (rows[i].drag_current_a - self.drop[c][i]) * a;
+            }
         }
         self.drop_history[self.drop_next] = (t, self.drop);
         self.drop_next = (self.drop_next + 1) % REPLAY;
@@ -505,7 +521,7 @@ impl Bank {
         for i in 0..MOTORS {
             let r = &rows[i];
             if r.current_residual_a.is_finite() && !r.rotor_class {
-                let d = self.drop_at(i, r.sample_s);
+                let (d, _) = self.drop_at(i, r.sample_s);
                 if d > 0.0 && d >= r.drag_current_a / 3.0 {
                     share[i] = -r.current_residual_a / d;
                 }
