@@ -771,6 +771,128 @@ mod tests {
         }
     }
 
+    /// One step of the decision stage with the pair test's answer `paired` for every motor.
+    fn step_paired(
+        d: &mut Decision,
+        r: &[MotorResidual; MOTORS],
+        iso: &Isolation,
+        body: &SetFit,
+        paired: bool,
+    ) -> Vec<Verdict> {
+        let mut out = Vec::new();
+        let inp = inputs(r, &[false; MOTORS]);
+        d.update(DT, &inp, iso, body, true, &|_| paired, &mut out);
+        out
+    }
+
+    /// A propeller damaged by half: speed as commanded, the current `z` standard deviations
+    /// below its band (the body says half the force is missing).
+    fn damaged(z: f64) -> MotorResidual {
+        MotorResidual {
+            z_current_low: z,
+            current_ratio: 0.8,
+            current_a: 4.0,
+            current_lo: 5.0,
+            ..healthy()
+        }
+    }
+
+    #[test]
+    fn a_partial_loss_whose_share_settled_before_its_pair_was_told_is_declared_when_it_is() {
+        let s = settings();
+        let mut r = [healthy(); MOTORS];
+        // Three standard deviations below the band: corroborates (2) without being
+        // suspect alone (4).
+        r[5] = damaged(3.0);
+        assert!(s.partial_corroboration_z < 3.0 && 3.0 < s.suspect_z);
+        let (iso, body) = isolation(&[(5, 0.5)], 0.05, 0.5);
+        let mut d = Decision::new(s);
+        // The share holds at 0.5 for longer than the settling time while the pair test has
+        // not told motor 6 from motor 5 yet: nothing is declared.
+        let settle = (s.partial_settle_s / DT).ceil() as usize + 2;
+        for _ in 0..settle {
+            assert!(step_paired(&mut d, &r, &iso, &body, false).is_empty());
+        }
+        // The step it is told, the settled share is declared.
+        let out = step_paired(&mut d, &r, &iso, &body, true);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!((out[0].motor, out[0].kind), (5, DetectionKind::Partial));
+        assert!((out[0].effectiveness - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_current_within_two_sigma_of_its_band_does_not_corroborate_a_partial_loss() {
+        let s = settings();
+        let mut r = [healthy(); MOTORS];
+        r[5] = damaged(1.5);
+        let (iso, body) = isolation(&[(5, 0.5)], 0.05, 0.5);
+        let mut d = Decision::new(s);
+        for _ in 0..100 {
+            assert!(step_paired(&mut d, &r, &iso, &body, true).is_empty());
+        }
+    }
+
+    #[test]
+    fn a_share_that_crosses_the_complete_share_settles_again_before_a_partial_is_declared() {
+        let s = settings();
+        let mut r = [healthy(); MOTORS];
+        r[5] = damaged(3.0);
+        // Still loaded (a damaged propeller, not a lost one): a share at 0.9 is no complete
+        // loss yet.
+        r[5].loaded = true;
+        let (iso_hi, body_hi) = isolation(&[(5, 0.9)], 0.02, 0.9);
+        let (iso_lo, body_lo) = isolation(&[(5, 0.82)], 0.02, 0.82);
+        let mut d = Decision::new(s);
+        let settle = (s.partial_settle_s / DT).ceil() as usize;
+        // 0.9 held for most of the settling time, then 0.82 (within 0.1 of it, but on the
+        // partial side): the settling starts again there.
+        let hi = settle - 3;
+        for _ in 0..hi {
+            assert!(step_paired(&mut d, &r, &iso_hi, &body_hi, true).is_empty());
+        }
+        let mut first = None;
+        for k in 0..2 * settle {
+            let out = step_paired(&mut d, &r, &iso_lo, &body_lo, true);
+            if !out.is_empty() && first.is_none() {
+                first = Some(k);
+                assert_eq!(out[0].kind, DetectionKind::Partial, "{out:?}");
+            }
+        }
+        let k = first.expect("declared");
+        assert!(
+            k + 1 >= settle,
+            "declared {} steps after the crossing",
+            k + 1
+        );
+    }
+
+    #[test]
+    fn a_zero_current_is_a_sensor_fault_when_the_body_alone_says_the_thrust_is_there() {
+        let s = settings();
+        let mut r = [healthy(); MOTORS];
+        // The reading is 0: its own row pulls the set's fit to 0.9 lost, the body alone
+        // fits 0 +- 0.05.
+        r[5] = MotorResidual {
+            z_current_low: 20.0,
+            current_ratio: 0.0,
+            current_a: 0.0,
+            current_lo: 6.0,
+            ..healthy()
+        };
+        let (iso, _) = isolation(&[(5, 0.9)], 0.05, 0.0);
+        let (_, body) = isolation(&[(5, 0.0)], 0.05, 0.0);
+        let mut d = Decision::new(s);
+        let steps = (s.sensor_fault_confirmation_s / DT).ceil() as usize + 2;
+        let out: Vec<Verdict> = (0..steps)
+            .flat_map(|_| step_paired(&mut d, &r, &iso, &body, true))
+            .collect();
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!(
+            (out[0].motor, out[0].kind),
+            (5, DetectionKind::CurrentSensorFault)
+        );
+    }
+
     #[test]
     fn a_slowing_rotor_the_body_misses_is_a_stopped_rotor_after_the_confirmation() {
         let s = settings();

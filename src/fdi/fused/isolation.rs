@@ -229,6 +229,12 @@ impl Bank {
         }
     }
 
+    /// Motor `i`'s drag current through the current sensor's nominal lag since the alarm's
+    /// onset, A (0 without an alarm).
+    pub fn current_drop(&self, i: usize) -> f64 {
+        self.drop[0][i]
+    }
+
     /// Whether an alarm is open.
     pub fn alarmed(&self) -> bool {
         self.alarm
@@ -840,5 +846,55 @@ mod tests {
         let e = c[0] + c[1] + c[2];
         let (th, _, _) = fit_shares(&c, &e, &w(), &[[None; 2]; 4]);
         assert!((th[0] - 1.0).abs() < 1e-6 && th[3].abs() < 1e-6, "{th:?}");
+    }
+
+    /// A bank with the paper's current sensor lag (0.311 s) and a 30 % margin on it.
+    fn bank() -> Bank {
+        Bank::new(
+            IsolationSettings {
+                bandwidth_rad_s: 25.0,
+                filter_time_constant_s: 0.02,
+                current_lag_s: 0.311,
+                current_lag_margin: 0.3,
+                alarm_chi2: 25.0,
+                onset_lead_s: 0.0,
+                quiet_s: 0.1,
+                penalty: 9.0,
+                max_alarm_s: 0.3,
+            },
+            [1, 0, 3, 2, 5, 4, 7, 6],
+        )
+    }
+
+    #[test]
+    fn the_current_rows_lag_uncertainty_is_large_while_the_reading_falls_and_none_once_settled() {
+        // 5 A of drag current lost at 0: its reading falls as 1 - exp(-t / tau), with tau
+        // anywhere in 0.311 * [0.7, 1.3].
+        let mut b = bank();
+        let rows = [MotorRows {
+            drag_current_a: 5.0,
+            ..MotorRows::default()
+        }; MOTORS];
+        b.open_alarm(0.0, &rows);
+        let dt = 0.004;
+        let mut t = 0.0;
+        let closed = |tau: f64, t: f64| 5.0 * (1.0 - (-t / tau).exp());
+        for step in 1..=500 {
+            t = step as f64 * dt;
+            b.step_current_drops(t, dt, &rows);
+            let (d, sd) = b.drop_at(0, t);
+            // The nominal drop follows the closed form (a first-order step, to the
+            // discretisation), the spread is half the gap between the slow and fast lags.
+            assert!((d - closed(0.311, t)).abs() < 0.02, "t {t}: {d}");
+            let gap = 0.5 * (closed(0.311 * 0.7, t) - closed(0.311 * 1.3, t));
+            assert!((sd - gap).abs() < 0.02, "t {t}: {sd} against {gap}");
+            if step == 12 {
+                // Early (48 ms): about the margin times the drop, as a fixed 30 % would say.
+                assert!(sd > 0.25 * d && sd < 0.4 * d, "{sd} of {d}");
+            }
+        }
+        // After six time constants the lag no longer matters.
+        let (d, sd) = b.drop_at(0, t);
+        assert!(d > 4.95 && sd < 0.05, "{d} +- {sd}");
     }
 }

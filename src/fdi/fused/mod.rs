@@ -25,6 +25,7 @@ pub mod decision;
 pub mod isolation;
 pub mod model;
 mod observe;
+pub mod refine;
 pub mod residual;
 pub mod sets;
 
@@ -37,6 +38,7 @@ use crate::allocation::effectiveness_matrix;
 use decision::{Decision, DecisionSettings, MotorInputs, Verdict};
 use isolation::{Bank, Isolation, IsolationSettings, MotorRows, Signatures};
 use model::{MotorModels, LAGS};
+use refine::{CurrentReading, Refiner};
 use residual::{
     BodyObserver, BodyResidual, BodyScales, MotorResidual, Telemetry, TelemetryScales, Wrench,
 };
@@ -55,6 +57,8 @@ pub struct FusedFdi {
     body: BodyObserver,
     bank: Bank,
     decision: Decision,
+    /// Declared partial losses refined from their motors' currents.
+    refiner: Refiner,
     /// When the vehicle last got airborne, s.
     airborne_since_s: Option<f64>,
     /// Until then only thrust losses the telemetry corroborates are declared.
@@ -133,7 +137,9 @@ impl FusedFdi {
             std::array::from_fn(|i| airframe.pair_of(i)),
         );
         let decision = Decision::new(DecisionSettings::from_config(c));
+        let refiner = Refiner::new(c.current_sensor_time_constant_s);
         Self {
+            refiner,
             columns,
             models,
             telemetry,
@@ -223,8 +229,57 @@ impl FusedFdi {
         self.track_peak_share(input.t, &scored.iso, warming);
         // 3. Decision.
         let verdicts = self.decide(input, &res, &scored, warming);
-        // 4. Publication of the health.
-        self.publish(input.t, &verdicts, res, scored.iso)
+        // 4. Publication of the health, and the declared partial losses refined.
+        let mut out = self.publish(input.t, &verdicts, res, scored.iso);
+        self.refine(input, &mut out);
+        out
+    }
+
+    /// Each declared partial loss's effectiveness refined from its motor's current
+    /// ([`refine`]); a refined value is published as a new partial decision.
+    fn refine(&mut self, input: &FdiInput, out: &mut Vec<Detection>) {
+        let first = out.len();
+        for i in 0..MOTORS {
+            if !self.refiner.active(i) || self.status.failed[i] {
+                continue;
+            }
+            let r = &self.last_motor[i];
+            // A regenerating model's reading is no evidence (the ESC's unsigned current).
+            let usable = r.fresh
+                && r.new_sample
+                && r.current_known
+                && !r.regenerating
+                && self.decision.motors[i].current_trusted;
+            let reading = CurrentReading {
+                residual_a: usable.then_some((r.current_residual_a, r.current_residual_std_a)),
+                sample_s: r.sample_s,
+                model_drag_a: self.telemetry_gain(i) * self.models.motors[i].drag_current_a(),
+                effectiveness: self.status.effectiveness[i],
+            };
+            let Some(e) = self.refiner.step(i, input.dt, &reading) else {
+                continue;
+            };
+            self.status.effectiveness[i] = e;
+            self.status.estimate[i] = e;
+            let b = &self.last_body;
+            out.push(Detection {
+                motor: i + 1,
+                time_s: input.t,
+                kind: DetectionKind::Partial,
+                class: FaultClass::Partial,
+                effectiveness: e,
+                evidence: Evidence {
+                    current_low: r.z_current_low > self.config.corroborated_z,
+                    current_ratio: finite_or_zero(r.current_ratio),
+                    torque_missing_ratio: 1.0 - e,
+                    torque_residual_nm: [b.e[1], b.e[2], b.e[3]],
+                    thrust_residual_n: finite_or_zero(b.e[0]),
+                    ..Evidence::default()
+                },
+            });
+        }
+        let refined = out[first..].to_vec();
+        record(&mut self.status, &mut self.detections, &refined);
     }
 
     /// Advances the nominal motor models under the commands sent; returns the loop steps
@@ -534,6 +589,7 @@ impl FusedFdi {
             };
             match v.kind {
                 DetectionKind::Failed => {
+                    self.refiner.stop(i);
                     self.status.failed[i] = true;
                     self.status.effectiveness[i] = 0.0;
                     self.status.estimate[i] = 0.0;
@@ -542,6 +598,8 @@ impl FusedFdi {
                     thrust_loss = true;
                 }
                 DetectionKind::Partial => {
+                    self.refiner
+                        .declared(i, 1.0 - v.effectiveness, self.bank.current_drop(i));
                     self.status.effectiveness[i] = v.effectiveness;
                     self.status.estimate[i] = v.effectiveness;
                     thrust_loss = true;
