@@ -63,6 +63,8 @@ pub struct MissionFollower {
     index: usize,
     phase: Phase,
     segment: Option<SegmentGenerator>,
+    /// What the active segment is flown for (its speeds: see [`Climb`]).
+    climb: Climb,
     /// Reference position when no segment has been flown yet.
     hold: [f64; 3],
     reached: Vec<ItemReached>,
@@ -91,6 +93,7 @@ impl MissionFollower {
             index: 0,
             phase: Phase::Start,
             segment: None,
+            climb: Climb::Other,
             hold: launch,
             reached: Vec::new(),
             landed: false,
@@ -362,7 +365,8 @@ impl MissionFollower {
     }
 
     /// A segment to `goal` at the speeds of `climb` (a takeoff's, a landing's, or the climb and
-    /// sink speeds; the same for the paper's limits).
+    /// sink speeds; the same for the paper's limits). A landing with a slowdown slows near the
+    /// ground it lands on (the goal's altitude).
     fn start_segment_for(&mut self, goal: [f64; 3], t: f64, climb: Climb) {
         let start = self.reference_now().position;
         let dt = self.limits.step_s;
@@ -370,10 +374,20 @@ impl MissionFollower {
         let t0 = if t0.is_finite() { t0 } else { t };
         let limits = self.limits.along(start, goal, climb);
         let mut seg = SegmentGenerator::new_unchecked(start, goal, limits, t0);
+        if let Some((slow, land)) = self.land_slowdown(climb) {
+            seg = seg.with_slowdown(slow, land);
+        }
         seg.advance_to(t, [0.0; 3]);
         self.segment = Some(seg);
+        self.climb = climb;
         self.phase = Phase::Moving { leg: 0 };
         self.landed = false;
+    }
+
+    /// A landing's slowdown and landing speed, where the limits have them.
+    fn land_slowdown(&self, climb: Climb) -> Option<(crate::LandSlowdown, f64)> {
+        let v = self.limits.vertical.filter(|_| climb == Climb::Land)?;
+        v.land_slowdown.map(|s| (s, v.land_m_s))
     }
 
     fn segment_reached(&self, pos: [f64; 3], radius: f64) -> bool {
@@ -416,16 +430,20 @@ impl MissionFollower {
 
     /// Changes the cruise speed at once, for the active segment too (an immediate
     /// DO_CHANGE_SPEED command; as a mission item use [`MissionItem::ChangeSpeed`]). Refuses
-    /// speeds outside (0, 20] m/s.
+    /// speeds outside (0, 20] m/s. With separate vertical speeds it is the horizontal speed:
+    /// the active segment keeps its vertical limit (a landing is not sped up to a cruise speed).
     pub fn set_max_speed(&mut self, speed_m_s: f64) -> Result<(), MissionError> {
         check_speed(speed_m_s).map_err(|reason| MissionError::InvalidLimit {
             field: "speed_m_s".to_string(),
             reason,
         })?;
-        if let Some(seg) = self.segment.as_mut() {
-            seg.set_max_speed(speed_m_s)?;
-        }
         self.limits.max_speed_m_s = speed_m_s;
+        let limits = self.limits;
+        let climb = self.climb;
+        if let Some(seg) = self.segment.as_mut() {
+            let along = limits.along(seg.start(), seg.goal(), climb).max_speed_m_s;
+            seg.set_max_speed(along)?;
+        }
         Ok(())
     }
 
@@ -625,6 +643,73 @@ mod tests {
         assert!((r.speed() - 0.1).abs() < 1e-12);
         assert!(f.set_max_speed(-1.0).is_err());
         assert_eq!(f.limits().max_speed_m_s, 0.1);
+    }
+
+    /// Guided flight's limits as PX4 flies them (1 m/s^2, 5 m/s across, 3 up, 1.5 down, 1.5
+    /// takeoff, 0.7 landing) with PX4's slow landing.
+    fn guided() -> TrajectoryLimits {
+        TrajectoryLimits {
+            max_accel_m_s2: 1.0,
+            max_speed_m_s: 5.0,
+            vertical: Some(crate::VerticalSpeeds {
+                up_m_s: 3.0,
+                down_m_s: 1.5,
+                takeoff_m_s: 1.5,
+                land_m_s: 0.7,
+                land_slowdown: Some(crate::LandSlowdown::PX4),
+            }),
+            ..TrajectoryLimits::default()
+        }
+    }
+
+    #[test]
+    fn a_slow_landing_sinks_fast_above_alt1_slows_between_and_lands_at_the_landing_speed() {
+        let limits = guided();
+        let slow = limits.vertical.unwrap().land_slowdown.unwrap();
+        let plan = MissionPlan::new(vec![MissionItem::Land], limits).unwrap();
+        let mut f = MissionFollower::new(plan, [0.0, 0.0, 30.0]);
+        let run = fly_perfectly(&mut f, 100, 60.0);
+        assert!(f.landed());
+        let mut fastest_low = 0.0_f64;
+        for (t, r) in &run {
+            let (z, sink) = (r.position[2], -r.velocity[2]);
+            // Never faster than the slowdown allows at its height (the brake towards it is at
+            // 1 m/s^2: a step's 0.01 m/s of slack).
+            let cap = slow.speed_at(z, 1.5, 0.7);
+            assert!(sink <= cap + 0.011, "t={t}: {sink} m/s at {z} m, cap {cap}");
+            if z < slow.alt2_m {
+                fastest_low = fastest_low.max(sink);
+            }
+        }
+        let at = |h: f64| {
+            run.iter()
+                .find(|(_, r)| r.position[2] <= h)
+                .map(|(_, r)| -r.velocity[2])
+                .unwrap()
+        };
+        assert!((at(20.0) - 1.5).abs() < 1e-9, "{}", at(20.0));
+        assert!((at(7.5) - 1.1).abs() < 0.02, "{}", at(7.5));
+        assert!((at(3.0) - 0.7).abs() < 1e-9, "{}", at(3.0));
+        assert!(fastest_low <= 0.7 + 0.011, "{fastest_low}");
+        // 20 m at 1.5 (13.3 s), 5 m averaging 1.1 (4.5 s), 5 m at 0.7 (7.1 s), plus braking.
+        let landed_at = f.reached()[0].time_s;
+        assert!((24.0..28.0).contains(&landed_at), "{landed_at}");
+    }
+
+    #[test]
+    fn a_speed_change_during_a_landing_keeps_its_vertical_limit() {
+        let plan = MissionPlan::new(vec![MissionItem::Land], guided()).unwrap();
+        let mut f = MissionFollower::new(plan, [0.0, 0.0, 30.0]);
+        let mut r = f.reference();
+        for i in 1..=500 {
+            r = f.update(f64::from(i) * 0.01, r.position, r.velocity);
+        }
+        f.set_max_speed(8.0).unwrap();
+        for i in 501..=1000 {
+            r = f.update(f64::from(i) * 0.01, r.position, r.velocity);
+            assert!(-r.velocity[2] <= 1.5 + 1e-9, "{r:?}");
+        }
+        assert_eq!(f.limits().max_speed_m_s, 8.0);
     }
 
     #[test]

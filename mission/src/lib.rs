@@ -42,7 +42,10 @@ pub mod trajectory;
 
 pub use error::MissionError;
 pub use follower::{ItemReached, MissionFollower, DEFAULT_ACCEPTANCE_RADIUS_M, LANDED_ALTITUDE_M};
-pub use limits::{Climb, TrajectoryLimits, VerticalSpeeds, MAX_SPEED_LIMIT_M_S, MAX_STEP_S};
+pub use limits::{
+    Climb, LandSlowdown, TrajectoryLimits, VerticalSpeeds, MAX_SLOWDOWN_ALTITUDE_M,
+    MAX_SPEED_LIMIT_M_S, MAX_STEP_S,
+};
 pub use plan::{MissionItem, MissionPlan};
 pub use scenario::Scenario;
 pub use trajectory::{Reference, SegmentGenerator, CREEP_FLOOR_FACTOR, SNAP_DISTANCE_M};

@@ -40,8 +40,58 @@ pub struct VerticalSpeeds {
     pub down_m_s: f64,
     /// The climb of a takeoff \[MPC_TKO_SPEED\].
     pub takeoff_m_s: f64,
-    /// The descent of a landing \[MPC_LAND_SPEED\].
+    /// The descent of a landing \[MPC_LAND_SPEED\]: all the way down without a slowdown, else
+    /// below its lower altitude.
     pub land_m_s: f64,
+    /// PX4's slow landing (None: the whole landing at `land_m_s`).
+    pub land_slowdown: Option<LandSlowdown>,
+}
+
+/// Highest accepted slowdown altitude, m (PX4's MPC_LAND_ALT1/2 go to 122).
+pub const MAX_SLOWDOWN_ALTITUDE_M: f64 = 1000.0;
+
+/// PX4's slow landing \[MPC_LAND_ALT1, MPC_LAND_ALT2\]: a landing descends at the sink speed
+/// down to `alt1_m` above the ground it lands on, slows linearly to the landing speed at
+/// `alt2_m`, and lands at that. An `alt1_m` below `alt2_m` counts as `alt2_m` (PX4 raises
+/// MPC_LAND_ALT1 so).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandSlowdown {
+    pub alt1_m: f64,
+    pub alt2_m: f64,
+}
+
+impl LandSlowdown {
+    /// PX4's 10 m and 5 m.
+    pub const PX4: LandSlowdown = LandSlowdown {
+        alt1_m: 10.0,
+        alt2_m: 5.0,
+    };
+
+    /// The descent speed at `height_m` above the ground: `sink_m_s` at and above `alt1_m`,
+    /// `land_m_s` at and below `alt2_m`, linear between (PX4's `math::gradual`). A non-finite
+    /// height gives the landing speed.
+    pub fn speed_at(&self, height_m: f64, sink_m_s: f64, land_m_s: f64) -> f64 {
+        let (low, high) = (self.alt2_m, self.alt1_m.max(self.alt2_m));
+        if !height_m.is_finite() || height_m <= low {
+            land_m_s
+        } else if height_m >= high {
+            sink_m_s
+        } else {
+            land_m_s + (sink_m_s - land_m_s) * (height_m - low) / (high - low)
+        }
+    }
+
+    fn validate(&self) -> Result<(), MissionError> {
+        for (field, a) in [("alt1_m", self.alt1_m), ("alt2_m", self.alt2_m)] {
+            if !(a.is_finite() && (0.0..=MAX_SLOWDOWN_ALTITUDE_M).contains(&a)) {
+                return Err(invalid(
+                    &format!("land_slowdown.{field}"),
+                    format!("must be a finite number in [0, {MAX_SLOWDOWN_ALTITUDE_M}], got {a}"),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// What a segment is flown for: a takeoff climbs at the takeoff speed, a landing descends at
@@ -87,6 +137,9 @@ impl TrajectoryLimits {
             ] {
                 check_speed(s).map_err(|r| invalid(field, r))?;
             }
+            if let Some(slow) = v.land_slowdown {
+                slow.validate()?;
+            }
         }
         Ok(())
     }
@@ -94,7 +147,8 @@ impl TrajectoryLimits {
     /// The limits of one straight segment `start` -> `goal` flown for `climb`: with separate
     /// vertical speeds, the speed along it is the largest whose horizontal part is within
     /// `max_speed_m_s` and whose vertical part within the climb or sink speed (a pure climb at
-    /// the climb speed, a level leg at the horizontal speed); without, these limits.
+    /// the climb speed, a level leg at the horizontal speed); without, these limits. A landing
+    /// with a slowdown starts at the sink speed (the generator slows it near the ground).
     pub fn along(self, start: [f64; 3], goal: [f64; 3], climb: Climb) -> Self {
         let Some(v) = self.vertical else {
             return self;
@@ -110,7 +164,7 @@ impl TrajectoryLimits {
         } else {
             v.up_m_s
         };
-        let down = if climb == Climb::Land {
+        let down = if climb == Climb::Land && v.land_slowdown.is_none() {
             v.land_m_s
         } else {
             v.down_m_s
@@ -152,6 +206,7 @@ impl TrajectoryLimits {
                 [v.up_m_s, v.down_m_s, v.takeoff_m_s, v.land_m_s]
                     .iter()
                     .all(|s| check_speed(*s).is_ok())
+                    && v.land_slowdown.is_none_or(|s| s.validate().is_ok())
             }),
         }
     }
@@ -225,6 +280,7 @@ mod tests {
                 down_m_s: 1.5,
                 takeoff_m_s: 1.5,
                 land_m_s: 0.7,
+                land_slowdown: None,
             }),
             ..Default::default()
         };
@@ -244,6 +300,49 @@ mod tests {
         let mut bad = l;
         bad.vertical.as_mut().unwrap().land_m_s = f64::NAN;
         assert!(bad.validate().unwrap_err().to_string().contains("land_m_s"));
+        // With PX4's slow landing a landing starts at the sink speed.
+        let mut slow = l;
+        slow.vertical.as_mut().unwrap().land_slowdown = Some(LandSlowdown::PX4);
+        assert_eq!(
+            slow.along(o, [0.0, 0.0, -20.0], Climb::Land).max_speed_m_s,
+            1.5
+        );
+    }
+
+    #[test]
+    fn the_slow_landing_is_the_sink_speed_above_alt1_the_landing_speed_below_alt2_linear_between() {
+        let s = LandSlowdown::PX4;
+        let at = |h| s.speed_at(h, 1.5, 0.7);
+        assert_eq!((at(60.0), at(10.0), at(5.0), at(0.0)), (1.5, 1.5, 0.7, 0.7));
+        assert!((at(7.5) - 1.1).abs() < 1e-12);
+        assert_eq!(at(f64::NAN), 0.7);
+        // MPC_LAND_ALT1 below MPC_LAND_ALT2 counts as MPC_LAND_ALT2 (a step there).
+        let odd = LandSlowdown {
+            alt1_m: 2.0,
+            alt2_m: 5.0,
+        };
+        assert_eq!(
+            (odd.speed_at(5.0, 1.5, 0.7), odd.speed_at(5.01, 1.5, 0.7)),
+            (0.7, 1.5)
+        );
+        let mut l = TrajectoryLimits {
+            vertical: Some(VerticalSpeeds {
+                up_m_s: 3.0,
+                down_m_s: 1.5,
+                takeoff_m_s: 1.5,
+                land_m_s: 0.7,
+                land_slowdown: Some(LandSlowdown {
+                    alt1_m: f64::INFINITY,
+                    alt2_m: 5.0,
+                }),
+            }),
+            ..Default::default()
+        };
+        let e = l.validate().unwrap_err().to_string();
+        assert!(e.contains("land_slowdown.alt1_m"), "{e}");
+        assert_eq!(l.or_defaults().vertical, None);
+        l.vertical.as_mut().unwrap().land_slowdown = Some(LandSlowdown::PX4);
+        l.validate().unwrap();
     }
 
     #[test]

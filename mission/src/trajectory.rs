@@ -51,7 +51,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::limits::check_speed;
-use crate::{MissionError, TrajectoryLimits};
+use crate::{LandSlowdown, MissionError, TrajectoryLimits};
 
 /// The creep floor is `CREEP_FLOOR_FACTOR * sqrt(2 Amax e)`; see the module documentation.
 pub const CREEP_FLOOR_FACTOR: f64 = std::f64::consts::FRAC_1_SQRT_2;
@@ -115,6 +115,9 @@ pub struct SegmentGenerator {
     /// Feed-forward acceleration of the last step, m/s^2 (along `dir`).
     a: f64,
     arrived: bool,
+    /// A landing's slowdown near the goal's altitude and its landing speed, m/s (see
+    /// [`SegmentGenerator::with_slowdown`]).
+    slowdown: Option<(LandSlowdown, f64)>,
 }
 
 impl SegmentGenerator {
@@ -167,6 +170,28 @@ impl SegmentGenerator {
             v: 0.0,
             a: 0.0,
             arrived: short,
+            slowdown: None,
+        }
+    }
+
+    /// Makes Vmax depend on the reference's height above the goal, as PX4 slows a landing:
+    /// Vmax down to `slowdown.alt1_m`, `land_m_s` from `slowdown.alt2_m`, linear between
+    /// ([`LandSlowdown::speed_at`]). Decided at each step from the reference itself, so it does
+    /// not depend on the call rate; a lower limit is reached at Amax.
+    pub fn with_slowdown(mut self, slowdown: LandSlowdown, land_m_s: f64) -> Self {
+        self.slowdown = Some((slowdown, land_m_s));
+        self
+    }
+
+    /// Vmax at the reference's place.
+    fn speed_limit(&self) -> f64 {
+        let v = self.limits.max_speed_m_s;
+        match self.slowdown {
+            Some((slow, land)) => {
+                let z = self.start[2] + self.dir[2] * self.s;
+                v.min(slow.speed_at(z - self.goal[2], v, land))
+            }
+            None => v,
         }
     }
 
@@ -202,7 +227,7 @@ impl SegmentGenerator {
     fn step(&mut self, measured_speed: f64) {
         let dt = self.limits.step_s;
         let amax = self.limits.max_accel_m_s2;
-        let vmax = self.limits.max_speed_m_s;
+        let vmax = self.speed_limit();
         let dv = amax * dt;
         let prev = self.v;
         if self.arrived {
