@@ -214,9 +214,9 @@ impl Bridge {
                 Severity::Notice,
                 &format!("{name} takes effect after a restart"),
             ),
-            Effect::Settings => {
-                self.forward(Command::SetSettings(self.store.model().settings.clone()))
-            }
+            Effect::Settings => self.forward(Command::SetSettings(Box::new(
+                self.store.model().settings.clone(),
+            ))),
             Effect::Strategy => self.forward(self.rebuild(Rebuild::Strategy)),
             Effect::Controller => {
                 if self.telemetry.borrow().armed {

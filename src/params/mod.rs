@@ -16,7 +16,7 @@
 
 use crate::config::Config;
 use crate::ftc::StrategyKind;
-use crate::runtime::{AutoSpeeds, VehicleSettings};
+use crate::runtime::{AutoSpeeds, RtlSettings, VehicleSettings};
 
 pub mod persist;
 pub mod store;
@@ -73,12 +73,14 @@ impl Model {
     /// limits, everything else the configuration does not hold (the supervisor's other
     /// settings, the link policy, logging) at its built-in default.
     pub fn of(config: &Config, strategy: StrategyKind) -> Self {
-        // Guided flight at PX4's speeds and takeoff altitude (the paper's lockstep flights keep
-        // their trajectory's, `flight::simulate`).
+        // Guided flight at PX4's speeds, takeoff altitude and return (the paper's lockstep
+        // flights keep their trajectory's and a straight return, `flight::simulate`).
         let settings = VehicleSettings {
             trajectory: config.trajectory,
             auto_speeds: Some(AutoSpeeds::PX4),
             takeoff_altitude_m: 2.5,
+            rtl_altitude_m: 60.0,
+            rtl: RtlSettings::PX4,
             ..Default::default()
         };
         Self {

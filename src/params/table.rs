@@ -897,15 +897,74 @@ pub static PARAMS: &[ParamDef] = &[
         name: "RTL_RETURN_ALT",
         kind: ParamType::Real32,
         group: Group::ReturnMode,
-        default: 1.0,
+        default: 60.0,
         min: 0.2,
         max: 100.0,
         unit: "m",
         decimals: 1,
         short: "Return mode return altitude",
-        long: "The lowest altitude above home of a return to launch.",
+        long: "The lowest altitude above home of a return to launch: a vehicle below climbs to \
+               it, one above returns at its own altitude; within RTL_MIN_DIST of home the \
+               climb stops at RTL_CONE_ANG's cone.",
         effect: Effect::Settings,
         access: at!(settings.rtl_altitude_m),
+        ..PLAIN
+    },
+    ParamDef {
+        name: "RTL_DESCEND_ALT",
+        kind: ParamType::Real32,
+        group: Group::ReturnMode,
+        default: 30.0,
+        min: 0.0,
+        max: 100.0,
+        unit: "m",
+        decimals: 1,
+        short: "Return mode loiter altitude",
+        long: "Over home the return descends to this altitude above it at MPC_Z_V_AUTO_DN, \
+               then lands (RTL_LAND_DELAY 0); 0, or arriving lower: it lands at once.",
+        effect: Effect::Settings,
+        access: at!(settings.rtl.descend_altitude_m),
+        ..PLAIN
+    },
+    ParamDef {
+        name: "RTL_MIN_DIST",
+        kind: ParamType::Real32,
+        group: Group::ReturnMode,
+        default: 10.0,
+        min: 0.5,
+        max: 100.0,
+        unit: "m",
+        decimals: 1,
+        short: "Min distance for return cone altitude calculation",
+        long: "Within this horizontal distance of home the return altitude comes from \
+               RTL_CONE_ANG.",
+        effect: Effect::Settings,
+        access: at!(settings.rtl.min_dist_m),
+        ..PLAIN
+    },
+    ParamDef {
+        name: "RTL_CONE_ANG",
+        kind: ParamType::Int32,
+        group: Group::ReturnMode,
+        default: 45.0,
+        min: 0.0,
+        max: 90.0,
+        unit: "deg",
+        decimals: 0,
+        short: "Half-angle of the return mode altitude cone",
+        long: "Within RTL_MIN_DIST of home a return climbs only to the cone of this half-angle \
+               around home (at the distance d, d / tan(angle) up), never above RTL_RETURN_ALT \
+               and never descending first.",
+        values: &[
+            (0, "No cone, always climb to RTL_RETURN_ALT above home"),
+            (25, "25 degrees half cone angle"),
+            (45, "45 degrees half cone angle"),
+            (65, "65 degrees half cone angle"),
+            (80, "80 degrees half cone angle"),
+            (90, "No climb near home (89 degrees)"),
+        ],
+        effect: Effect::Settings,
+        access: at!(settings.rtl.cone_half_angle_deg),
         ..PLAIN
     },
     ParamDef {
@@ -1294,12 +1353,49 @@ pub static PARAMS: &[ParamDef] = &[
         unit: "m/s",
         decimals: 2,
         short: "Landing descend rate",
-        long: "The descent of a landing, to the ground (under the simulator's 1 m/s crash \
-               touchdown; at most MPC_Z_VEL_MAX_DN).",
+        long: "The descent of a landing below MPC_LAND_ALT2 (under the simulator's 1 m/s \
+               crash touchdown; at most MPC_Z_VEL_MAX_DN).",
         effect: Effect::Settings,
         access: Access::Model {
             get: |m| auto(m).land_m_s,
             set: |m, v| auto_mut(m).land_m_s = v,
+        },
+        ..PLAIN
+    },
+    ParamDef {
+        name: "MPC_LAND_ALT1",
+        kind: ParamType::Real32,
+        group: Group::MulticopterPosition,
+        default: 10.0,
+        min: 0.0,
+        max: 122.0,
+        unit: "m",
+        decimals: 1,
+        short: "Altitude for 1. step of slow landing (descend)",
+        long: "Below this height above home a landing slows from MPC_Z_V_AUTO_DN, linearly, to \
+               MPC_LAND_SPEED at MPC_LAND_ALT2 (below MPC_LAND_ALT2 counts as MPC_LAND_ALT2).",
+        effect: Effect::Settings,
+        access: Access::Model {
+            get: |m| auto(m).land_alt1_m,
+            set: |m, v| auto_mut(m).land_alt1_m = v,
+        },
+        ..PLAIN
+    },
+    ParamDef {
+        name: "MPC_LAND_ALT2",
+        kind: ParamType::Real32,
+        group: Group::MulticopterPosition,
+        default: 5.0,
+        min: 0.0,
+        max: 122.0,
+        unit: "m",
+        decimals: 1,
+        short: "Altitude for 2. step of slow landing (landing)",
+        long: "Below this height above home a landing descends at MPC_LAND_SPEED.",
+        effect: Effect::Settings,
+        access: Access::Model {
+            get: |m| auto(m).land_alt2_m,
+            set: |m, v| auto_mut(m).land_alt2_m = v,
         },
         ..PLAIN
     },
@@ -1922,17 +2018,6 @@ pub static PARAMS: &[ParamDef] = &[
         ..PLAIN
     }),
     fixed(ParamDef {
-        name: "RTL_DESCEND_ALT",
-        kind: ParamType::Real32,
-        group: Group::ReturnMode,
-        default: 0.0,
-        unit: "m",
-        decimals: 1,
-        short: "Return mode loiter altitude",
-        long: "The return lands straight from RTL_RETURN_ALT over home (fixed).",
-        ..PLAIN
-    }),
-    fixed(ParamDef {
         name: "RTL_LAND_DELAY",
         kind: ParamType::Real32,
         group: Group::ReturnMode,
@@ -1940,7 +2025,7 @@ pub static PARAMS: &[ParamDef] = &[
         unit: "s",
         decimals: 1,
         short: "Return mode delay",
-        long: "The return lands at once over home (fixed).",
+        long: "The return lands at once after its descent to RTL_DESCEND_ALT (fixed).",
         ..PLAIN
     }),
     fixed(ParamDef {

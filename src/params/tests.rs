@@ -50,6 +50,9 @@ const SERVED: &[(&str, ParamType)] = &[
     ("TRJ_MAX_VEL", R),
     ("MIS_TAKEOFF_ALT", R),
     ("RTL_RETURN_ALT", R),
+    ("RTL_DESCEND_ALT", R),
+    ("RTL_MIN_DIST", R),
+    ("RTL_CONE_ANG", I),
     ("COM_DISARM_LAND", R),
     ("COM_DISARM_PRFLT", R),
     ("COM_OF_LOSS_T", R),
@@ -73,6 +76,8 @@ const SERVED: &[(&str, ParamType)] = &[
     ("MPC_Z_V_AUTO_DN", R),
     ("MPC_TKO_SPEED", R),
     ("MPC_LAND_SPEED", R),
+    ("MPC_LAND_ALT1", R),
+    ("MPC_LAND_ALT2", R),
     ("GF_MAX_HOR_DIST", R),
     ("GF_MAX_VER_DIST", R),
     ("GF_ACTION", I),
@@ -121,7 +126,6 @@ const SERVED: &[(&str, ParamType)] = &[
     ("BAT1_V_CHARGED", R),
     ("BAT1_V_EMPTY", R),
     ("SYS_HITL", I),
-    ("RTL_DESCEND_ALT", R),
     ("RTL_LAND_DELAY", R),
     ("TRIG_MODE", I),
     ("UAVCAN_ENABLE", I),
@@ -129,7 +133,7 @@ const SERVED: &[(&str, ParamType)] = &[
 
 #[test]
 fn the_served_list_is_pinned_names_types_order_and_count() {
-    assert_eq!(PARAMS.len(), 116);
+    assert_eq!(PARAMS.len(), 120);
     assert_eq!(PARAMS.len(), SERVED.len());
     for (i, (p, (name, kind))) in PARAMS.iter().zip(SERVED).enumerate() {
         assert_eq!((p.name, p.kind), (*name, *kind), "parameter {i}");

@@ -96,6 +96,7 @@ pub(super) fn check_model(next: &Model, name: &'static str) -> Result<(), ParamE
     next.config.validate().map_err(invalid)?;
     next.settings.envelope.validate().map_err(invalid)?;
     next.settings.failsafes.validate().map_err(invalid)?;
+    next.settings.rtl.validate().map_err(invalid)?;
     next.settings
         .trajectory
         .validate()

@@ -45,6 +45,7 @@ pub use envelope::Envelope;
 pub use failsafe::FailsafeSettings;
 pub use geofence::{Geofence, Zone};
 pub use hal::{FlightHal, HalKind, InjectError, SimulatedHal, Truth};
+pub use navigator::RtlSettings;
 pub use supervisor::{AutoSpeeds, SensorState, Supervisor, VehicleSettings};
 pub use timing::{LoopTiming, TimingSummary};
 pub use vehicle::{lockstep_channels, LockstepLinks};
@@ -246,7 +247,7 @@ pub enum Command {
     /// A controller built with new gains or FDI thresholds: takes over at the next disarmed step.
     ReplaceController(Box<FlightController>),
     /// New supervisor settings (takeoff altitude, disarm delays...).
-    SetSettings(VehicleSettings),
+    SetSettings(Box<VehicleSettings>),
     /// Fly to a point and hold there (DO_REPOSITION, DO_CHANGE_ALTITUDE); `None` parts keep
     /// the current value. `change_mode`: switch to Hold (else only taken while in Hold).
     Reposition {

@@ -10,19 +10,26 @@
 use super::envelope::Envelope;
 use super::failsafe::{BatteryLevel, FailsafeSettings};
 use super::geofence::Geofence;
-use super::navigator::{Guide, Phase, Start, StepInput, StepOutput, GROUND_ALTITUDE_M};
+use super::navigator::{
+    Guide, Phase, RtlSettings, Start, StepInput, StepOutput, GROUND_ALTITUDE_M,
+};
 use super::{
     AttitudeTarget, Event, Failsafe, FlightMode, LandedState, MissionState, Setpoint, Severity,
 };
-use octoftc_mission::{MissionItem, Reference, TrajectoryLimits, VerticalSpeeds};
+use octoftc_mission::{LandSlowdown, MissionItem, Reference, TrajectoryLimits, VerticalSpeeds};
 
 /// Settings of the supervisor (MAVLink parameters in brackets). Units in the names.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VehicleSettings {
     /// Takeoff altitude above home, m \[MIS_TAKEOFF_ALT\]. Default 1 m, the paper's.
     pub takeoff_altitude_m: f64,
-    /// Lowest altitude of a return to launch, m \[RTL_RETURN_ALT\]. Default 1 m.
+    /// Lowest altitude of a return to launch above home, m \[RTL_RETURN_ALT\]. Default 1 m,
+    /// the paper's lockstep flights' (`params::Model`, what SITL and `fly` fly: PX4's 60 m).
     pub rtl_altitude_m: f64,
+    /// The rest of a return: the cone near home and the descent over it \[RTL_DESCEND_ALT,
+    /// RTL_MIN_DIST, RTL_CONE_ANG\]. Default none of either ([`RtlSettings::STRAIGHT`]);
+    /// `params::Model`: PX4's.
+    pub rtl: RtlSettings,
     /// Disarm this long after landing, s; negative: never \[COM_DISARM_LAND\]. Default 2 s (PX4).
     pub disarm_after_land_s: f64,
     /// Disarm when armed on the ground without a takeoff for this long, s; negative: never
@@ -60,17 +67,23 @@ pub struct AutoSpeeds {
     /// Takeoff climb \[MPC_TKO_SPEED\] and landing descent \[MPC_LAND_SPEED\].
     pub takeoff_m_s: f64,
     pub land_m_s: f64,
+    /// A landing sinks at `down_m_s` down to `land_alt1_m` above the ground, slows linearly to
+    /// `land_m_s` at `land_alt2_m` and lands at that, m \[MPC_LAND_ALT1, MPC_LAND_ALT2\].
+    pub land_alt1_m: f64,
+    pub land_alt2_m: f64,
 }
 
 impl AutoSpeeds {
     /// PX4's defaults: 5, 3, 1.5, 1.5 and 0.7 m/s (the landing speed is also under the 1 m/s at
-    /// which the simulator calls a touchdown a crash).
+    /// which the simulator calls a touchdown a crash), slowing between 10 m and 5 m.
     pub const PX4: AutoSpeeds = AutoSpeeds {
         cruise_m_s: 5.0,
         up_m_s: 3.0,
         down_m_s: 1.5,
         takeoff_m_s: 1.5,
         land_m_s: 0.7,
+        land_alt1_m: 10.0,
+        land_alt2_m: 5.0,
     };
 }
 
@@ -79,6 +92,7 @@ impl Default for VehicleSettings {
         Self {
             takeoff_altitude_m: 1.0,
             rtl_altitude_m: 1.0,
+            rtl: RtlSettings::STRAIGHT,
             disarm_after_land_s: 2.0,
             disarm_preflight_s: 10.0,
             offboard_timeout_s: 1.0,
@@ -329,6 +343,10 @@ impl Supervisor {
                 down_m_s: a.down_m_s.min(e.max_down_speed_m_s),
                 takeoff_m_s: a.takeoff_m_s.min(e.max_up_speed_m_s),
                 land_m_s: a.land_m_s.min(e.max_down_speed_m_s),
+                land_slowdown: Some(LandSlowdown {
+                    alt1_m: a.land_alt1_m,
+                    alt2_m: a.land_alt2_m,
+                }),
             });
         }
         if let Some(v) = self.speed_override {

@@ -135,7 +135,7 @@ pub(crate) fn with_failsafes(f: impl FnOnce(&mut FailsafeSettings)) -> VehicleSe
 /// Armed and hovering at 1 m at t = 12 s with these settings.
 pub(crate) fn hovering_with(settings: VehicleSettings) -> (Supervisor, [f64; 3]) {
     let (mut s, pos) = hovering();
-    s.handle(Command::SetSettings(settings), &ctx());
+    s.handle(Command::SetSettings(Box::new(settings)), &ctx());
     (s, pos)
 }
 

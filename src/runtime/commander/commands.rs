@@ -56,7 +56,7 @@ impl Supervisor {
                 Reply::Accepted
             }
             Command::SetSettings(s) => {
-                self.settings = s;
+                self.settings = *s;
                 Reply::Accepted
             }
             Command::Reposition {

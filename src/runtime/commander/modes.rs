@@ -3,10 +3,12 @@
 //! where clients depend on it: armed on the ground and switched to mission, the vehicle takes
 //! off by itself; a RETURN_TO_LAUNCH item ends the mission (state complete) and switches to
 //! return-to-launch; a mission that ends elsewhere holds at its last position. Return to
-//! launch goes to the closest of home and the rally points (PX4's RTL_TYPE 0).
+//! launch goes to the closest of home and the rally points (PX4's RTL_TYPE 0), at the
+//! altitude and with the descent PX4's rules give (`navigator::return_altitude`).
 
 use crate::runtime::navigator::mission::MissionRequest;
 use crate::runtime::navigator::plan::RtlRequest;
+use crate::runtime::navigator::return_altitude::{descend_to, return_altitude};
 use crate::runtime::navigator::{
     Attitude, Descend, GuidanceMode, Guide, Land, Mission, Offboard, Rtl, Takeoff,
 };
@@ -129,17 +131,24 @@ impl Supervisor {
             return Reply::Denied("return to launch refused: not flying".into());
         }
         let p = self.measured();
-        let z = p[2].max(self.home[2] + self.settings.rtl_altitude_m);
         let (destination, said) = self.rtl_destination(p);
+        let rtl = &self.settings.rtl;
+        let distance = (destination[0] - p[0]).hypot(destination[1] - p[1]);
+        let ground = self.home[2];
+        let z = return_altitude(rtl, p[2], distance, ground, self.settings.rtl_altitude_m);
         let request = RtlRequest {
             destination,
             altitude_m: z,
+            descend_to_m: descend_to(rtl, z, ground),
         };
         match Rtl::activate(request, &self.start()) {
             Ok(m) => {
                 self.engage(Guide::Rtl(m));
                 self.mode = FlightMode::ReturnToLaunch;
-                self.text(Severity::Info, said);
+                self.text(
+                    Severity::Info,
+                    format!("{said} at {:.0} m above home", z - ground),
+                );
                 Reply::Accepted
             }
             Err(e) => Reply::Denied(format!("return to launch refused: {e}")),

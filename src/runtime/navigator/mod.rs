@@ -12,6 +12,7 @@
 //!   envelope and the plan geofence.
 //! - [`orbit`]: DO_ORBIT's circle.
 //! - [`descend`]: the emergency descent, x/y given up, at a fixed sink rate.
+//! - [`return_altitude`]: how high a return flies and where it descends (PX4's rules).
 
 pub mod descend;
 pub mod hold;
@@ -19,6 +20,7 @@ pub mod mission;
 pub mod offboard;
 pub mod orbit;
 pub mod plan;
+pub mod return_altitude;
 
 pub use descend::Descend;
 pub use hold::Hold;
@@ -26,6 +28,7 @@ pub use mission::Mission;
 pub use offboard::{Attitude, Offboard};
 pub use orbit::Orbit;
 pub use plan::{Land, Reposition, Rtl, Takeoff};
+pub use return_altitude::RtlSettings;
 
 use super::envelope::Envelope;
 use super::geofence::Geofence;

@@ -135,21 +135,32 @@ pub struct RtlRequest {
     pub destination: [f64; 3],
     /// The altitude of the return, m: climbed to first when above the vehicle.
     pub altitude_m: f64,
+    /// Over the destination, descend to this altitude (m) before landing (RTL_DESCEND_ALT).
+    pub descend_to_m: Option<f64>,
 }
 
 /// Return to launch: climb to the return altitude where needed, fly above the destination,
-/// land there (PX4 AUTO.RTL).
+/// descend to the loiter altitude where asked, land there (PX4 AUTO.RTL). In guided flight
+/// the climb is a climb (MPC_Z_V_AUTO_UP, as PX4's), not a takeoff; the paper's lockstep
+/// flights (no separate vertical speeds) keep their takeoff item.
 pub struct Rtl(Plan);
 
 impl PlanRequest for Rtl {
     type Request = RtlRequest;
     fn items(r: RtlRequest, start: &Start) -> Vec<MissionItem> {
         let (p, z, dest) = (start.measured, r.altitude_m, r.destination);
-        let mut items = Vec::with_capacity(3);
+        let mut items = Vec::with_capacity(4);
         if z > p[2] + 0.05 {
-            items.push(MissionItem::Takeoff { altitude_m: z });
+            items.push(if start.limits.vertical.is_some() {
+                wp([p[0], p[1], z])
+            } else {
+                MissionItem::Takeoff { altitude_m: z }
+            });
         }
         items.push(wp([dest[0], dest[1], z]));
+        if let Some(low) = r.descend_to_m.filter(|low| *low < z) {
+            items.push(wp([dest[0], dest[1], low]));
+        }
         items.push(MissionItem::Land);
         items
     }
@@ -234,5 +245,102 @@ mod tests {
         let events = fly(&mut s, 12.01, 60.0, &mut pos);
         assert_eq!(said(&events, "returning to launch").len(), 1, "{events:?}");
         assert!(pos[0].abs() < 1e-6 && pos[2] < 0.1, "{pos:?}");
+    }
+
+    /// Time, position and velocity.
+    type Sample = (f64, [f64; 3], [f64; 3]);
+
+    /// PX4's return (`params::Model`'s settings) flown from `pos` with perfect tracking;
+    /// returns the trace of (time, position, velocity) and the events.
+    fn px4_return_from(pos: [f64; 3]) -> (Vec<Sample>, Vec<Event>) {
+        let settings = crate::params::Model::default().settings;
+        let mut s = Supervisor::new(settings);
+        let mut p = [0.0; 3];
+        s.update(0.0, 0.01, p, [0.0; 3]);
+        s.handle(Command::Arm { force: false }, &ctx());
+        s.handle(
+            Command::Takeoff {
+                altitude_m: Some(pos[2]),
+            },
+            &ctx(),
+        );
+        fly(&mut s, 0.0, 40.0, &mut p);
+        // Teleported to the start (the estimate jumps; the return starts from it).
+        let mut t = 40.0;
+        p = pos;
+        s.update(t, 0.01, p, [0.0; 3]);
+        assert_eq!(s.handle(Command::ReturnToLaunch, &ctx()), Reply::Accepted);
+        let (mut trace, mut events) = (Vec::new(), Vec::new());
+        let mut vel = [0.0; 3];
+        while s.armed() && t < 400.0 {
+            t += 0.01;
+            let g = s.update(t, 0.01, p, vel);
+            if g.active {
+                p = g.reference.position;
+                vel = g.reference.velocity;
+            }
+            trace.push((t, p, vel));
+            events.extend(s.drain_events());
+        }
+        (trace, events)
+    }
+
+    #[test]
+    fn px4s_return_climbs_to_rtl_return_alt_descends_to_rtl_descend_alt_then_lands_slowing() {
+        let (trace, events) = px4_return_from([40.0, 0.0, 20.0]);
+        assert_eq!(
+            said(&events, "returning to launch at 60 m").len(),
+            1,
+            "{events:?}"
+        );
+        let top = trace.iter().map(|x| x.1[2]).fold(0.0, f64::max);
+        assert!((top - 60.0).abs() < 1e-6, "{top}");
+        // The climb is MPC_Z_V_AUTO_UP's 3 m/s, not the takeoff's 1.5.
+        let climb = trace.iter().map(|x| x.2[2]).fold(0.0, f64::max);
+        assert!((climb - 3.0).abs() < 1e-9, "{climb}");
+        // Over home: 1.5 m/s down to 30 m, a stop there, 1.5 m/s to 10 m, 0.7 below 5 m.
+        let sink_at = |z: f64| {
+            -trace
+                .iter()
+                .find(|x| x.1[2] <= z && x.1[0].abs() < 1e-6)
+                .unwrap()
+                .2[2]
+        };
+        assert!((sink_at(45.0) - 1.5).abs() < 1e-9);
+        assert!((sink_at(20.0) - 1.5).abs() < 1e-9);
+        assert!((sink_at(2.0) - 0.7).abs() < 1e-9);
+        let stopped_at_30 = trace
+            .iter()
+            .any(|x| (x.1[2] - 30.0).abs() < 1e-6 && x.2[2] == 0.0);
+        assert!(stopped_at_30);
+        let last = trace.last().unwrap().1;
+        assert!(
+            last[0].abs() < 1e-6 && last[1].abs() < 1e-6 && last[2] < 0.1,
+            "{last:?}"
+        );
+    }
+
+    #[test]
+    fn near_home_a_return_above_the_cone_returns_level_and_lands() {
+        // 6 m from home at 20 m: inside RTL_MIN_DIST and above the 45 deg cone (6 m).
+        let (trace, events) = px4_return_from([6.0, 0.0, 20.0]);
+        assert_eq!(
+            said(&events, "returning to launch at 20 m").len(),
+            1,
+            "{events:?}"
+        );
+        assert!(trace.iter().all(|x| x.1[2] <= 20.0 + 1e-9));
+        // No descent to RTL_DESCEND_ALT (30 m is above): it lands at once over home.
+        let last = trace.last().unwrap().1;
+        assert!(last[0].abs() < 1e-6 && last[2] < 0.1, "{last:?}");
+        // Below the cone it climbs into it, no higher.
+        let (trace, events) = px4_return_from([6.0, 0.0, 2.0]);
+        assert_eq!(
+            said(&events, "returning to launch at 6 m").len(),
+            1,
+            "{events:?}"
+        );
+        let top = trace.iter().map(|x| x.1[2]).fold(0.0, f64::max);
+        assert!((top - 6.0).abs() < 1e-6, "{top}");
     }
 }
