@@ -66,6 +66,52 @@ pub fn stopping_speed(
     }
 }
 
+/// The worst continuable set's vertical brake and the height it needs to arrest a sink.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SinkArrest {
+    /// The failed motors (1-based) of the continuable set with the least spare thrust.
+    pub worst_set: Vec<usize>,
+    /// Its upward braking with the thrust held level, m/s^2: `g·(T/W − 1)`.
+    pub braking_m_s2: f64,
+    /// The height lost from the sink rate asked, reacting after the time asked, m.
+    pub height_m: f64,
+}
+
+/// Over every set of failed motors `assessor` continues on: the least spare thrust, and the
+/// height a sink at `sink_m_s` loses before it is arrested, reacting after `reaction_s` (sinking
+/// on at `sink_m_s` meanwhile, as [`stopping_speed`] flies on): `v·t_r + v²/(2a)`. What the
+/// descents of a return (`MPC_Z_V_AUTO_DN` above `MPC_LAND_ALT1`, `MPC_LAND_SPEED` below
+/// `MPC_LAND_ALT2`) are checked against.
+pub fn sink_arrest(
+    assessor: &HealthAssessor,
+    gravity_m_s2: f64,
+    sink_m_s: f64,
+    reaction_s: f64,
+) -> SinkArrest {
+    let mut worst: Option<(Vec<usize>, f64)> = None;
+    for mask in 1u32..(1 << MOTORS) {
+        let mut e = Vector8::repeat(1.0);
+        let set: Vec<usize> = (0..MOTORS).filter(|m| mask & (1 << m) != 0).collect();
+        for m in &set {
+            e[*m] = 0.0;
+        }
+        let h = assessor.assess(&e);
+        if h.decision() != HealthDecision::Continue {
+            continue;
+        }
+        let braking = gravity_m_s2 * h.authority_nm[0].max(0.0) / assessor.weight_n();
+        if worst.as_ref().is_none_or(|w| braking < w.1) {
+            worst = Some((set.iter().map(|m| m + 1).collect(), braking));
+        }
+    }
+    let (worst_set, braking_m_s2) = worst.unwrap_or((Vec::new(), f64::INFINITY));
+    SinkArrest {
+        worst_set,
+        braking_m_s2,
+        height_m: sink_m_s * reaction_s + sink_m_s * sink_m_s / (2.0 * braking_m_s2),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -88,5 +134,23 @@ mod tests {
             envelope.max_xy_speed_m_s
         );
         assert!(s.speed_m_s < envelope.max_xy_speed_m_s + 1.0, "{s:?}");
+    }
+
+    #[test]
+    fn px4s_return_descents_are_arrested_above_the_ground_after_the_worst_continuable_failure() {
+        let a = Airframe::paper();
+        let assessor = HealthAssessor::new(&a, Allocator::new(&a, Default::default()));
+        let p = crate::runtime::AutoSpeeds::PX4;
+        // MPC_Z_V_AUTO_DN flown down to MPC_LAND_ALT1: arrested within it.
+        let fast = sink_arrest(&assessor, a.gravity_m_s2, p.down_m_s, 1.0);
+        // MPC_LAND_SPEED below MPC_LAND_ALT2: arrested within it.
+        let slow = sink_arrest(&assessor, a.gravity_m_s2, p.land_m_s, 1.0);
+        eprintln!("{fast:?}\n{slow:?}");
+        assert!(fast.height_m < p.land_alt1_m, "{fast:?}");
+        assert!(slow.height_m < p.land_alt2_m, "{slow:?}");
+        // The envelope's own sink limit too.
+        let e = crate::runtime::Envelope::default();
+        let limit = sink_arrest(&assessor, a.gravity_m_s2, e.max_down_speed_m_s, 1.0);
+        assert!(limit.height_m < p.land_alt1_m, "{limit:?}");
     }
 }
