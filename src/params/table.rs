@@ -80,6 +80,8 @@ pub enum Group {
     RadioCalibration,
     CameraTrigger,
     Uavcan,
+    CollisionPrevention,
+    RadioSwitches,
 }
 
 impl Group {
@@ -110,6 +112,8 @@ impl Group {
             Group::RadioCalibration => "Radio Calibration",
             Group::CameraTrigger => "Camera trigger",
             Group::Uavcan => "UAVCAN",
+            Group::CollisionPrevention => "Collision Prevention",
+            Group::RadioSwitches => "Radio Switches",
         }
     }
 }
@@ -1884,6 +1888,30 @@ pub static PARAMS: &[ParamDef] = &[
         ..PLAIN
     }),
     fixed(ParamDef {
+        name: "RC_MAP_FLTMODE",
+        kind: ParamType::Int32,
+        group: Group::RadioSwitches,
+        default: 0.0,
+        unit: "",
+        decimals: 0,
+        short: "Single channel flight mode selection",
+        long: "No RC: modes are set over MAVLink (fixed).",
+        values: &[(0, "Unassigned")],
+        ..PLAIN
+    }),
+    fixed(ParamDef {
+        name: "RC_MAP_MODE_SW",
+        kind: ParamType::Int32,
+        group: Group::RadioSwitches,
+        default: 0.0,
+        unit: "",
+        decimals: 0,
+        short: "Mode switch channel",
+        long: "No RC: modes are set over MAVLink (fixed).",
+        values: &[(0, "Unassigned")],
+        ..PLAIN
+    }),
+    fixed(ParamDef {
         name: "COM_FLTMODE1",
         kind: ParamType::Int32,
         group: Group::Commander,
@@ -2004,6 +2032,18 @@ pub static PARAMS: &[ParamDef] = &[
         ..PLAIN
     }),
     fixed(ParamDef {
+        name: "BAT1_V_LOAD_DROP",
+        kind: ParamType::Real32,
+        group: Group::Battery,
+        default: 0.24,
+        unit: "V",
+        decimals: 2,
+        short: "Voltage drop per cell on full throttle",
+        long: "Of the pack the battery telemetry models: 0.01 ohm at the 94 A of eight motors at \
+               full speed, 0.94 V over four cells (fixed).",
+        ..PLAIN
+    }),
+    fixed(ParamDef {
         name: "SYS_HITL",
         kind: ParamType::Int32,
         group: Group::System,
@@ -2015,6 +2055,30 @@ pub static PARAMS: &[ParamDef] = &[
             "Not hardware in the loop: `octoftc sitl` is a software simulation and `octoftc fly` \
                flies real devices (fixed).",
         values: &[(0, "HITL and SIH disabled")],
+        ..PLAIN
+    }),
+    fixed(ParamDef {
+        name: "CP_DIST",
+        kind: ParamType::Real32,
+        group: Group::CollisionPrevention,
+        default: -1.0,
+        unit: "m",
+        decimals: 1,
+        short: "Minimum distance the vehicle should keep to all obstacles",
+        long: "Collision prevention off: the vehicle has no distance sensor (fixed; negative: \
+               disabled).",
+        ..PLAIN
+    }),
+    fixed(ParamDef {
+        name: "COM_OBS_AVOID",
+        kind: ParamType::Int32,
+        group: Group::Commander,
+        default: 0.0,
+        unit: "",
+        decimals: 0,
+        short: "Flag to enable obstacle avoidance",
+        long: "No obstacle avoidance (fixed).",
+        values: &[(0, "Disabled")],
         ..PLAIN
     }),
     fixed(ParamDef {

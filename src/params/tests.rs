@@ -115,6 +115,8 @@ const SERVED: &[(&str, ParamType)] = &[
     ("RC_MAP_FLAPS", I),
     ("RC_MAP_AUX1", I),
     ("RC_MAP_AUX2", I),
+    ("RC_MAP_FLTMODE", I),
+    ("RC_MAP_MODE_SW", I),
     ("COM_FLTMODE1", I),
     ("COM_FLTMODE2", I),
     ("COM_FLTMODE3", I),
@@ -125,7 +127,10 @@ const SERVED: &[(&str, ParamType)] = &[
     ("BAT1_N_CELLS", I),
     ("BAT1_V_CHARGED", R),
     ("BAT1_V_EMPTY", R),
+    ("BAT1_V_LOAD_DROP", R),
     ("SYS_HITL", I),
+    ("CP_DIST", R),
+    ("COM_OBS_AVOID", I),
     ("RTL_LAND_DELAY", R),
     ("TRIG_MODE", I),
     ("UAVCAN_ENABLE", I),
@@ -133,7 +138,7 @@ const SERVED: &[(&str, ParamType)] = &[
 
 #[test]
 fn the_served_list_is_pinned_names_types_order_and_count() {
-    assert_eq!(PARAMS.len(), 120);
+    assert_eq!(PARAMS.len(), 125);
     assert_eq!(PARAMS.len(), SERVED.len());
     for (i, (p, (name, kind))) in PARAMS.iter().zip(SERVED).enumerate() {
         assert_eq!((p.name, p.kind), (*name, *kind), "parameter {i}");

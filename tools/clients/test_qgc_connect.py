@@ -25,11 +25,19 @@ INT32 = ["SYS_AUTOSTART", "MAV_SYS_ID", "SYS_PARAM_VER", "SYS_HAS_MAG", "CAL_GYR
          "RC_MAP_YAW", "RC_MAP_THROTTLE", "RC_MAP_FLAPS", "RC_MAP_AUX1", "RC_MAP_AUX2", "COM_FLTMODE1",
          "COM_FLTMODE2", "COM_FLTMODE3", "COM_FLTMODE4", "COM_FLTMODE5", "COM_FLTMODE6", "BAT1_SOURCE",
          "COM_LOW_BAT_ACT", "NAV_RCL_ACT", "NAV_DLL_ACT", "COM_DL_LOSS_T", "GF_ACTION", "TRIG_MODE",
-         "UAVCAN_ENABLE", "BAT1_N_CELLS", "SYS_HITL"]
+         "UAVCAN_ENABLE", "BAT1_N_CELLS", "SYS_HITL",
+         # The setup pages' reads (docs/sitl-mavlink.md, *QGroundControl's parameter audit*):
+         # the flight modes page and its summary, the Safety page.
+         "RC_MAP_FLTMODE", "RC_MAP_MODE_SW", "COM_OBS_AVOID"]
 REAL32 = ["RTL_RETURN_ALT", "RTL_DESCEND_ALT", "RTL_LAND_DELAY", "COM_RC_LOSS_T", "BAT_LOW_THR", "BAT_CRIT_THR",
           "BAT_EMERGEN_THR", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST", "SENS_DPRES_OFF", "SENS_BOARD_X_OFF",
           "SENS_BOARD_Y_OFF", "SENS_BOARD_Z_OFF", "BAT1_V_CHARGED", "BAT1_V_EMPTY",
-          "COM_DISARM_LAND", "MPC_LAND_SPEED"]  # the last two: the Safety page
+          "COM_DISARM_LAND", "MPC_LAND_SPEED",  # the last two: the Safety page
+          "BAT1_V_LOAD_DROP", "CP_DIST", "MPC_XY_VEL_MAX"]  # the power page, Safety, the PX4 plugin
+# Honest values of the ones added by the audit: no RC switch, no collision prevention (no distance
+# sensor), no obstacle avoidance, the modelled pack's load drop per cell.
+AUDITED = {"RC_MAP_FLTMODE": 0, "RC_MAP_MODE_SW": 0, "COM_OBS_AVOID": 0, "CP_DIST": -1.0,
+           "BAT1_V_LOAD_DROP": 0.24}
 
 # QGC waits 3 s for a COMMAND_ACK (then retries twice): an answer after 1 s is already a stall.
 ACK_WITHIN_S = 1.0
@@ -163,6 +171,13 @@ def test_qgroundcontrols_initial_connect_finds_every_answer_parameter_and_capabi
         assert i32("SYS_HAS_MAG") == 0 or i32("CAL_MAG0_ID") != 0
         assert i32("COM_RC_IN_MODE") == 1 or all(i32(f"RC_MAP_{a}") != 0 for a in ("ROLL", "PITCH", "YAW", "THROTTLE"))
         assert i32("BAT1_SOURCE") == -1
+        for name, value in AUDITED.items():
+            got = i32(name) if name in INT32 else params[name].param_value
+            assert abs(got - value) < 1e-6, f"{name} = {got}, want {value}"
+        # The return's loiter altitude is PX4's and settable now (the Safety page's "Loiter
+        # Altitude"); its return altitude PX4's 60 m.
+        assert abs(params["RTL_DESCEND_ALT"].param_value - 30.0) < 1e-6
+        assert abs(params["RTL_RETURN_ALT"].param_value - 60.0) < 1e-6
 
         # QGC's "cache matches" answer is taken without an echo or an error.
         mark = len(q.log)

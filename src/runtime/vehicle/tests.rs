@@ -485,3 +485,24 @@ fn a_rebuild_switches_the_strategy_replaces_the_controller_and_reboots_with_what
     assert!(v.time_s() < 0.01, "vehicle time from 0: {}", v.time_s());
     assert_eq!(v.controller().strategy(), StrategyKind::Multiplexing);
 }
+
+#[test]
+fn bat1_v_load_drop_is_the_battery_models_drop_per_cell_at_full_throttle() {
+    // QGroundControl's power page reads BAT1_V_LOAD_DROP: the served (fixed) value is this
+    // model's, eight motors at the speed of their largest force and the avionics through the
+    // pack's resistance, per cell.
+    let a = octoftc_hal::Airframe::paper();
+    let full = (a.max_motor_force_n / a.thrust_coeff).sqrt();
+    let current = MOTORS as f64 * a.motor_current_a(full, 1.0) + AVIONICS_A;
+    let per_cell = BATTERY_RESISTANCE_OHM * current / BATTERY_CELLS;
+    let served = crate::params::PARAMS
+        .iter()
+        .find(|p| p.name == "BAT1_V_LOAD_DROP")
+        .unwrap()
+        .default;
+    assert!(
+        (per_cell - served).abs() < 0.005,
+        "{per_cell} V, served {served}"
+    );
+    assert!((90.0..100.0).contains(&current), "{current} A");
+}
