@@ -80,6 +80,8 @@ class Gcs:
         self.stats = stats
         self.now_ms = 0
         self.armed = False
+        # EXTENDED_SYS_STATE's landed state (2 Hz by default): failures are injected in flight only.
+        self.in_air = False
         self.last_hb = 0.0
         self.texts = []
         self.origin = None
@@ -111,6 +113,8 @@ class Gcs:
                 self.now_ms = max(self.now_ms, msg.time_boot_ms)
             if kind == "HEARTBEAT":
                 self.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+            elif kind == "EXTENDED_SYS_STATE":
+                self.in_air = msg.landed_state not in (M.MAV_LANDED_STATE_ON_GROUND, M.MAV_LANDED_STATE_UNDEFINED)
             elif kind == "STATUSTEXT":
                 self.texts.append((self.now_ms, msg.text))
             elif kind == "COMMAND_ACK":
@@ -216,13 +220,19 @@ class Gcs:
         t0 = self.now_ms
         text_mark = len(self.texts)
         injected = []
+        injected_ms = {}  # when each injection's ACK arrived, vehicle ms
         deadline_ms = t0 + 240_000
         while self.armed or self.now_ms - t0 < 2000:
             self.pump(0.02)
-            if injected.__len__() < len(motors) and self.now_ms - t0 >= times[len(injected)] * 1000 and self.armed:
+            # In flight only: a motor stopped after the touchdown is not a failure the FDI is there
+            # to declare (PX4's return lands near home without climbing, so a sortie can touch
+            # down before its last failure time).
+            due = len(injected) < len(motors) and self.now_ms - t0 >= times[len(injected)] * 1000
+            if due and self.armed and self.in_air:
                 motor = motors[len(injected)]
                 if self.command(M.MAV_CMD_INJECT_FAILURE, 101, 1, motor) == M.MAV_RESULT_ACCEPTED:
                     injected.append(motor)
+                    injected_ms[motor] = self.now_ms
             if self.now_ms > deadline_ms:
                 raise RuntimeError(f"sortie {index} still armed after 240 s of vehicle time")
         said = [t for _, t in self.texts[text_mark:]]
@@ -230,10 +240,17 @@ class Gcs:
         if any("crash" in t.lower() for t in said):
             st["crashes"] += 1
             st["problems"].append(f"sortie {index}: crash ({'; '.join(said[-3:])})")
-        st["failures_injected"] += len(injected)
-        st["failures_detected"] += len(set(injected) & set(declared))
-        if set(injected) - set(declared):
-            st["problems"].append(f"sortie {index} ({['STSMC', 'MPX', 'ADP'][strategy]}): motors {sorted(set(injected) - set(declared))} injected, declared {declared}")
+        # A failure acknowledged less than a second of vehicle time before the touchdown ("landed")
+        # cannot be declared in flight (FDI_CONFIRM_S is 0.5 s here, and at --speed 20 the ACK's
+        # trip is a good part of the rest): counted apart, not expected to be declared.
+        landed_ms = next((ms for ms, t in self.texts[text_mark:] if t.startswith("landed")), None)
+        late = [m for m in injected if landed_ms is not None and injected_ms[m] + 1000 > landed_ms]
+        st["late_injections"] += len(late)
+        in_flight = [m for m in injected if m not in late]
+        st["failures_injected"] += len(in_flight)
+        st["failures_detected"] += len(set(in_flight) & set(declared))
+        if set(in_flight) - set(declared):
+            st["problems"].append(f"sortie {index} ({['STSMC', 'MPX', 'ADP'][strategy]}): motors {sorted(set(in_flight) - set(declared))} injected, declared {declared}")
         st["sorties"] += 1
         st["vehicle_s"] = self.now_ms / 1000
         for motor in injected:
@@ -353,7 +370,7 @@ def main(argv=None):
     proc = subprocess.Popen([a.bin, "sitl", "--speed", str(a.speed), "--state-dir", str(state),
                              "--mavlink", f"udpin:127.0.0.1:{port}"], stdout=subprocess.DEVNULL, stderr=log)
     stats = {"seed": a.seed, "speed": a.speed, "vehicle_s": 0.0, "sorties": 0, "missions": 0,
-             "failures_injected": 0, "failures_detected": 0, "crashes": 0, "param_sets_gcs": 0,
+             "failures_injected": 0, "failures_detected": 0, "late_injections": 0, "crashes": 0, "param_sets_gcs": 0,
              "param_sets_churn": 0, "param_sets_bad": 0, "bad_accepted": 0, "flood_datagrams": 0,
              "rss_kib": [], "panics": 0, "problems": []}
     stop = threading.Event()
