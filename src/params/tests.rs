@@ -50,6 +50,9 @@ const SERVED: &[(&str, ParamType)] = &[
     ("TRJ_MAX_VEL", R),
     ("MIS_TAKEOFF_ALT", R),
     ("RTL_RETURN_ALT", R),
+    ("RTL_DESCEND_ALT", R),
+    ("RTL_MIN_DIST", R),
+    ("RTL_CONE_ANG", I),
     ("COM_DISARM_LAND", R),
     ("COM_DISARM_PRFLT", R),
     ("COM_OF_LOSS_T", R),
@@ -73,6 +76,8 @@ const SERVED: &[(&str, ParamType)] = &[
     ("MPC_Z_V_AUTO_DN", R),
     ("MPC_TKO_SPEED", R),
     ("MPC_LAND_SPEED", R),
+    ("MPC_LAND_ALT1", R),
+    ("MPC_LAND_ALT2", R),
     ("GF_MAX_HOR_DIST", R),
     ("GF_MAX_VER_DIST", R),
     ("GF_ACTION", I),
@@ -110,6 +115,8 @@ const SERVED: &[(&str, ParamType)] = &[
     ("RC_MAP_FLAPS", I),
     ("RC_MAP_AUX1", I),
     ("RC_MAP_AUX2", I),
+    ("RC_MAP_FLTMODE", I),
+    ("RC_MAP_MODE_SW", I),
     ("COM_FLTMODE1", I),
     ("COM_FLTMODE2", I),
     ("COM_FLTMODE3", I),
@@ -120,8 +127,10 @@ const SERVED: &[(&str, ParamType)] = &[
     ("BAT1_N_CELLS", I),
     ("BAT1_V_CHARGED", R),
     ("BAT1_V_EMPTY", R),
+    ("BAT1_V_LOAD_DROP", R),
     ("SYS_HITL", I),
-    ("RTL_DESCEND_ALT", R),
+    ("CP_DIST", R),
+    ("COM_OBS_AVOID", I),
     ("RTL_LAND_DELAY", R),
     ("TRIG_MODE", I),
     ("UAVCAN_ENABLE", I),
@@ -129,7 +138,7 @@ const SERVED: &[(&str, ParamType)] = &[
 
 #[test]
 fn the_served_list_is_pinned_names_types_order_and_count() {
-    assert_eq!(PARAMS.len(), 116);
+    assert_eq!(PARAMS.len(), 125);
     assert_eq!(PARAMS.len(), SERVED.len());
     for (i, (p, (name, kind))) in PARAMS.iter().zip(SERVED).enumerate() {
         assert_eq!((p.name, p.kind), (*name, *kind), "parameter {i}");
