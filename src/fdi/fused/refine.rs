@@ -122,7 +122,10 @@ impl Refiner {
         t.healthy_drop_a += (t.drag_a - t.healthy_drop_a) * a;
         t.model_drop_a += ((1.0 - r.effectiveness) * t.drag_a - t.model_drop_a) * a;
         let (res, res_std) = r.residual_a?;
-        if !(r.sample_s > t.last_sample_s) || !res.is_finite() || !(res_std > 0.0) {
+        // A new sample only (NaN times and deviations compare false: no sample).
+        let new = r.sample_s > t.last_sample_s;
+        let usable = res.is_finite() && res_std > 0.0;
+        if !new || !usable {
             return None;
         }
         t.last_sample_s = r.sample_s;
