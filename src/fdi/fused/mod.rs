@@ -212,17 +212,18 @@ impl FusedFdi {
     pub fn update(&mut self, input: &FdiInput) -> Vec<Detection> {
         // 1. The nominal motors under the commands sent.
         let stepped = self.advance_models(input);
-        let motor = self.telemetry_residuals(input);
-        // Forces and signatures.
-        let (forces, expected, sig) = self.forces(&motor);
-        let warming = self.track_airborne(input);
-        let body = self.observe_body(input, &motor, &forces, &expected, &sig, stepped);
-        let res = Residuals {
-            motor,
-            body,
-            forces,
-            sig,
+        // The step's residuals are filled in place (a few kB: each move is a copy).
+        let mut res = Residuals {
+            motor: [MotorResidual::default(); MOTORS],
+            body: BodyResidual::default(),
+            forces: [[0.0; MOTORS]; LAGS],
+            sig: Signatures::default(),
         };
+        self.telemetry_residuals(input, &mut res.motor);
+        // Forces and signatures.
+        let expected = self.forces(&res.motor, &mut res.forces, &mut res.sig);
+        let warming = self.track_airborne(input);
+        res.body = self.observe_body(input, &res.motor, &res.forces, &expected, &res.sig, stepped);
         // 2. Isolation.
         let scored = self.isolate(input, &res);
         self.learn_body_bias(input, &res.body, &scored.iso, warming);
@@ -230,7 +231,7 @@ impl FusedFdi {
         // 3. Decision.
         let verdicts = self.decide(input, &res, &scored, warming);
         // 4. Publication of the health, and the declared partial losses refined.
-        let mut out = self.publish(input.t, &verdicts, res, scored.iso);
+        let mut out = self.publish(input.t, &verdicts, &res, &scored.iso);
         self.refine(input, &mut out);
         out
     }
@@ -303,7 +304,7 @@ impl FusedFdi {
 
     /// Each motor's telemetry against its model (its current gain learnt only while the bank
     /// is quiet and the motor airborne and whole).
-    fn telemetry_residuals(&mut self, input: &FdiInput) -> [MotorResidual; MOTORS] {
+    fn telemetry_residuals(&mut self, input: &FdiInput, out: &mut [MotorResidual; MOTORS]) {
         let trusted: [(bool, bool); MOTORS] = std::array::from_fn(|i| {
             (
                 self.decision.motors[i].current_trusted,
@@ -314,8 +315,9 @@ impl FusedFdi {
         let learn: [bool; MOTORS] = std::array::from_fn(|i| {
             input.airborne && quiet && !self.status.failed[i] && self.status.effectiveness[i] >= 1.0
         });
+        let (t, dt, esc) = (input.t, input.dt, input.esc);
         self.telemetry
-            .update(input.t, input.dt, input.esc, &self.models, &trusted, &learn)
+            .update(t, dt, esc, &self.models, &trusted, &learn, out);
     }
 
     /// Keeps when the vehicle got airborne; returns whether the body observer is still
@@ -540,13 +542,13 @@ impl FusedFdi {
         &mut self,
         t: f64,
         verdicts: &[Verdict],
-        res: Residuals,
-        iso: Isolation,
+        res: &Residuals,
+        iso: &Isolation,
     ) -> Vec<Detection> {
-        let out = self.apply(t, verdicts, &res.motor, &res.body, &iso);
+        let out = self.apply(t, verdicts, &res.motor, &res.body, iso);
         self.last_motor = res.motor;
         self.last_body = res.body;
-        self.last_isolation = iso;
+        self.last_isolation = *iso;
         out
     }
 
@@ -637,17 +639,19 @@ impl FusedFdi {
         out
     }
 
-    /// Each motor's modelled force under each hypothesis (N), the wrench they should give,
-    /// and each motor's signature.
+    /// Each motor's modelled force under each hypothesis (N) into `forces`, each motor's
+    /// signature into `sig`; returns the wrench they should give.
     fn forces(
         &self,
         motor: &[MotorResidual; MOTORS],
-    ) -> ([[f64; MOTORS]; LAGS], [Wrench; LAGS], Signatures) {
+        forces: &mut [[f64; MOTORS]; LAGS],
+        sig: &mut Signatures,
+    ) -> [Wrench; LAGS] {
         let a = &self.airframe;
         let w_max = self.models.max_speed();
-        let mut forces = [[0.0; MOTORS]; LAGS];
+        *forces = [[0.0; MOTORS]; LAGS];
         let mut expected = [Wrench::zeros(); LAGS];
-        let mut sig = Signatures::default();
+        *sig = Signatures::default();
         let alpha = a.coaxial_efficiency;
         for i in 0..MOTORS {
             let m = &self.models.motors[i];
@@ -729,7 +733,7 @@ impl FusedFdi {
                 sig.alone[i] = alone;
             }
         }
-        (forces, expected, sig)
+        expected
     }
 }
 

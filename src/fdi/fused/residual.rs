@@ -162,8 +162,9 @@ impl Telemetry {
         self.track.map(|t| t.gain)
     }
 
-    /// This step's residuals. `trusted`: (current, speed) channels not declared faulty;
-    /// `learn`: which motors may update their current gain (healthy, nothing suspect).
+    /// This step's residuals, into `out`. `trusted`: (current, speed) channels not declared
+    /// faulty; `learn`: which motors may update their current gain (healthy, nothing suspect).
+    #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
         t: f64,
@@ -172,7 +173,8 @@ impl Telemetry {
         models: &MotorModels,
         trusted: &[(bool, bool); MOTORS],
         learn: &[bool; MOTORS],
-    ) -> [MotorResidual; MOTORS] {
+        out: &mut [MotorResidual; MOTORS],
+    ) {
         let s = self.scales;
         let step = TelemetryStep {
             t,
@@ -181,9 +183,9 @@ impl Telemetry {
             a_gain: (dt / s.gain_time_constant_s).min(1.0),
             floor: 0.1 * models.max_speed(),
         };
-        std::array::from_fn(|i| {
-            self.track[i].residual(&step, esc[i], &models.motors[i], trusted[i], learn[i])
-        })
+        for (i, r) in out.iter_mut().enumerate() {
+            *r = self.track[i].residual(&step, esc[i], &models.motors[i], trusted[i], learn[i]);
+        }
     }
 }
 
@@ -754,7 +756,9 @@ mod tests {
                 }
                 sample += 1;
             }
-            let r = tel.update(t, dt, &esc, &m, &[(true, true); MOTORS], &[true; MOTORS]);
+            let mut r = [MotorResidual::default(); MOTORS];
+            let ok = [(true, true); MOTORS];
+            tel.update(t, dt, &esc, &m, &ok, &[true; MOTORS], &mut r);
             out.push(r[0]);
         }
         out
