@@ -566,28 +566,46 @@ impl Simulator {
             Vector3::new(0.0, 0.0, thrust_n / self.mass.mass_kg)
                 + b.attitude.inverse() * (drag / self.mass.mass_kg)
         };
-        self.truth = TruthState {
-            time_s: self.time_s(),
-            position_m: b.position.into(),
-            velocity_m_s: b.velocity.into(),
-            attitude_rad: b.euler(),
-            body_rates_rad_s: b.rates.into(),
-            specific_force_m_s2: specific_force.into(),
-            motor_speed_rad_s: self.motors.speed,
-            motor_current_a: self.motors.currents(&stages.end, &stages.q_end),
-            effectiveness: std::array::from_fn(|i| {
-                if self.motors.mode[i] == MotorMode::Driven {
-                    self.motors.effectiveness[i]
-                } else {
-                    0.0
-                }
-            }),
-            motor_thrust_n: *motor_thrust_n,
-            motor_torque_nm: stages.q_end,
-            rotor_torque_nm: torque.into(),
-            wind_m_s: self.wind.velocity().into(),
-            on_ground: self.on_ground,
-        };
+        // Written field by field (the exhaustive pattern keeps every field written): a new
+        // TruthState built and copied in costs a copy of its few hundred bytes every step.
+        let now_s = self.time_s();
+        let m = &self.motors;
+        let TruthState {
+            time_s,
+            position_m,
+            velocity_m_s,
+            attitude_rad,
+            body_rates_rad_s,
+            specific_force_m_s2,
+            motor_speed_rad_s,
+            motor_current_a,
+            effectiveness,
+            motor_thrust_n: thrust_of_motor,
+            motor_torque_nm,
+            rotor_torque_nm: torque_of_rotors,
+            wind_m_s,
+            on_ground,
+        } = &mut self.truth;
+        *time_s = now_s;
+        *position_m = b.position.into();
+        *velocity_m_s = b.velocity.into();
+        *attitude_rad = b.euler();
+        *body_rates_rad_s = b.rates.into();
+        *specific_force_m_s2 = specific_force.into();
+        *motor_speed_rad_s = m.speed;
+        *motor_current_a = m.currents(&stages.end, &stages.q_end);
+        for (i, e) in effectiveness.iter_mut().enumerate() {
+            *e = if m.mode[i] == MotorMode::Driven {
+                m.effectiveness[i]
+            } else {
+                0.0
+            };
+        }
+        *thrust_of_motor = *motor_thrust_n;
+        *motor_torque_nm = stages.q_end;
+        *torque_of_rotors = torque.into();
+        *wind_m_s = self.wind.velocity().into();
+        *on_ground = self.on_ground;
     }
 
     fn sample_sensors(&mut self) {
