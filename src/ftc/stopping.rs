@@ -9,7 +9,7 @@
 //! and the reconfiguration), flying on at `v` meanwhile: `d = v·t_r + v²/(2a)`, so the speed
 //! that stops within `d` is `v = a·(sqrt(t_r² + 2d/a) − t_r)`.
 
-use super::health::{HealthAssessor, HealthDecision};
+use super::health::{HealthAssessor, HealthDecision, HealthStatus};
 use crate::allocation::Vector8;
 use octoftc_hal::MOTORS;
 
@@ -37,24 +37,11 @@ pub fn stopping_speed(
     tilt_max_rad: f64,
 ) -> StoppingSpeed {
     let tilt_cap = gravity_m_s2 * tilt_max_rad.tan();
-    let mut worst: Option<(Vec<usize>, f64)> = None;
-    for mask in 1u32..(1 << MOTORS) {
-        let mut e = Vector8::repeat(1.0);
-        let set: Vec<usize> = (0..MOTORS).filter(|m| mask & (1 << m) != 0).collect();
-        for m in &set {
-            e[*m] = 0.0;
-        }
-        let h = assessor.assess(&e);
-        if h.decision() != HealthDecision::Continue {
-            continue;
-        }
-        let weight = assessor.weight_n();
+    let weight = assessor.weight_n();
+    let worst = least_over_continuable_sets(assessor, |h| {
         let ratio = (weight + h.authority_nm[0]) / weight;
-        let braking = gravity_m_s2 * (ratio * ratio - 1.0).max(0.0).sqrt();
-        if worst.as_ref().is_none_or(|w| braking < w.1) {
-            worst = Some((set.iter().map(|m| m + 1).collect(), braking));
-        }
-    }
+        gravity_m_s2 * (ratio * ratio - 1.0).max(0.0).sqrt()
+    });
     let (worst_set, thrust_braking) = worst.unwrap_or((Vec::new(), tilt_cap));
     let a = thrust_braking.min(tilt_cap);
     let speed_m_s = a * ((reaction_s * reaction_s + 2.0 * distance_m / a).sqrt() - reaction_s);
@@ -88,6 +75,23 @@ pub fn sink_arrest(
     sink_m_s: f64,
     reaction_s: f64,
 ) -> SinkArrest {
+    let worst = least_over_continuable_sets(assessor, |h| {
+        gravity_m_s2 * h.authority_nm[0].max(0.0) / assessor.weight_n()
+    });
+    let (worst_set, braking_m_s2) = worst.unwrap_or((Vec::new(), f64::INFINITY));
+    SinkArrest {
+        worst_set,
+        braking_m_s2,
+        height_m: sink_m_s * reaction_s + sink_m_s * sink_m_s / (2.0 * braking_m_s2),
+    }
+}
+
+/// Over every non-empty set of failed motors that `assessor` continues on, the one with the
+/// least `braking` (its failed motors 1-based, and that braking); None if there is none.
+fn least_over_continuable_sets(
+    assessor: &HealthAssessor,
+    braking: impl Fn(&HealthStatus) -> f64,
+) -> Option<(Vec<usize>, f64)> {
     let mut worst: Option<(Vec<usize>, f64)> = None;
     for mask in 1u32..(1 << MOTORS) {
         let mut e = Vector8::repeat(1.0);
@@ -99,17 +103,12 @@ pub fn sink_arrest(
         if h.decision() != HealthDecision::Continue {
             continue;
         }
-        let braking = gravity_m_s2 * h.authority_nm[0].max(0.0) / assessor.weight_n();
-        if worst.as_ref().is_none_or(|w| braking < w.1) {
-            worst = Some((set.iter().map(|m| m + 1).collect(), braking));
+        let b = braking(&h);
+        if worst.as_ref().is_none_or(|w| b < w.1) {
+            worst = Some((set.iter().map(|m| m + 1).collect(), b));
         }
     }
-    let (worst_set, braking_m_s2) = worst.unwrap_or((Vec::new(), f64::INFINITY));
-    SinkArrest {
-        worst_set,
-        braking_m_s2,
-        height_m: sink_m_s * reaction_s + sink_m_s * sink_m_s / (2.0 * braking_m_s2),
-    }
+    worst
 }
 
 #[cfg(test)]

@@ -553,7 +553,8 @@ impl Rules<'_> {
     ) -> bool {
         let s = &self.s;
         let share = loss.share;
-        if loss.settling || loss.partial {
+        // (A partial loss holds only where the shares say one: `partial` implies `settling`.)
+        if loss.settling {
             // Partial if it settles below the complete share, complete if at or above it: a
             // share that crosses it has not settled into either.
             let crossed = (share >= s.complete_share) != (v.partial_ref >= s.complete_share);
