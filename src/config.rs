@@ -158,6 +158,8 @@ pub struct AllocationConfig {
     pub iterations: usize,
     /// Seconds after a newly declared loss during which roll and pitch come before thrust.
     pub recovery_s: f64,
+    /// ... and only while the height that costs stays under this, m.
+    pub recovery_height_m: f64,
 }
 
 impl Default for AllocationConfig {
@@ -168,6 +170,7 @@ impl Default for AllocationConfig {
             eta2: a.eta2,
             iterations: a.iterations,
             recovery_s: a.recovery_s,
+            recovery_height_m: a.recovery_height_m,
         }
     }
 }
@@ -179,6 +182,7 @@ impl AllocationConfig {
             eta2: self.eta2,
             iterations: self.iterations,
             recovery_s: self.recovery_s,
+            recovery_height_m: self.recovery_height_m,
         }
     }
 }
@@ -412,6 +416,7 @@ impl Config {
         check("allocation.eta1", a.eta1, 0.0, 10.0)?;
         check("allocation.eta2", a.eta2, 0.01, 1.0)?;
         check("allocation.recovery_s", a.recovery_s, 0.0, 3600.0)?;
+        check("allocation.recovery_height_m", a.recovery_height_m, 0.0, 1000.0)?;
         if a.iterations > 20 {
             return Err(format!(
                 "allocation.iterations: must be at most 20, got {}",

@@ -19,6 +19,9 @@ const YAW_PRIORITY: f64 = 0.1;
 /// their limits: docs/robustness.md has both figures.
 pub const RECOVERY_S: f64 = 0.0;
 
+/// Default of [`AntiSaturation::recovery_height_m`]: in effect no bound.
+pub const RECOVERY_HEIGHT_M: f64 = 1000.0;
+
 /// Effectiveness below which a motor is treated as dead (its column is dropped).
 pub const DEAD_EFFECTIVENESS: f64 = 0.05;
 
@@ -33,6 +36,8 @@ pub struct AntiSaturation {
     /// For this long after a newly declared loss, s, roll and pitch come before thrust where
     /// the three do not fit (see [`Allocator::allocate_prioritised`]); 0: never.
     pub recovery_s: f64,
+    /// ... and only while the height that costs stays under this, m (`ftc::RecoveryWindow`).
+    pub recovery_height_m: f64,
 }
 
 impl Default for AntiSaturation {
@@ -42,6 +47,7 @@ impl Default for AntiSaturation {
             eta2: 0.8,
             iterations: 1,
             recovery_s: RECOVERY_S,
+            recovery_height_m: RECOVERY_HEIGHT_M,
         }
     }
 }
@@ -124,6 +130,11 @@ impl Allocator {
     /// How long roll and pitch come before thrust after a newly declared loss, s.
     pub fn recovery_s(&self) -> f64 {
         self.anti.recovery_s
+    }
+
+    /// The height roll and pitch may cost in that time, m.
+    pub fn recovery_height_m(&self) -> f64 {
+        self.anti.recovery_height_m
     }
 
     pub fn max_force(&self) -> f64 {

@@ -7,7 +7,8 @@ pub mod feasibility;
 pub mod pinv;
 
 pub use allocator::{
-    Allocation, Allocator, AntiSaturation, PreparedSolve, DEAD_EFFECTIVENESS, RECOVERY_S,
+    Allocation, Allocator, AntiSaturation, PreparedSolve, DEAD_EFFECTIVENESS, RECOVERY_HEIGHT_M,
+    RECOVERY_S,
 };
 pub use effectiveness::{
     effectiveness_matrix, speed_for_force, Matrix4x8, Matrix8x4, Vector4, Vector8,

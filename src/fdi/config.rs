@@ -188,6 +188,12 @@ pub struct FdiConfig {
     /// rad/s of noise in 1.5 rad/s steps) repeats with probability ~0.2, twenty in a row
     /// ~1e-13.
     pub speed_flatline_samples: u32,
+    /// Fused detector: fresh speed readings in a row repeating the last one exactly after which
+    /// the reading is no speed evidence of a loss until it moves again (the flat line above
+    /// still waits to call it a sensor fault). Default 4: a live reading repeats four times
+    /// in a row with probability ~0.2^4 = 2e-3, a stuck one always, and a stuck reading above
+    /// a rotor slowed by the controller looks like an unloaded (damaged) propeller.
+    pub speed_doubt_samples: u32,
     /// Fused detector: a motor whose modelled force is below this is not judged by the body
     /// (a motor asked for almost nothing has almost nothing to lose, and the body cannot see
     /// it), N. Default 0.5.
@@ -259,6 +265,7 @@ impl Default for FdiConfig {
             sensor_fault_confirmation_s: 0.3,
             current_flatline_samples: 10,
             speed_flatline_samples: 20,
+            speed_doubt_samples: 4,
             min_judged_force_n: 0.5,
             torque_warmup_s: 1.0,
             settle_after_decision_s: 0.0,
@@ -393,6 +400,12 @@ impl FdiConfig {
                 "speed_flatline_samples",
                 f64::from(self.speed_flatline_samples),
                 2.0,
+                1e6,
+            ),
+            (
+                "speed_doubt_samples",
+                f64::from(self.speed_doubt_samples),
+                1.0,
                 1e6,
             ),
             ("min_judged_force_n", self.min_judged_force_n, 0.0, 1000.0),

@@ -8,12 +8,14 @@
 pub mod adaptive;
 pub mod health;
 pub mod multiplexing;
+pub mod recovery;
 pub mod stopping;
 pub mod stsmc;
 
 pub use adaptive::{Adaptive, AdaptiveConfig};
 pub use health::{HealthAssessor, HealthDecision, HealthStatus};
 pub use multiplexing::{Multiplexing, MultiplexingConfig, MultiplexingTable};
+pub use recovery::RecoveryWindow;
 pub use stsmc::{Stsmc, StsmcConfig};
 
 use crate::allocation::{Allocation, Vector4};

@@ -13,6 +13,7 @@
 //! as failed here only when the FDI declares it failed.
 
 use super::health::{hover_peak_and_rank, HealthAssessor, HealthStatus};
+use super::recovery::{braking_m_s2, RecoveryWindow};
 use super::{limit_demand, FtcStep, FtcStrategy, StrategyKind};
 use crate::allocation::{Allocator, AntiSaturation, Matrix8x4, PreparedSolve, Vector4, Vector8};
 use crate::control::{CoreOutput, SmcGains};
@@ -172,8 +173,8 @@ pub struct Multiplexing {
     health: HealthStatus,
     mask: u8,
     revision: Option<u32>,
-    /// Time since the failure set last grew, s (infinite: it has not).
-    since_loss_s: f64,
+    /// When roll and pitch come before thrust (after the failure set grew).
+    recovery: RecoveryWindow,
     effectiveness: Vector8,
     w_inv: Vector8,
     k_sw: [f64; 4],
@@ -206,7 +207,7 @@ impl Multiplexing {
             health,
             mask: 0,
             revision: None,
-            since_loss_s: f64::INFINITY,
+            recovery: RecoveryWindow::new(anti.recovery_s, anti.recovery_height_m),
             effectiveness: Vector8::repeat(1.0),
             w_inv: Vector8::repeat(1.0),
             k_sw: gains.map(|g| g.switching),
@@ -264,17 +265,20 @@ impl FtcStrategy for Multiplexing {
                 .collect();
             let mask = mask_of(&failed);
             if mask != self.mask {
-                if mask & !self.mask != 0 {
-                    self.since_loss_s = 0.0;
-                }
+                let grew = mask & !self.mask != 0;
                 self.switch_to(mask);
+                let braking = braking_m_s2(&self.airframe, &self.health);
+                if grew {
+                    self.recovery.on_loss(braking);
+                } else {
+                    self.recovery.set_braking(braking);
+                }
             }
         }
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
         let fast = self.table.law(self.mask).and_then(|l| l.solve.as_ref());
-        let recovering = self.since_loss_s < self.allocator.recovery_s();
-        self.since_loss_s += dt;
+        let recovering = self.recovery.step(&core.surface[0], dt);
         let allocation = self.allocator.allocate_prioritised(
             &demand,
             &self.effectiveness,
@@ -291,7 +295,7 @@ impl FtcStrategy for Multiplexing {
 
     fn reset(&mut self) {
         self.revision = None;
-        self.since_loss_s = f64::INFINITY;
+        self.recovery.reset();
         self.switch_to(0);
     }
 }

@@ -13,6 +13,7 @@
 //! not follow (a roll gain of 5 + 4 x 16.5 over eps = 0.15 is a 470 1/s loop).
 
 use super::health::{HealthAssessor, HealthStatus};
+use super::recovery::{braking_m_s2, RecoveryWindow};
 use super::{limit_demand, FtcStep, FtcStrategy, StrategyKind};
 use crate::allocation::{Allocator, AntiSaturation, Vector8};
 use crate::control::{CoreOutput, SmcGains};
@@ -48,8 +49,8 @@ pub struct Stsmc {
     revision: Option<u32>,
     effectiveness: Vector8,
     w_inv: Vector8,
-    /// Time since a motor last lost effectiveness, s (infinite: none has).
-    since_loss_s: f64,
+    /// When roll and pitch come before thrust (after a newly declared loss).
+    recovery: RecoveryWindow,
     k_sw: [f64; 4],
     eps: [f64; 4],
 }
@@ -62,6 +63,7 @@ impl Stsmc {
         config: StsmcConfig,
     ) -> Self {
         let allocator = Allocator::new(airframe, anti);
+        let recovery = RecoveryWindow::new(anti.recovery_s, anti.recovery_height_m);
         let assessor = HealthAssessor::new(airframe, allocator.clone());
         let health = assessor.assess(&Vector8::repeat(1.0));
         let a = airframe;
@@ -82,7 +84,7 @@ impl Stsmc {
             revision: None,
             effectiveness: Vector8::repeat(1.0),
             w_inv: Vector8::repeat(1.0),
-            since_loss_s: f64::INFINITY,
+            recovery,
             k_sw: gains.map(|g| g.switching),
             eps: gains.map(|g| g.epsilon),
         };
@@ -97,13 +99,10 @@ impl Stsmc {
 
     fn retune(&mut self, fdi: &FdiStatus) {
         let effectiveness = Vector8::from_fn(|i, _| fdi.effectiveness[i]);
-        if effectiveness
+        let lost = effectiveness
             .iter()
             .zip(self.effectiveness.iter())
-            .any(|(new, old)| new < old)
-        {
-            self.since_loss_s = 0.0;
-        }
+            .any(|(new, old)| new < old);
         self.effectiveness = effectiveness;
         self.w_inv = Allocator::weights_from_effectiveness(&self.effectiveness);
         let loss: f64 = (0..MOTORS)
@@ -119,6 +118,12 @@ impl Stsmc {
             };
         }
         self.health = self.assessor.assess(&self.effectiveness);
+        let braking = braking_m_s2(&self.airframe, &self.health);
+        if lost {
+            self.recovery.on_loss(braking);
+        } else {
+            self.recovery.set_braking(braking);
+        }
         self.revision = Some(fdi.revision);
     }
 }
@@ -134,8 +139,7 @@ impl FtcStrategy for Stsmc {
         }
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
-        let recovering = self.since_loss_s < self.allocator.recovery_s();
-        self.since_loss_s += dt;
+        let recovering = self.recovery.step(&core.surface[0], dt);
         let allocation = self.allocator.allocate_prioritised(
             &demand,
             &self.effectiveness,
@@ -152,7 +156,7 @@ impl FtcStrategy for Stsmc {
 
     fn reset(&mut self) {
         self.retune(&FdiStatus::default());
-        self.since_loss_s = f64::INFINITY;
+        self.recovery.reset();
     }
 }
 
@@ -232,5 +236,35 @@ mod tests {
         fdi.effectiveness[1] = 0.5;
         fdi.revision = 3;
         assert!(roll_missed(&mut s, &fdi) < 1e-6);
+    }
+
+    #[test]
+    fn thrust_comes_first_again_once_the_height_budget_is_spent() {
+        let a = Airframe::paper();
+        let anti = AntiSaturation {
+            recovery_s: 1.5,
+            recovery_height_m: 0.3,
+            ..Default::default()
+        };
+        let mut s = Stsmc::new(&a, &paper_gains(), anti, Default::default());
+        let mut fdi = FdiStatus::default();
+        for m in [1, 3, 5, 7] {
+            fdi.effectiveness[m - 1] = 0.0;
+            fdi.failed[m - 1] = true;
+        }
+        fdi.revision = 1;
+        let mut core = hover_core(&a);
+        core.nu[0] = 1.05 * 4.0 * a.max_motor_force_n * core.g[0];
+        core.nu[1] = 0.4 * core.g[1];
+        let mut roll_missed = |s: &mut Stsmc, e: f64| {
+            core.surface[0].e = e;
+            s.step(&core, &fdi, 0.004).allocation.unallocated[1].abs()
+        };
+        // Level, 0.1 m and then 0.29 m below the reference, not sinking: roll and pitch first.
+        assert!(roll_missed(&mut s, -0.1) < 1e-6);
+        assert!(roll_missed(&mut s, -0.29) < 1e-6);
+        // 0.3 m given up: thrust first for the rest of the window, even back at the reference.
+        assert!(roll_missed(&mut s, -0.3) > 1e-3);
+        assert!(roll_missed(&mut s, 0.0) > 1e-3);
     }
 }

@@ -731,6 +731,22 @@ pub static PARAMS: &[ParamDef] = &[
         ..PLAIN
     },
     ParamDef {
+        name: "ALLOC_RECOV_DZ",
+        kind: ParamType::Real32,
+        group: Group::Allocation,
+        default: crate::allocation::RECOVERY_HEIGHT_M,
+        min: 0.0,
+        max: 1000.0,
+        unit: "m",
+        decimals: 2,
+        short: "Height attitude-first may cost",
+        long: "Roll and pitch come before thrust after a loss (ALLOC_RECOV_S) only while the \
+               altitude given up, with the distance to arrest the sink, stays under this.",
+        effect: Effect::Controller,
+        access: at!(config.allocation.recovery_height_m),
+        ..PLAIN
+    },
+    ParamDef {
         name: "MPX_MAX_GAIN",
         kind: ParamType::Real32,
         group: Group::Multiplexing,

@@ -38,6 +38,7 @@ const SERVED: &[(&str, ParamType)] = &[
     ("ALLOC_ETA1", R),
     ("ALLOC_ETA2", R),
     ("ALLOC_RECOV_S", R),
+    ("ALLOC_RECOV_DZ", R),
     ("MPX_MAX_GAIN", R),
     ("ADP_GAMMA_Z", R),
     ("ADP_GAMMA_R", R),
@@ -138,7 +139,7 @@ const SERVED: &[(&str, ParamType)] = &[
 
 #[test]
 fn the_served_list_is_pinned_names_types_order_and_count() {
-    assert_eq!(PARAMS.len(), 125);
+    assert_eq!(PARAMS.len(), 126);
     assert_eq!(PARAMS.len(), SERVED.len());
     for (i, (p, (name, kind))) in PARAMS.iter().zip(SERVED).enumerate() {
         assert_eq!((p.name, p.kind), (*name, *kind), "parameter {i}");

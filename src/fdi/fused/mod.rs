@@ -104,7 +104,7 @@ impl FusedFdi {
             regeneration_hold_s: c.regeneration_hold_s,
             gain_time_constant_s: c.current_gain_time_constant_s,
             unloaded_cusum: c.unloaded_cusum,
-            speed_flatline_samples: c.speed_flatline_samples,
+            speed_doubt_samples: c.speed_doubt_samples,
         });
         let body = BodyObserver::new(
             BodyScales {

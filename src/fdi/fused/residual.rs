@@ -99,7 +99,8 @@ pub struct TelemetryScales {
     /// CUSUM threshold of the bell-against-band test.
     pub unloaded_cusum: f64,
     /// Fresh speed readings in a row repeating the last one exactly that make it a flat line.
-    pub speed_flatline_samples: u32,
+    /// Repeats after which a speed reading is no evidence of a loss (probably stuck).
+    pub speed_doubt_samples: u32,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -276,11 +277,11 @@ impl MotorTrack {
         self.count_repeats(step, &sample);
         r.current_flat = self.current_flat;
         r.speed_flat = self.speed_flat;
-        // A speed reading repeating itself exactly at a running speed is a stuck sensor (a
-        // live eRPM reading moves by its noise; only a stopped rotor's 0 repeats): it says
-        // nothing of the rotor's thrust, so it is no speed evidence for the isolation or
-        // the decision, only the flat line the sensor-fault verdict reads.
-        if self.speed_flat >= s.speed_flatline_samples && e.speed_rad_s > step.floor {
+        // A speed reading repeating itself exactly at a running speed is probably a stuck
+        // sensor (a live eRPM reading moves by its noise; only a stopped rotor's 0 repeats):
+        // it says nothing of the rotor's thrust, so it is no speed evidence for the isolation
+        // or the decision, only the flat line the sensor-fault verdict reads.
+        if self.speed_flat >= s.speed_doubt_samples && e.speed_rad_s > step.floor {
             r.forget_speed_evidence();
         }
         self.cached = Some((r, trusted));
@@ -720,7 +721,7 @@ mod tests {
             regeneration_hold_s: 0.3,
             gain_time_constant_s: 3.0,
             unloaded_cusum: 8.0,
-            speed_flatline_samples: 20,
+            speed_doubt_samples: 4,
         })
     }
 
@@ -778,11 +779,13 @@ mod tests {
         });
         // Before: judged, and not slow.
         assert!(r[240].speed_known && r[240].z_slow < 3.0, "{:?}", r[240]);
-        // Soon after it sticks the reading is judged, and far too slow (the evidence that
-        // makes the motor a candidate).
-        let soon = r[260];
+        // Just after it sticks (two repeats) the reading is judged, and far too slow (the evidence that makes the motor a candidate).
+        let at = |repeats: u32| r[250..].iter().find(|x| x.speed_flat == repeats).unwrap();
+        let soon = at(2);
         assert!(soon.speed_known && soon.z_slow > 10.0, "{soon:?}");
-        // Twenty repeats later it is a flat line and no speed evidence.
+        // After four repeats it is doubted, no speed evidence; after twenty, a flat line.
+        let doubted = at(4);
+        assert!(!doubted.speed_known && doubted.z_slow == 0.0 && doubted.speed_share.is_nan());
         let late = r[599];
         assert!(late.speed_flat >= 20, "{late:?}");
         assert!(!late.speed_known && late.z_slow == 0.0 && late.speed_share.is_nan());
