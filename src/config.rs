@@ -416,7 +416,12 @@ impl Config {
         check("allocation.eta1", a.eta1, 0.0, 10.0)?;
         check("allocation.eta2", a.eta2, 0.01, 1.0)?;
         check("allocation.recovery_s", a.recovery_s, 0.0, 3600.0)?;
-        check("allocation.recovery_height_m", a.recovery_height_m, 0.0, 1000.0)?;
+        check(
+            "allocation.recovery_height_m",
+            a.recovery_height_m,
+            0.0,
+            1000.0,
+        )?;
         if a.iterations > 20 {
             return Err(format!(
                 "allocation.iterations: must be at most 20, got {}",
