@@ -262,7 +262,7 @@ pub struct MotorBank {
 }
 
 /// Rotor speeds and motor shaft torques at the three RK4 stage times of one step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StageSpeeds {
     pub start: [f64; MOTORS],
     pub mid: [f64; MOTORS],
@@ -478,14 +478,15 @@ impl MotorBank {
     /// torque of the current limit (half of it for mistimed commutation) adds to the drag.
     /// `seize`: from its speed to 0 over this one step.
     pub fn stage_speeds(&self, command: &[f64; MOTORS]) -> StageSpeeds {
-        let mut s = StageSpeeds {
-            start: self.speed,
-            mid: [0.0; MOTORS],
-            end: [0.0; MOTORS],
-            q_start: [0.0; MOTORS],
-            q_mid: [0.0; MOTORS],
-            q_end: [0.0; MOTORS],
-        };
+        let mut s = StageSpeeds::default();
+        self.stage_speeds_into(command, &mut s);
+        s
+    }
+
+    /// [`MotorBank::stage_speeds`] written into `s` (every field of every motor): the
+    /// physics step's own, which spares the copy of the returned 384 bytes.
+    pub fn stage_speeds_into(&self, command: &[f64; MOTORS], s: &mut StageSpeeds) {
+        s.start = self.speed;
         let h = 0.5 * self.dt;
         for (i, &c) in command.iter().enumerate() {
             let w0 = self.speed[i].max(0.0);
@@ -539,6 +540,11 @@ impl MotorBank {
                         s.q_end[i] = self.shaft_torque(i, 0.0, w_dot);
                     } else {
                         s.start[i] = 0.0;
+                        s.mid[i] = 0.0;
+                        s.end[i] = 0.0;
+                        s.q_start[i] = 0.0;
+                        s.q_mid[i] = 0.0;
+                        s.q_end[i] = 0.0;
                     }
                 }
                 MotorMode::Freewheel | MotorMode::Braking | MotorMode::Desync => {
@@ -561,7 +567,6 @@ impl MotorBank {
                 }
             }
         }
-        s
     }
 
     /// Ends a step: takes the end speeds and advances the ESC's stall-protection timers.

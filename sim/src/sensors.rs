@@ -55,26 +55,58 @@ struct SampleClock {
     rate_hz: f64,
     physics_rate_hz: f64,
     next: u64,
+    /// The first step that takes sample `next`: [`SampleClock::takes`] holds from it on (it
+    /// is monotone in the step), so it is solved once a sample, not tested every step.
+    next_step: u64,
 }
 
 impl SampleClock {
     fn new(rate_hz: f64, physics_rate_hz: f64) -> Self {
-        SampleClock {
+        let mut c = SampleClock {
             rate_hz,
             physics_rate_hz,
             next: 0,
-        }
+            next_step: 0,
+        };
+        c.next_step = c.first_step();
+        c
     }
 
     fn due(&mut self, step: u64) -> bool {
+        let due = self.is_due(step);
+        if due {
+            self.next += 1;
+            self.next_step = self.first_step();
+        }
+        due
+    }
+
+    /// Whether step `step` takes the next sample (without taking it).
+    fn is_due(&self, step: u64) -> bool {
+        step >= self.next_step
+    }
+
+    /// The rule: step `step` takes sample `next`.
+    fn takes(&self, step: u64) -> bool {
         let lhs = step as f64 * self.rate_hz;
         let rhs = self.next as f64 * self.physics_rate_hz;
-        if lhs >= rhs - 1e-9 * rhs.max(1.0) {
-            self.next += 1;
-            true
-        } else {
-            false
+        lhs >= rhs - 1e-9 * rhs.max(1.0)
+    }
+
+    /// The first step that takes sample `next`, searched from its estimate both ways.
+    fn first_step(&self) -> u64 {
+        let estimate = self.next as f64 * self.physics_rate_hz / self.rate_hz;
+        if !estimate.is_finite() {
+            return u64::MAX;
         }
+        let mut n = estimate.floor() as u64;
+        while n > 0 && self.takes(n - 1) {
+            n -= 1;
+        }
+        while !self.takes(n) {
+            n += 1;
+        }
+        n
     }
 }
 
@@ -145,6 +177,11 @@ impl Mocap {
             bias: Vector3::zeros(),
             dropout_until_s: f64::NEG_INFINITY,
         }
+    }
+
+    /// Whether step `step` takes a sample (which reads the truth's attitude).
+    pub(crate) fn due(&self, step: u64) -> bool {
+        self.clock.is_due(step)
     }
 
     pub(crate) fn sample(&mut self, step: u64, time_s: f64, truth: &TruthState) {
@@ -273,6 +310,11 @@ impl ImuSensor {
     pub(crate) fn set_accelerometer(&mut self, bias: Vector3<f64>, rng: ChaCha8Rng) {
         self.accel_bias = bias;
         self.accel_rng = rng;
+    }
+
+    /// Whether step `step` takes a sample (which reads the truth's attitude).
+    pub(crate) fn due(&self, step: u64) -> bool {
+        self.clock.is_due(step)
     }
 
     pub(crate) fn sample(&mut self, step: u64, time_s: f64, truth: &TruthState) {
@@ -488,6 +530,25 @@ mod tests {
         let mut c = SampleClock::new(300.0, 1000.0);
         let n = (0..10_000).filter(|&n| c.due(n)).count();
         assert_eq!(n, 3000);
+    }
+
+    #[test]
+    fn sample_clock_takes_the_steps_its_rule_gives() {
+        for (rate, physics) in [
+            (500.0, 1000.0),
+            (333.3, 1000.0),
+            (7.0, 1000.0),
+            (250.0, 250.0),
+        ] {
+            let mut c = SampleClock::new(rate, physics);
+            let mut next = 0u64;
+            for n in 0..20_000u64 {
+                let rhs = next as f64 * physics;
+                let rule = n as f64 * rate >= rhs - 1e-9 * rhs.max(1.0);
+                assert_eq!(c.due(n), rule, "rate {rate} of {physics}, step {n}");
+                next += u64::from(rule);
+            }
+        }
     }
 
     #[test]

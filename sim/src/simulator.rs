@@ -109,6 +109,9 @@ pub struct Simulator {
     cos_crash_tilt: f64,
     /// The rotors at the end of the last step, where the next one starts.
     last_end: Option<StepEnd>,
+    /// The truth's Euler angles are behind the body: they are computed when read (a sensor
+    /// sample, the end of a step or of `step_to`), not on every physics step in between.
+    attitude_stale: bool,
 }
 
 /// What the rotors gave at the end of a step and what that depended on: a step that starts
@@ -191,6 +194,7 @@ impl Simulator {
             max_impact_m_s: 0.0,
             cos_crash_tilt: config.ground.crash_tilt_deg.to_radians().cos(),
             last_end: None,
+            attitude_stale: false,
             airframe,
             config,
             plant,
@@ -394,12 +398,27 @@ impl Simulator {
     pub fn step_to(&mut self, t_s: f64) {
         let tol = 1e-6 * self.dt;
         while self.time_s() < t_s - tol {
-            self.step();
+            self.advance();
         }
+        self.settle_attitude();
     }
 
     /// Advances one physics step.
     pub fn step(&mut self) {
+        self.advance();
+        self.settle_attitude();
+    }
+
+    /// The truth's Euler angles of the body as it is now, if they are behind it.
+    fn settle_attitude(&mut self) {
+        if self.attitude_stale {
+            self.truth.attitude_rad = self.body.euler();
+            self.attitude_stale = false;
+        }
+    }
+
+    /// One physics step; the truth's Euler angles are left behind unless a sensor samples them.
+    fn advance(&mut self) {
         let t = self.time_s();
         if self.injector.any_due(t) {
             while let Some(f) = self.injector.pop_due(t) {
@@ -407,7 +426,9 @@ impl Simulator {
             }
         }
 
-        let stages = self.motors.stage_speeds(&self.command.speed_rad_s);
+        let mut stages = StageSpeeds::default();
+        self.motors
+            .stage_speeds_into(&self.command.speed_rad_s, &mut stages);
         let l = self.motors.effectiveness;
         let wind = self.wind.velocity();
         let gravity = Vector3::new(0.0, 0.0, -self.weight_n);
@@ -545,6 +566,7 @@ impl Simulator {
             ..stages
         };
         self.refresh_truth(&stages, &r.motor_thrust_n, r.thrust_n, &r.torque_nm, h);
+        self.settle_attitude();
     }
 
     fn refresh_truth(
@@ -574,7 +596,8 @@ impl Simulator {
             time_s,
             position_m,
             velocity_m_s,
-            attitude_rad,
+            // Left to `settle_attitude` (two atan2 and an asin, read every other step at most).
+            attitude_rad: _,
             body_rates_rad_s,
             specific_force_m_s2,
             motor_speed_rad_s,
@@ -589,7 +612,7 @@ impl Simulator {
         *time_s = now_s;
         *position_m = b.position.into();
         *velocity_m_s = b.velocity.into();
-        *attitude_rad = b.euler();
+        self.attitude_stale = true;
         *body_rates_rad_s = b.rates.into();
         *specific_force_m_s2 = specific_force.into();
         *motor_speed_rad_s = m.speed;
@@ -610,6 +633,9 @@ impl Simulator {
 
     fn sample_sensors(&mut self) {
         let t = self.time_s();
+        if self.mocap.due(self.step) || self.imu.due(self.step) {
+            self.settle_attitude();
+        }
         self.mocap.sample(self.step, t, &self.truth);
         self.imu.sample(self.step, t, &self.truth);
         self.esc.sample(self.step, &self.truth);
