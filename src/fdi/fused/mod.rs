@@ -70,8 +70,10 @@ pub struct FusedFdi {
     /// acceleration between its last two, rad/s^2.
     last_speed: [(f64, f64); MOTORS],
     measured_accel: [f64; MOTORS],
-    /// The last step's residuals and isolation (diagnostics).
-    last_motor: [MotorResidual; MOTORS],
+    /// The last step's residuals and isolation (diagnostics). The residuals are out of the
+    /// struct while a step fills them in place: a kB-sized buffer kept, not rebuilt and
+    /// copied in every step.
+    residuals: Option<Box<Residuals>>,
     last_body: BodyResidual,
     last_isolation: Isolation,
     /// Largest share any healthy judged motor was fitted outside an alarm's decisions: the
@@ -151,7 +153,7 @@ impl FusedFdi {
             pair_evidence: [0.0; MOTORS],
             last_speed: [(f64::NAN, f64::NAN); MOTORS],
             measured_accel: [0.0; MOTORS],
-            last_motor: [MotorResidual::default(); MOTORS],
+            residuals: Some(Box::default()),
             last_body: BodyResidual::default(),
             last_isolation: Isolation::default(),
             peak_share: 0.0,
@@ -183,7 +185,8 @@ impl FusedFdi {
 
     /// The last step's telemetry residuals.
     pub fn motor_residuals(&self) -> &[MotorResidual; MOTORS] {
-        &self.last_motor
+        let res = self.residuals.as_ref();
+        &res.expect("the residuals are out only within a step").motor
     }
 
     /// The last step's isolation.
@@ -212,13 +215,9 @@ impl FusedFdi {
     pub fn update(&mut self, input: &FdiInput) -> Vec<Detection> {
         // 1. The nominal motors under the commands sent.
         let stepped = self.advance_models(input);
-        // The step's residuals are filled in place (a few kB: each move is a copy).
-        let mut res = Residuals {
-            motor: [MotorResidual::default(); MOTORS],
-            body: BodyResidual::default(),
-            forces: [[0.0; MOTORS]; LAGS],
-            sig: Signatures::default(),
-        };
+        // The step's residuals are filled in place (a few kB: each move is a copy), every
+        // part of them written anew.
+        let mut res = self.residuals.take().unwrap_or_default();
         self.telemetry_residuals(input, &mut res.motor);
         // Forces and signatures.
         let expected = self.forces(&res.motor, &mut res.forces, &mut res.sig);
@@ -232,19 +231,25 @@ impl FusedFdi {
         let verdicts = self.decide(input, &res, &scored, warming);
         // 4. Publication of the health, and the declared partial losses refined.
         let mut out = self.publish(input.t, &verdicts, &res, &scored.iso);
-        self.refine(input, &mut out);
+        self.refine(input, &res.motor, &mut out);
+        self.residuals = Some(res);
         out
     }
 
     /// Each declared partial loss's effectiveness refined from its motor's current
     /// ([`refine`]); a refined value is published as a new partial decision.
-    fn refine(&mut self, input: &FdiInput, out: &mut Vec<Detection>) {
+    fn refine(
+        &mut self,
+        input: &FdiInput,
+        motor: &[MotorResidual; MOTORS],
+        out: &mut Vec<Detection>,
+    ) {
         let first = out.len();
         for i in 0..MOTORS {
             if !self.refiner.active(i) || self.status.failed[i] {
                 continue;
             }
-            let r = &self.last_motor[i];
+            let r = &motor[i];
             // A regenerating model's reading is no evidence (the ESC's unsigned current).
             let usable = r.fresh
                 && r.new_sample
@@ -546,7 +551,6 @@ impl FusedFdi {
         iso: &Isolation,
     ) -> Vec<Detection> {
         let out = self.apply(t, verdicts, &res.motor, &res.body, iso);
-        self.last_motor = res.motor;
         self.last_body = res.body;
         self.last_isolation = *iso;
         out
@@ -738,6 +742,7 @@ impl FusedFdi {
 }
 
 /// One step's residuals, handed from stage 1 to the isolation and the decision.
+#[derive(Debug, Clone, Default)]
 struct Residuals {
     motor: [MotorResidual; MOTORS],
     body: BodyResidual,

@@ -184,7 +184,7 @@ impl Telemetry {
             floor: 0.1 * models.max_speed(),
         };
         for (i, r) in out.iter_mut().enumerate() {
-            *r = self.track[i].residual(&step, esc[i], &models.motors[i], trusted[i], learn[i]);
+            self.track[i].residual(&step, esc[i], &models.motors[i], trusted[i], learn[i], r);
         }
     }
 }
@@ -215,7 +215,8 @@ struct Sample<'a> {
 
 impl MotorTrack {
     /// The residuals of one motor's sample `e` against its model `m` (`trusted`: its
-    /// (current, speed) channels not declared faulty; `learn`: it may update its current gain).
+    /// (current, speed) channels not declared faulty; `learn`: it may update its current gain),
+    /// written into `r` (in place: the residuals are a few hundred bytes, a move is a copy).
     fn residual(
         &mut self,
         step: &TelemetryStep,
@@ -223,11 +224,28 @@ impl MotorTrack {
         m: &MotorState,
         trusted: (bool, bool),
         learn: bool,
-    ) -> MotorResidual {
+        r: &mut MotorResidual,
+    ) {
         let (t, dt, s) = (step.t, step.dt, step.scales);
         let fresh = e.time_s.is_finite() && t - e.time_s <= s.timeout_s;
         let new_sample = fresh && (!self.have_last || e.time_s > self.last.time_s);
-        let mut r = MotorResidual {
+        // The same sample as last step, old enough that no newer model step falls within
+        // a step of its time, young enough that the history still holds those around it:
+        // its residuals are the ones computed then (ESC telemetry comes at 100 Hz, the
+        // loop runs at 250 Hz).
+        let age = t - e.time_s;
+        if fresh && !new_sample && age > 2.0 * dt && age < (HISTORY as f64 - 4.0) * dt {
+            if let Some((c, tr_at)) = &self.cached {
+                if *tr_at == trusted {
+                    *r = MotorResidual {
+                        new_sample: false,
+                        ..*c
+                    };
+                    return;
+                }
+            }
+        }
+        *r = MotorResidual {
             fresh,
             new_sample,
             speed_share: f64::NAN,
@@ -237,22 +255,7 @@ impl MotorTrack {
         };
         if !fresh {
             self.cached = None;
-            return r;
-        }
-        // The same sample as last step, old enough that no newer model step falls within
-        // a step of its time, young enough that the history still holds those around it:
-        // its residuals are the ones computed then (ESC telemetry comes at 100 Hz, the
-        // loop runs at 250 Hz).
-        let age = t - e.time_s;
-        if !new_sample && age > 2.0 * dt && age < (HISTORY as f64 - 4.0) * dt {
-            if let Some((c, tr_at)) = self.cached {
-                if tr_at == trusted {
-                    return MotorResidual {
-                        new_sample: false,
-                        ..c
-                    };
-                }
-            }
+            return;
         }
         // A sample stamped on receipt may be older than its stamp: the band over that.
         let older = if e.age_bound_s.is_finite() {
@@ -270,9 +273,9 @@ impl MotorTrack {
             current_band,
         };
         let (current_ok, speed_ok) = trusted;
-        self.speed_residual(&mut r, step, &sample, speed_ok);
+        self.speed_residual(r, step, &sample, speed_ok);
         r.regenerating = m.regenerating_within(e.time_s, older, s.regeneration_hold_s, dt);
-        self.current_residual(&mut r, step, &sample, current_ok, learn);
+        self.current_residual(r, step, &sample, current_ok, learn);
         self.count_repeats(step, &sample);
         r.current_flat = self.current_flat;
         r.speed_flat = self.speed_flat;
@@ -283,8 +286,7 @@ impl MotorTrack {
         if self.speed_flat >= s.speed_flatline_samples && e.speed_rad_s > step.floor {
             r.forget_speed_evidence();
         }
-        self.cached = Some((r, trusted));
-        r
+        self.cached = Some((*r, trusted));
     }
 
     /// The speed residuals (`speed_ok`: the speed channel is trusted): the model's band, and
