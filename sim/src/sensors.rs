@@ -417,9 +417,32 @@ pub(crate) struct EscImperfections {
 
 fn quantise(v: f64, q: f64) -> f64 {
     if q > 0.0 {
-        (v / q).round() * q
+        round(v / q) * q
     } else {
         v
+    }
+}
+
+/// `x.round()` (half away from zero) without the call into libm for the counts a reading is
+/// quantised to (the baseline x86-64 target has no rounding instruction): the truncation and
+/// the exact remainder decide.
+fn round(x: f64) -> f64 {
+    if !(x.abs() < 1e15) {
+        return x.round();
+    }
+    let t = x as i64 as f64;
+    let r = if x - t >= 0.5 {
+        t + 1.0
+    } else if x - t <= -0.5 {
+        t - 1.0
+    } else {
+        t
+    };
+    // The sign of a zero as libm gives it (-0.4 rounds to -0).
+    if r == 0.0 {
+        0.0f64.copysign(x)
+    } else {
+        r
     }
 }
 
@@ -530,6 +553,30 @@ mod tests {
         let mut c = SampleClock::new(300.0, 1000.0);
         let n = (0..10_000).filter(|&n| c.due(n)).count();
         assert_eq!(n, 3000);
+    }
+
+    #[test]
+    fn the_quantiser_rounds_as_libm() {
+        let xs = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            0.499_999_999_999_999_9,
+            1.5,
+            -2.5,
+            2.5,
+            -0.4,
+            1e14 + 0.5,
+        ];
+        for x in xs
+            .into_iter()
+            .chain((-5000..5000).map(|k| k as f64 * 0.0731))
+        {
+            assert_eq!(round(x).to_bits(), x.round().to_bits(), "{x}");
+        }
+        assert!(round(f64::NAN).is_nan());
+        assert_eq!(round(f64::NEG_INFINITY), f64::NEG_INFINITY);
     }
 
     #[test]

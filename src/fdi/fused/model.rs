@@ -95,8 +95,8 @@ impl MotorState {
         let latest = (self.next + HISTORY - 1) % HISTORY;
         let t_latest = self.history[latest].t;
         let (from, to) = if time_s.is_finite() && t_latest.is_finite() && dt > 0.0 {
-            let lo = ((t_latest - time_s - margin) / dt).floor() - 2.0;
-            let hi = ((t_latest - time_s + margin) / dt).ceil() + 2.0;
+            let lo = floor((t_latest - time_s - margin) / dt) - 2.0;
+            let hi = ceil((t_latest - time_s + margin) / dt) + 2.0;
             (lo.max(0.0) as usize, hi.min(HISTORY as f64 - 1.0))
         } else {
             (1, -1.0)
@@ -220,6 +220,25 @@ impl MotorState {
     pub fn drag_current_a(&self) -> f64 {
         self.drag_current
     }
+}
+
+/// `x.floor()`, without the call into libm for the step counts `near` rounds (the baseline
+/// x86-64 target has no rounding instruction): truncation, one down below a negative.
+fn floor(x: f64) -> f64 {
+    if !(x.abs() < 1e15) {
+        return x.floor();
+    }
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// `x.ceil()` the same way (a zero's sign aside, which `near` does not read).
+fn ceil(x: f64) -> f64 {
+    -floor(-x)
 }
 
 /// The eight motors' nominal models.
@@ -403,6 +422,32 @@ mod tests {
         let a = Airframe::paper();
         let m = MotorModels::new(&a, 0.06, 0.25, 0.311, 0.3);
         (a, m)
+    }
+
+    #[test]
+    fn the_step_rounding_is_libms() {
+        let xs = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999,
+            -7.000_001,
+            31.5,
+            -1e14 - 0.5,
+        ];
+        for x in xs
+            .into_iter()
+            .chain((-4000..4000).map(|k| k as f64 * 0.0137))
+        {
+            assert_eq!(floor(x), x.floor(), "{x}");
+            assert_eq!(ceil(x), x.ceil(), "{x}");
+        }
+        assert!(floor(f64::NAN).is_nan());
+        assert_eq!(floor(f64::INFINITY), f64::INFINITY);
+        assert_eq!(ceil(f64::NEG_INFINITY), f64::NEG_INFINITY);
     }
 
     #[test]
