@@ -524,7 +524,12 @@ impl MotorBank {
                         s.mid[i] = s.mid[i].max(mid);
                         s.end[i] = s.end[i].max(end);
                     }
-                    s.q_start[i] = q(s.start[i]);
+                    // At the start the speed is w0 (unless negative): the torque asked there.
+                    s.q_start[i] = if self.speed[i] >= 0.0 {
+                        asked.clamp(q_min, q_max)
+                    } else {
+                        q(s.start[i])
+                    };
                     s.q_mid[i] = q(s.mid[i]);
                     s.q_end[i] = q(s.end[i]);
                 }

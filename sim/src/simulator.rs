@@ -102,6 +102,8 @@ pub struct Simulator {
     injector: FailureInjector,
     truth: TruthState,
     step: u64,
+    /// `step` over the physics rate, s: kept with the counter, read several times a step.
+    now_s: f64,
     dt: f64,
     on_ground: bool,
     crashed: bool,
@@ -188,6 +190,7 @@ impl Simulator {
             injector: FailureInjector::new(),
             truth: TruthState::default(),
             step: 0,
+            now_s: 0.0,
             dt,
             on_ground: true,
             crashed: false,
@@ -295,7 +298,7 @@ impl Simulator {
 
     /// Simulator time, s: the step counter times the physics period.
     pub fn time_s(&self) -> f64 {
-        self.step as f64 / self.config.physics_rate_hz
+        self.now_s
     }
 
     /// Number of physics steps taken.
@@ -481,6 +484,7 @@ impl Simulator {
         self.motors.finish_step(&stages);
         self.wind.advance();
         self.step += 1;
+        self.now_s = self.step as f64 / self.config.physics_rate_hz;
         self.refresh_truth(
             &stages,
             &r_end.motor_thrust_n,
