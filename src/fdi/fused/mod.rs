@@ -75,7 +75,9 @@ pub struct FusedFdi {
     /// copied in every step.
     residuals: Option<Box<Residuals>>,
     last_body: BodyResidual,
-    last_isolation: Isolation,
+    /// The last step's isolation and what it was scored with, out of the struct within a
+    /// step as the residuals are.
+    scored: Option<Box<Scored>>,
     /// Largest share any healthy judged motor was fitted outside an alarm's decisions: the
     /// margin a fault-free flight leaves.
     peak_share: f64,
@@ -155,7 +157,7 @@ impl FusedFdi {
             measured_accel: [0.0; MOTORS],
             residuals: Some(Box::default()),
             last_body: BodyResidual::default(),
-            last_isolation: Isolation::default(),
+            scored: Some(Box::default()),
             peak_share: 0.0,
             status: FdiStatus::default(),
             detections: Vec::new(),
@@ -191,7 +193,7 @@ impl FusedFdi {
 
     /// The last step's isolation.
     pub fn isolation(&self) -> &Isolation {
-        &self.last_isolation
+        &self.scored.as_ref().expect("out only within a step").iso
     }
 
     /// Which of the decision stage's conditions held for each motor in the last step
@@ -224,7 +226,8 @@ impl FusedFdi {
         let warming = self.track_airborne(input);
         res.body = self.observe_body(input, &res.motor, &res.forces, &expected, &res.sig, stepped);
         // 2. Isolation.
-        let scored = self.isolate(input, &res);
+        let mut scored = self.scored.take().unwrap_or_default();
+        self.isolate(input, &res, &mut scored);
         self.learn_body_bias(input, &res.body, &scored.iso, warming);
         self.track_peak_share(input.t, &scored.iso, warming);
         // 3. Decision.
@@ -233,6 +236,7 @@ impl FusedFdi {
         let mut out = self.publish(input.t, &verdicts, &res, &scored.iso);
         self.refine(input, &res.motor, &mut out);
         self.residuals = Some(res);
+        self.scored = Some(scored);
         out
     }
 
@@ -339,14 +343,14 @@ impl FusedFdi {
     }
 
     /// Stage 2: the bank of hypotheses scored against the body residual (reset on the
-    /// ground); an alarm that opens restarts the telemetry's load tests.
-    fn isolate(&mut self, input: &FdiInput, res: &Residuals) -> Scored {
+    /// ground), into `scored`; an alarm that opens restarts the telemetry's load tests.
+    fn isolate(&mut self, input: &FdiInput, res: &Residuals, scored: &mut Scored) {
         let body = &res.body;
         let judged = self.judged_motors(input, &res.forces);
         let (suspect_list, n_suspects) = self.ranked_suspects(&res.motor);
         let rows = self.motor_rows(&res.motor);
         let was_alarmed = self.bank.alarmed();
-        let iso = if input.airborne {
+        scored.iso = if input.airborne {
             self.bank.update(
                 input.t,
                 input.dt,
@@ -363,10 +367,10 @@ impl FusedFdi {
             self.bank.reset();
             Isolation::default()
         };
-        if iso.alarm && !was_alarmed {
+        if scored.iso.alarm && !was_alarmed {
             self.telemetry.restart_load_tests();
         }
-        Scored { iso, rows, judged }
+        (scored.rows, scored.judged) = (rows, judged);
     }
 
     /// The motors the body may blame: airborne, healthy, asked for enough force.
@@ -552,7 +556,6 @@ impl FusedFdi {
     ) -> Vec<Detection> {
         let out = self.apply(t, verdicts, &res.motor, &res.body, iso);
         self.last_body = res.body;
-        self.last_isolation = *iso;
         out
     }
 
@@ -752,6 +755,7 @@ struct Residuals {
 }
 
 /// The isolation of one step and what it was scored with that the decision reads again.
+#[derive(Debug, Clone, Default)]
 struct Scored {
     iso: Isolation,
     rows: [MotorRows; MOTORS],
