@@ -427,7 +427,7 @@ fn quantise(v: f64, q: f64) -> f64 {
 /// quantised to (the baseline x86-64 target has no rounding instruction): the truncation and
 /// the exact remainder decide.
 fn round(x: f64) -> f64 {
-    if !(x.abs() < 1e15) {
+    if x.is_nan() || x.abs() >= 1e15 {
         return x.round();
     }
     let t = x as i64 as f64;

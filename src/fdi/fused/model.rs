@@ -225,7 +225,7 @@ impl MotorState {
 /// `x.floor()`, without the call into libm for the step counts `near` rounds (the baseline
 /// x86-64 target has no rounding instruction): truncation, one down below a negative.
 fn floor(x: f64) -> f64 {
-    if !(x.abs() < 1e15) {
+    if x.is_nan() || x.abs() >= 1e15 {
         return x.floor();
     }
     let t = x as i64 as f64;
