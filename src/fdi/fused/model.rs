@@ -19,6 +19,8 @@
 //! and a sensor lag `1 -+ fdi.current_lag_margin` times the nominal: the band a healthy
 //! motor's (unsigned) reading falls in.
 
+use std::ops::Range;
+
 use octoftc_hal::{Airframe, MOTORS};
 
 /// Motor hypotheses: 0 fast, 1 slow.
@@ -92,8 +94,14 @@ impl MotorState {
     /// The history entries within `margin` of `time_s`. Written once per control step, so only
     /// the slots around `(latest - time_s) / dt` steps back are looked at.
     fn near(&self, time_s: f64, margin: f64, dt: f64) -> impl Iterator<Item = &Entry> {
-        let latest = (self.next + HISTORY - 1) % HISTORY;
-        let t_latest = self.history[latest].t;
+        self.window(time_s, margin, dt)
+            .map(move |back| self.back(back))
+            .filter(move |e| (e.t - time_s).abs() <= margin)
+    }
+
+    /// The steps back from the latest entry that [`MotorState::near`] looks at.
+    fn window(&self, time_s: f64, margin: f64, dt: f64) -> Range<usize> {
+        let t_latest = self.back(0).t;
         let (from, to) = if time_s.is_finite() && t_latest.is_finite() && dt > 0.0 {
             let lo = floor((t_latest - time_s - margin) / dt) - 2.0;
             let hi = ceil((t_latest - time_s + margin) / dt) + 2.0;
@@ -102,9 +110,12 @@ impl MotorState {
             (1, -1.0)
         };
         let to = if to >= 0.0 { to as usize + 1 } else { 0 };
-        (from..to.max(from))
-            .map(move |back| &self.history[(latest + HISTORY - back) % HISTORY])
-            .filter(move |e| (e.t - time_s).abs() <= margin)
+        from..to.max(from)
+    }
+
+    /// The entry `back` steps before the latest.
+    fn back(&self, back: usize) -> &Entry {
+        &self.history[(self.next + 2 * HISTORY - 1 - back) % HISTORY]
     }
 
     /// Slowest and fastest modelled speed within one step of `time_s` (a telemetry sample's
@@ -208,6 +219,48 @@ impl MotorState {
             self.current_band()
         };
         (speed, current)
+    }
+
+    /// [`MotorState::bands_within`] and [`MotorState::bell_at`] the sample's middle time
+    /// (`time_s - age_s / 2`, `age_s >= 0`) in one walk: the bell's window, a step either
+    /// side, lies within the bands' (slots and margin), so its entries come in the same
+    /// order among theirs; each counts only where its own window holds it.
+    pub fn bands_and_bell_within(
+        &self,
+        time_s: f64,
+        age_s: f64,
+        dt: f64,
+    ) -> ((f64, f64), (f64, f64), f64) {
+        let (centre, margin) = (time_s - 0.5 * age_s, dt + 0.5 * age_s);
+        let bell_window = self.window(centre, dt, dt);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut i_lo, mut i_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut bell: Option<(f64, f64)> = None;
+        for back in self.window(centre, margin, dt) {
+            let e = self.back(back);
+            let d = (e.t - centre).abs();
+            if d <= margin {
+                lo = lo.min(e.w_lo);
+                hi = hi.max(e.w_hi);
+                i_lo = i_lo.min(e.i_lo);
+                i_hi = i_hi.max(e.i_hi);
+            }
+            if d <= dt && bell_window.contains(&back) && bell.is_none_or(|(bd, _)| d < bd) {
+                bell = Some((d, e.bell));
+            }
+        }
+        let speed = if lo <= hi {
+            (lo, hi)
+        } else {
+            let [a, b] = self.speed;
+            (a.min(b), a.max(b))
+        };
+        let current = if i_lo <= i_hi {
+            (i_lo, i_hi)
+        } else {
+            self.current_band()
+        };
+        (speed, current, bell.map_or(self.bell, |(_, w)| w))
     }
 
     /// Mean of the modelled speed hypotheses, rad/s.
@@ -477,6 +530,14 @@ mod tests {
                         s.speed_band_within(time_s, age_s, dt),
                         s.current_band_within(time_s, age_s, dt)
                     ),
+                    "step {k}, t {time_s}, age {age_s}"
+                );
+                let (speed, current) = s.bands_within(time_s, age_s, dt);
+                let bell = s.bell_at(time_s - 0.5 * age_s, dt);
+                let both = s.bands_and_bell_within(time_s, age_s, dt);
+                assert_eq!(
+                    both,
+                    (speed, current, bell),
                     "step {k}, t {time_s}, age {age_s}"
                 );
             }

@@ -200,17 +200,17 @@ struct TelemetryStep {
     floor: f64,
 }
 
-/// One motor's telemetry sample, with its model and how much older than its stamp it may be.
+/// One motor's telemetry sample, with its model and what it reads of the model's history.
 struct Sample<'a> {
     e: EscSample,
     m: &'a MotorState,
-    /// How much older than its stamp the sample may be, s.
-    older: f64,
     new_sample: bool,
     /// The model's speed band and current band over the sample's possible time
-    /// ([`MotorState::bands_within`]), rad/s and A.
+    /// ([`MotorState::bands_and_bell_within`]), rad/s and A.
     speed_band: (f64, f64),
     current_band: (f64, f64),
+    /// The bell's modelled speed nearest the sample's middle time, rad/s.
+    bell: f64,
 }
 
 impl MotorTrack {
@@ -263,14 +263,14 @@ impl MotorTrack {
         } else {
             0.0
         };
-        let (speed_band, current_band) = m.bands_within(e.time_s, older, dt);
+        let (speed_band, current_band, bell) = m.bands_and_bell_within(e.time_s, older, dt);
         let sample = Sample {
             e,
             m,
-            older,
             new_sample,
             speed_band,
             current_band,
+            bell,
         };
         let (current_ok, speed_ok) = trusted;
         self.speed_residual(r, step, &sample, speed_ok);
@@ -299,8 +299,8 @@ impl MotorTrack {
         sample: &Sample,
         speed_ok: bool,
     ) {
-        let (s, dt) = (step.scales, step.dt);
-        let (e, m, older) = (sample.e, sample.m, sample.older);
+        let s = step.scales;
+        let e = sample.e;
         let (lo, hi) = sample.speed_band;
         r.model_lo = lo;
         r.model_hi = hi;
@@ -312,7 +312,7 @@ impl MotorTrack {
         r.speed_known = true;
         r.z_slow = (lo - e.speed_rad_s) / sigma;
         r.z_fast = (e.speed_rad_s - hi) / sigma;
-        let bell = m.bell_at(e.time_s - 0.5 * older, dt);
+        let bell = sample.bell;
         let z_bell = (e.speed_rad_s - bell) / sigma;
         r.z_below_bell = -z_bell;
         if sample.new_sample {
