@@ -70,10 +70,14 @@ pub struct FusedFdi {
     /// acceleration between its last two, rad/s^2.
     last_speed: [(f64, f64); MOTORS],
     measured_accel: [f64; MOTORS],
-    /// The last step's residuals and isolation (diagnostics).
-    last_motor: [MotorResidual; MOTORS],
+    /// The last step's residuals and isolation (diagnostics). The residuals are out of the
+    /// struct while a step fills them in place: a kB-sized buffer kept, not rebuilt and
+    /// copied in every step.
+    residuals: Option<Box<Residuals>>,
     last_body: BodyResidual,
-    last_isolation: Isolation,
+    /// The last step's isolation and what it was scored with, out of the struct within a
+    /// step as the residuals are.
+    scored: Option<Box<Scored>>,
     /// Largest share any healthy judged motor was fitted outside an alarm's decisions: the
     /// margin a fault-free flight leaves.
     peak_share: f64,
@@ -151,9 +155,9 @@ impl FusedFdi {
             pair_evidence: [0.0; MOTORS],
             last_speed: [(f64::NAN, f64::NAN); MOTORS],
             measured_accel: [0.0; MOTORS],
-            last_motor: [MotorResidual::default(); MOTORS],
+            residuals: Some(Box::default()),
             last_body: BodyResidual::default(),
-            last_isolation: Isolation::default(),
+            scored: Some(Box::default()),
             peak_share: 0.0,
             status: FdiStatus::default(),
             detections: Vec::new(),
@@ -183,12 +187,13 @@ impl FusedFdi {
 
     /// The last step's telemetry residuals.
     pub fn motor_residuals(&self) -> &[MotorResidual; MOTORS] {
-        &self.last_motor
+        let res = self.residuals.as_ref();
+        &res.expect("the residuals are out only within a step").motor
     }
 
     /// The last step's isolation.
     pub fn isolation(&self) -> &Isolation {
-        &self.last_isolation
+        &self.scored.as_ref().expect("out only within a step").iso
     }
 
     /// Which of the decision stage's conditions held for each motor in the last step
@@ -212,39 +217,43 @@ impl FusedFdi {
     pub fn update(&mut self, input: &FdiInput) -> Vec<Detection> {
         // 1. The nominal motors under the commands sent.
         let stepped = self.advance_models(input);
-        // The step's residuals are filled in place (a few kB: each move is a copy).
-        let mut res = Residuals {
-            motor: [MotorResidual::default(); MOTORS],
-            body: BodyResidual::default(),
-            forces: [[0.0; MOTORS]; LAGS],
-            sig: Signatures::default(),
-        };
+        // The step's residuals are filled in place (a few kB: each move is a copy), every
+        // part of them written anew.
+        let mut res = self.residuals.take().unwrap_or_default();
         self.telemetry_residuals(input, &mut res.motor);
         // Forces and signatures.
         let expected = self.forces(&res.motor, &mut res.forces, &mut res.sig);
         let warming = self.track_airborne(input);
         res.body = self.observe_body(input, &res.motor, &res.forces, &expected, &res.sig, stepped);
         // 2. Isolation.
-        let scored = self.isolate(input, &res);
+        let mut scored = self.scored.take().unwrap_or_default();
+        self.isolate(input, &res, &mut scored);
         self.learn_body_bias(input, &res.body, &scored.iso, warming);
         self.track_peak_share(input.t, &scored.iso, warming);
         // 3. Decision.
         let verdicts = self.decide(input, &res, &scored, warming);
         // 4. Publication of the health, and the declared partial losses refined.
         let mut out = self.publish(input.t, &verdicts, &res, &scored.iso);
-        self.refine(input, &mut out);
+        self.refine(input, &res.motor, &mut out);
+        self.residuals = Some(res);
+        self.scored = Some(scored);
         out
     }
 
     /// Each declared partial loss's effectiveness refined from its motor's current
     /// ([`refine`]); a refined value is published as a new partial decision.
-    fn refine(&mut self, input: &FdiInput, out: &mut Vec<Detection>) {
+    fn refine(
+        &mut self,
+        input: &FdiInput,
+        motor: &[MotorResidual; MOTORS],
+        out: &mut Vec<Detection>,
+    ) {
         let first = out.len();
         for i in 0..MOTORS {
             if !self.refiner.active(i) || self.status.failed[i] {
                 continue;
             }
-            let r = &self.last_motor[i];
+            let r = &motor[i];
             // A regenerating model's reading is no evidence (the ESC's unsigned current).
             let usable = r.fresh
                 && r.new_sample
@@ -334,14 +343,14 @@ impl FusedFdi {
     }
 
     /// Stage 2: the bank of hypotheses scored against the body residual (reset on the
-    /// ground); an alarm that opens restarts the telemetry's load tests.
-    fn isolate(&mut self, input: &FdiInput, res: &Residuals) -> Scored {
+    /// ground), into `scored`; an alarm that opens restarts the telemetry's load tests.
+    fn isolate(&mut self, input: &FdiInput, res: &Residuals, scored: &mut Scored) {
         let body = &res.body;
         let judged = self.judged_motors(input, &res.forces);
         let (suspect_list, n_suspects) = self.ranked_suspects(&res.motor);
         let rows = self.motor_rows(&res.motor);
         let was_alarmed = self.bank.alarmed();
-        let iso = if input.airborne {
+        scored.iso = if input.airborne {
             self.bank.update(
                 input.t,
                 input.dt,
@@ -358,10 +367,10 @@ impl FusedFdi {
             self.bank.reset();
             Isolation::default()
         };
-        if iso.alarm && !was_alarmed {
+        if scored.iso.alarm && !was_alarmed {
             self.telemetry.restart_load_tests();
         }
-        Scored { iso, rows, judged }
+        (scored.rows, scored.judged) = (rows, judged);
     }
 
     /// The motors the body may blame: airborne, healthy, asked for enough force.
@@ -546,9 +555,7 @@ impl FusedFdi {
         iso: &Isolation,
     ) -> Vec<Detection> {
         let out = self.apply(t, verdicts, &res.motor, &res.body, iso);
-        self.last_motor = res.motor;
         self.last_body = res.body;
-        self.last_isolation = *iso;
         out
     }
 
@@ -738,6 +745,7 @@ impl FusedFdi {
 }
 
 /// One step's residuals, handed from stage 1 to the isolation and the decision.
+#[derive(Debug, Clone, Default)]
 struct Residuals {
     motor: [MotorResidual; MOTORS],
     body: BodyResidual,
@@ -747,6 +755,7 @@ struct Residuals {
 }
 
 /// The isolation of one step and what it was scored with that the decision reads again.
+#[derive(Debug, Clone, Default)]
 struct Scored {
     iso: Isolation,
     rows: [MotorRows; MOTORS],
