@@ -262,7 +262,13 @@ impl Decision {
                 in_best: iso.alarm.then(|| iso.best.share_of(i)).flatten(),
             };
             // Thrust loss.
-            let loss = rules.thrust_loss(v, &m);
+            let mut loss = rules.thrust_loss(v, &m);
+            // A motor declared partial whose own speed says it has all but stopped lost the
+            // rest of its thrust too. The body need not show it: the declared share already
+            // explains most of the deficit, and the refinement never reaches zero.
+            if inp.effectiveness < 1.0 && rules.stopped(v, &m) {
+                loss.complete = true;
+            }
             let Loss {
                 complete, share, ..
             } = loss;
@@ -413,6 +419,20 @@ impl Rules<'_> {
         } else {
             v.stale_reported = false;
         }
+    }
+
+    /// The rotor is stopping, by its own trusted readings: slower than its slowest model, and
+    /// either with no more than `1 - fdi.complete_share` of its modelled thrust left or drawing
+    /// all but no current (an unpowered rotor coasting down; a damaged propeller draws its
+    /// share of the drag current and turns faster, not slower).
+    fn stopped(&self, v: &MotorVerdict, m: &MotorStep) -> bool {
+        let r = m.r;
+        v.rpm_trusted
+            && r.fresh
+            && r.speed_known
+            && m.is_slow
+            && (r.speed_share >= self.s.complete_share
+                || (v.current_trusted && current_gone(r, &self.s)))
     }
 
     /// Thrust loss of a member of the best set: whether it holds this step, complete or
@@ -784,6 +804,58 @@ mod tests {
         let inp = inputs(r, &[false; MOTORS]);
         d.update(DT, &inp, iso, body, true, &|_| paired, &mut out);
         out
+    }
+
+    #[test]
+    fn a_motor_declared_partial_whose_rotor_stops_is_declared_failed() {
+        let s = settings();
+        let mut d = Decision::new(s);
+        // Motor 3 declared at 0.4 (the body's deficit explained, no alarm open): its rotor now
+        // turns at a twentieth of its modelled speed, far below the band.
+        let mut r = [healthy(); MOTORS];
+        r[2] = MotorResidual {
+            speed_share: 1.0 - 0.05 * 0.05,
+            current_a: 4.0,
+            current_lo: 5.0,
+            ..slowing(40.0)
+        };
+        let (iso, body) = isolation(&[], 0.05, 0.0);
+        let run = |d: &mut Decision, r: &[MotorResidual; MOTORS], steps: usize| {
+            let mut out: Vec<Verdict> = Vec::new();
+            for _ in 0..steps {
+                // Declared failed as the detector marks it.
+                let failed = out.iter().any(|v| v.kind == DetectionKind::Failed);
+                let inp: [MotorInputs; MOTORS] = std::array::from_fn(|i| MotorInputs {
+                    residual: &r[i],
+                    failed: i == 2 && failed,
+                    judged: true,
+                    effectiveness: if i == 2 { 0.4 } else { 1.0 },
+                });
+                d.update(DT, &inp, &iso, &body, true, &|_| true, &mut out);
+            }
+            out
+        };
+        let steps = (s.loss_confirmation_s / DT).ceil() as usize + 1;
+        let out = run(&mut d, &r, steps);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!((out[0].motor, out[0].kind), (2, DetectionKind::Failed));
+        assert_eq!(out[0].class, FaultClass::RotorStopped);
+        // Turning at 60 % of its modelled speed (64 % of the thrust gone) and drawing a
+        // loaded current: still partial.
+        let mut d = Decision::new(s);
+        r[2].speed_share = 1.0 - 0.6 * 0.6;
+        r[2].current_a = 0.8 * r[2].current_lo;
+        assert!(r[2].current_a > s.current_gone_ratio * r[2].current_lo);
+        assert!(run(&mut d, &r, 10 * steps).is_empty());
+        // The same speed with its current all but gone: coasting unpowered, failed.
+        let mut d = Decision::new(s);
+        r[2].current_a = 0.5 * s.current_gone_ratio * r[2].current_lo;
+        let out = run(&mut d, &r, steps);
+        assert_eq!(
+            (out.len(), out[0].kind),
+            (1, DetectionKind::Failed),
+            "{out:?}"
+        );
     }
 
     /// A propeller damaged by half: speed as commanded, the current `z` standard deviations
