@@ -197,6 +197,25 @@ mod tests {
         assert!((out.allocation.achieved[0] - a.weight_n()).abs() < 1e-9);
     }
 
+    /// STSMC told the four bottom motors are lost, and a core asking more thrust than the four
+    /// top motors give, and a roll torque.
+    fn bottom_level_lost_asked_beyond_the_top(
+        a: &Airframe,
+        anti: AntiSaturation,
+    ) -> (Stsmc, FdiStatus, CoreOutput) {
+        let s = Stsmc::new(a, &paper_gains(), anti, Default::default());
+        let mut fdi = FdiStatus::default();
+        for m in [1, 3, 5, 7] {
+            fdi.effectiveness[m - 1] = 0.0;
+            fdi.failed[m - 1] = true;
+        }
+        fdi.revision = 1;
+        let mut core = hover_core(a);
+        core.nu[0] = 1.05 * 4.0 * a.max_motor_force_n * core.g[0];
+        core.nu[1] = 0.4 * core.g[1];
+        (s, fdi, core)
+    }
+
     #[test]
     fn roll_and_pitch_come_before_thrust_for_the_recovery_time_after_a_new_loss_only() {
         let a = Airframe::paper();
@@ -205,17 +224,7 @@ mod tests {
             recovery_s: window,
             ..Default::default()
         };
-        let mut s = Stsmc::new(&a, &paper_gains(), anti, Default::default());
-        let mut fdi = FdiStatus::default();
-        for m in [1, 3, 5, 7] {
-            fdi.effectiveness[m - 1] = 0.0;
-            fdi.failed[m - 1] = true;
-        }
-        fdi.revision = 1;
-        // More thrust than the four top motors give, and a roll torque.
-        let mut core = hover_core(&a);
-        core.nu[0] = 1.05 * 4.0 * a.max_motor_force_n * core.g[0];
-        core.nu[1] = 0.4 * core.g[1];
+        let (mut s, mut fdi, core) = bottom_level_lost_asked_beyond_the_top(&a, anti);
         let roll_missed = |s: &mut Stsmc, fdi: &FdiStatus| {
             s.step(&core, fdi, 0.004).allocation.unallocated[1].abs()
         };
@@ -246,16 +255,7 @@ mod tests {
             recovery_height_m: 0.3,
             ..Default::default()
         };
-        let mut s = Stsmc::new(&a, &paper_gains(), anti, Default::default());
-        let mut fdi = FdiStatus::default();
-        for m in [1, 3, 5, 7] {
-            fdi.effectiveness[m - 1] = 0.0;
-            fdi.failed[m - 1] = true;
-        }
-        fdi.revision = 1;
-        let mut core = hover_core(&a);
-        core.nu[0] = 1.05 * 4.0 * a.max_motor_force_n * core.g[0];
-        core.nu[1] = 0.4 * core.g[1];
+        let (mut s, fdi, mut core) = bottom_level_lost_asked_beyond_the_top(&a, anti);
         let mut roll_missed = |s: &mut Stsmc, e: f64| {
             core.surface[0].e = e;
             s.step(&core, &fdi, 0.004).allocation.unallocated[1].abs()

@@ -207,6 +207,16 @@ impl MotorState {
             i_lo = i_lo.min(e.i_lo);
             i_hi = i_hi.max(e.i_hi);
         }
+        self.bands_or_present((lo, hi), (i_lo, i_hi))
+    }
+
+    /// The bands found in the history, or the present ones where it held no entry (an
+    /// empty range, `lo > hi`).
+    fn bands_or_present(
+        &self,
+        (lo, hi): (f64, f64),
+        (i_lo, i_hi): (f64, f64),
+    ) -> ((f64, f64), (f64, f64)) {
         let speed = if lo <= hi {
             (lo, hi)
         } else {
@@ -249,17 +259,7 @@ impl MotorState {
                 bell = Some((d, e.bell));
             }
         }
-        let speed = if lo <= hi {
-            (lo, hi)
-        } else {
-            let [a, b] = self.speed;
-            (a.min(b), a.max(b))
-        };
-        let current = if i_lo <= i_hi {
-            (i_lo, i_hi)
-        } else {
-            self.current_band()
-        };
+        let (speed, current) = self.bands_or_present((lo, hi), (i_lo, i_hi));
         (speed, current, bell.map_or(self.bell, |(_, w)| w))
     }
 
