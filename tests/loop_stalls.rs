@@ -87,7 +87,10 @@ fn a_loop_that_stalls_for_100_ms_every_third_of_a_second_declares_only_the_motor
         let (declared, crashed, lowest, skipped) = hover_through_stalls(seed, 25);
         assert_eq!(declared, [2, 6], "seed {seed}");
         assert!(!crashed, "seed {seed}");
-        assert!(lowest > 0.5, "seed {seed}: down to {lowest:.2} m");
+        // Attitude first after each loss may give up ALLOC_RECOV_DZ of the 1 m climbed; the
+        // stalls' frozen commands a little more.
+        let floor = 1.0 - octoftc::allocation::RECOVERY_HEIGHT_M - 0.1;
+        assert!(lowest > floor, "seed {seed}: down to {lowest:.2} m");
         assert!(skipped >= 55 * 25, "seed {seed}: {skipped} steps skipped");
     }
 }

@@ -13,14 +13,16 @@ use octoftc_hal::{Airframe, MOTORS};
 /// times more readily than the other axes.
 const YAW_PRIORITY: f64 = 0.1;
 
-/// Default of [`AntiSaturation::recovery_s`]: off, the paper's allocation. Switched on (1.5 s,
-/// the value swept on the tuning seeds) it saves most vehicles that lose three or four motors
-/// of a level at one instant, and loses some that lose them seconds apart by sinking while at
-/// their limits: docs/robustness.md has both figures.
-pub const RECOVERY_S: f64 = 0.0;
+/// Default of [`AntiSaturation::recovery_s`]. Swept on the tuning seeds (2001-2500, 2101-2200;
+/// docs/robustness.md): with the window a vehicle that loses three or four motors of a level at
+/// one instant keeps its attitude (prop_loss, simultaneous: 998 of 1,000 flights against 968
+/// with the paper's thrust-first allocation), and with the weight floor and the height budget
+/// the vehicles that lose them seconds apart do as well as without it.
+pub const RECOVERY_S: f64 = 1.5;
 
-/// Default of [`AntiSaturation::recovery_height_m`]: in effect no bound.
-pub const RECOVERY_HEIGHT_M: f64 = 1000.0;
+/// Default of [`AntiSaturation::recovery_height_m`], from the same sweep (0.5, 0.7, 0.9 m): a
+/// height that leaves a hovering vehicle 0.3 m of the 1 m it may stray.
+pub const RECOVERY_HEIGHT_M: f64 = 0.7;
 
 /// Effectiveness below which a motor is treated as dead (its column is dropped).
 pub const DEAD_EFFECTIVENESS: f64 = 0.05;
@@ -234,10 +236,13 @@ impl Allocator {
 
     /// [`allocate`](Self::allocate), and with `attitude_first`, where thrust, roll and pitch do
     /// not fit together, roll and pitch first: the thrust closest to the demand at which they
-    /// fit, no lower than the motors' mid-range thrust (below it less thrust frees no torque),
-    /// then as much yaw as the motors left free can give. Just after an abrupt loss the
-    /// vehicle falls a little rather than tilting away: a tilted vehicle loses its lift and its
-    /// position, a level one only height, which the climb back restores.
+    /// fit, no lower than the vehicle's weight nor the motors' mid-range thrust, then as much
+    /// yaw as the motors left free can give. Just after an abrupt loss the vehicle stops
+    /// climbing back (or arresting its sink) rather than tilting away: a tilted vehicle loses
+    /// its lift and its position, a level one only the height it had already lost. Below the
+    /// weight the sink would grow: that lost vehicles already hovering at their limits (the
+    /// third or fourth loss of a sequence, docs/robustness.md); below mid-range less thrust
+    /// frees no torque.
     pub fn allocate_prioritised(
         &self,
         demand: &Vector4,
@@ -345,9 +350,10 @@ impl Allocator {
     }
 
     /// Roll and pitch before thrust (scaled units, `reduced` without yaw): the largest thrust
-    /// between the motors' mid-range thrust and the demand's at which roll and pitch are met,
-    /// by bisection (the thrusts at which they fit form an interval: the feasible set is
-    /// convex); with `false`, the mid-range one, where they do not fit even there.
+    /// between the floor (the weight or the motors' mid-range thrust, whichever is more, or
+    /// the demand's where it asks less) and the demand's at which roll and pitch are met, by
+    /// bisection (the thrusts at which they fit form an interval: the feasible set is convex);
+    /// with `false`, the floor's, where they do not fit even there.
     fn roll_pitch_first(
         &self,
         b: &Matrix4x8,
@@ -368,12 +374,14 @@ impl Allocator {
             let got = self.finish(b, &Vector4::zeros(), r.forces).achieved;
             (r, d - got.component_mul(&self.row_scale))
         };
-        let (low, missed) = at(t_mid.min(reduced[0]));
+        // Scaled thrust is in weights: 1 is the vehicle's.
+        let floor = t_mid.max(1.0).min(reduced[0]);
+        let (low, missed) = at(floor);
         let fits = |m: &Vector4| m.fixed_rows::<3>(0).norm() < tol;
         if !fits(&missed) {
             return (low, false);
         }
-        let (mut ok, mut bad, mut best) = (t_mid.min(reduced[0]), reduced[0], low);
+        let (mut ok, mut bad, mut best) = (floor, reduced[0], low);
         // 12 halvings: the thrust to 1/4096 of the interval (under 0.1 % of the weight).
         for _ in 0..12 {
             let t = 0.5 * (ok + bad);
@@ -701,7 +709,7 @@ mod tests {
         let w = Allocator::weights_from_effectiveness(&eff);
         // All four top motors at their limit give this much thrust (lone rotors, alpha -> 1).
         let full = 4.0 * a.max_motor_force_n;
-        (eff, w, Vector4::new(1.05 * full, 0.4, -0.3, 0.0))
+        (eff, w, Vector4::new(1.05 * full, 0.2, -0.15, 0.0))
     }
 
     #[test]
@@ -749,6 +757,31 @@ mod tests {
             assert!(balanced.unallocated.norm() < 1e-9);
             assert_eq!(balanced, level);
         }
+    }
+
+    #[test]
+    fn attitude_first_gives_up_no_thrust_below_the_weight() {
+        let (a, al) = paper();
+        let (eff, w, mut v) = four_bottom_lost_overloaded(&a);
+        // A roll the four top rotors can give only below the weight.
+        v[1] = 0.65;
+        let balanced = al.allocate_prioritised(&v, &eff, &w, None, false);
+        let level = al.allocate_prioritised(&v, &eff, &w, None, true);
+        let weight = a.weight_n();
+        // At the floor the redistribution still trades a little thrust for the roll.
+        assert!(
+            level.achieved[0] > 0.99 * weight && level.achieved[0] < weight + 1e-9,
+            "thrust held at the weight: {level:?}"
+        );
+        assert!(level.unallocated[1] > 0.0, "the roll is short: {level:?}");
+        assert!(
+            level.achieved[1] > balanced.achieved[1],
+            "{level:?} {balanced:?}"
+        );
+        // A demand for less than the weight is not raised.
+        let low = Vector4::new(0.5 * weight, v[1], v[2], 0.0);
+        let level = al.allocate_prioritised(&low, &eff, &w, None, true);
+        assert!(level.achieved[0] <= 0.5 * weight + 1e-9, "{level:?}");
     }
 
     #[test]

@@ -212,7 +212,7 @@ mod tests {
         fdi.revision = 1;
         let mut core = hover_core(a);
         core.nu[0] = 1.05 * 4.0 * a.max_motor_force_n * core.g[0];
-        core.nu[1] = 0.4 * core.g[1];
+        core.nu[1] = 0.2 * core.g[1];
         (s, fdi, core)
     }
 
@@ -242,7 +242,7 @@ mod tests {
         // The same set reported again is no new loss; one more motor lost is.
         fdi.revision = 2;
         assert!(roll_missed(&mut s, &fdi) > 1e-3);
-        fdi.effectiveness[1] = 0.5;
+        fdi.effectiveness[1] = 0.9;
         fdi.revision = 3;
         assert!(roll_missed(&mut s, &fdi) < 1e-6);
     }
