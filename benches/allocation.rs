@@ -25,7 +25,11 @@ fn saturated(c: &mut Criterion) {
         for (mode, first) in [("balanced", false), ("attitude_first", true)] {
             c.bench_function(
                 &format!("allocation/four_bottom_lost/{label}/{mode}"),
-                |b| b.iter(|| al.allocate_prioritised(black_box(&v), &eff, &w, None, first)),
+                |b| {
+                    b.iter(|| {
+                        al.allocate_prioritised(black_box(&v), &eff, &w, None, first.then_some(0.0))
+                    })
+                },
             );
         }
     }

@@ -231,12 +231,12 @@ impl Allocator {
         w_inv: &Vector8,
         prepared: Option<&PreparedSolve>,
     ) -> Allocation {
-        self.allocate_prioritised(demand, effectiveness, w_inv, prepared, false)
+        self.allocate_prioritised(demand, effectiveness, w_inv, prepared, None)
     }
 
-    /// [`allocate`](Self::allocate), and with `attitude_first`, where thrust, roll and pitch do
-    /// not fit together, roll and pitch first: the thrust closest to the demand at which they
-    /// fit, no lower than the vehicle's weight nor the motors' mid-range thrust, then as much
+    /// [`allocate`](Self::allocate), and with a `thrust_floor` (N), where thrust, roll and pitch
+    /// do not fit together, roll and pitch first: the thrust closest to the demand at which they
+    /// fit, no lower than the floor, the vehicle's weight or the motors' mid-range thrust, then as much
     /// yaw as the motors left free can give. Just after an abrupt loss the vehicle stops
     /// climbing back (or arresting its sink) rather than tilting away: a tilted vehicle loses
     /// its lift and its position, a level one only the height it had already lost. Below the
@@ -249,8 +249,9 @@ impl Allocator {
         effectiveness: &Vector8,
         w_inv: &Vector8,
         prepared: Option<&PreparedSolve>,
-        attitude_first: bool,
+        thrust_floor: Option<f64>,
     ) -> Allocation {
+        let attitude_first = thrust_floor.is_some();
         let mut w_inv = self.used(effectiveness, w_inv);
         // A solve prepared for other motors is of no use.
         let prepared = prepared.filter(|p| p.effectiveness == *effectiveness);
@@ -324,7 +325,8 @@ impl Allocator {
             if !attitude_first {
                 return best;
             }
-            let (level, fits) = self.roll_pitch_first(&b, &reduced, &base, tol);
+            let floor = thrust_floor.unwrap_or(0.0) * self.row_scale[0];
+            let (level, fits) = self.roll_pitch_first(&b, &reduced, &base, floor, tol);
             if !fits {
                 // Roll and pitch fit at no thrust: whichever comes closer to them.
                 let level = self.finish(&b, physical, level.forces);
@@ -350,8 +352,8 @@ impl Allocator {
     }
 
     /// Roll and pitch before thrust (scaled units, `reduced` without yaw): the largest thrust
-    /// between the floor (the weight or the motors' mid-range thrust, whichever is more, or
-    /// the demand's where it asks less) and the demand's at which roll and pitch are met, by
+    /// between the floor (`thrust_floor` (scaled), the weight or the motors' mid-range thrust,
+    /// whichever is most, or the demand's where it asks less) and the demand's at which roll and pitch are met, by
     /// bisection (the thrusts at which they fit form an interval: the feasible set is convex);
     /// with `false`, the floor's, where they do not fit even there.
     fn roll_pitch_first(
@@ -359,6 +361,7 @@ impl Allocator {
         b: &Matrix4x8,
         reduced: &Vector4,
         base: &WeightedLeastNorm,
+        thrust_floor: f64,
         tol: f64,
     ) -> (Redistribution, bool) {
         let w = base.w_inv();
@@ -374,8 +377,8 @@ impl Allocator {
             let got = self.finish(b, &Vector4::zeros(), r.forces).achieved;
             (r, d - got.component_mul(&self.row_scale))
         };
-        // Scaled thrust is in weights: 1 is the vehicle's.
-        let floor = t_mid.max(1.0).min(reduced[0]);
+        // Scaled thrust is in weights: 1 is the vehicle's. A NaN floor is none.
+        let floor = t_mid.max(1.0).max(thrust_floor).min(reduced[0]);
         let (low, missed) = at(floor);
         let fits = |m: &Vector4| m.fixed_rows::<3>(0).norm() < tol;
         if !fits(&missed) {
@@ -716,8 +719,8 @@ mod tests {
     fn just_after_a_loss_roll_and_pitch_come_before_thrust() {
         let (a, al) = paper();
         let (eff, w, v) = four_bottom_lost_overloaded(&a);
-        let balanced = al.allocate_prioritised(&v, &eff, &w, None, false);
-        let level = al.allocate_prioritised(&v, &eff, &w, None, true);
+        let balanced = al.allocate_prioritised(&v, &eff, &w, None, None);
+        let level = al.allocate_prioritised(&v, &eff, &w, None, Some(0.0));
         // Balanced: the relative errors are traded, roll and pitch pay part.
         assert!(
             balanced.unallocated.fixed_rows::<2>(1).norm() > 1e-3,
@@ -735,7 +738,7 @@ mod tests {
             .all(|f| *f <= a.max_motor_force_n + 1e-12 && *f >= 0.0));
         // The thrust kept is the most at which roll and pitch still fit: 1 % more does not.
         let more = Vector4::new(level.achieved[0] + 0.01 * a.weight_n(), v[1], v[2], 0.0);
-        let tried = al.allocate_prioritised(&more, &eff, &w, None, false);
+        let tried = al.allocate_prioritised(&more, &eff, &w, None, None);
         assert!(
             tried.unallocated.fixed_rows::<3>(0).norm() > 1e-6,
             "{tried:?}"
@@ -752,8 +755,8 @@ mod tests {
             Vector4::new(a.weight_n(), 0.0, 0.0, 0.0),
             Vector4::new(1.2 * a.weight_n(), 0.3, -0.2, 0.01),
         ] {
-            let balanced = al.allocate_prioritised(&v, &eff, &w, None, false);
-            let level = al.allocate_prioritised(&v, &eff, &w, None, true);
+            let balanced = al.allocate_prioritised(&v, &eff, &w, None, None);
+            let level = al.allocate_prioritised(&v, &eff, &w, None, Some(0.0));
             assert!(balanced.unallocated.norm() < 1e-9);
             assert_eq!(balanced, level);
         }
@@ -765,8 +768,8 @@ mod tests {
         let (eff, w, mut v) = four_bottom_lost_overloaded(&a);
         // A roll the four top rotors can give only below the weight.
         v[1] = 0.65;
-        let balanced = al.allocate_prioritised(&v, &eff, &w, None, false);
-        let level = al.allocate_prioritised(&v, &eff, &w, None, true);
+        let balanced = al.allocate_prioritised(&v, &eff, &w, None, None);
+        let level = al.allocate_prioritised(&v, &eff, &w, None, Some(0.0));
         let weight = a.weight_n();
         // At the floor the redistribution still trades a little thrust for the roll.
         assert!(
@@ -778,9 +781,13 @@ mod tests {
             level.achieved[1] > balanced.achieved[1],
             "{level:?} {balanced:?}"
         );
+        // A floor above the weight (the steady demand of a vehicle the model makes too light).
+        let (_, _, v0) = four_bottom_lost_overloaded(&a);
+        let held = al.allocate_prioritised(&v0, &eff, &w, None, Some(1.15 * weight));
+        assert!(held.achieved[0] > 0.99 * 1.15 * weight, "{held:?}");
         // A demand for less than the weight is not raised.
         let low = Vector4::new(0.5 * weight, v[1], v[2], 0.0);
-        let level = al.allocate_prioritised(&low, &eff, &w, None, true);
+        let level = al.allocate_prioritised(&low, &eff, &w, None, Some(0.0));
         assert!(level.achieved[0] <= 0.5 * weight + 1e-9, "{level:?}");
     }
 
@@ -789,8 +796,8 @@ mod tests {
         let (a, al) = paper();
         let (eff, w, mut v) = four_bottom_lost_overloaded(&a);
         v[1] = 50.0 * a.max_roll_pitch_torque_nm;
-        let balanced = al.allocate_prioritised(&v, &eff, &w, None, false);
-        let level = al.allocate_prioritised(&v, &eff, &w, None, true);
+        let balanced = al.allocate_prioritised(&v, &eff, &w, None, None);
+        let level = al.allocate_prioritised(&v, &eff, &w, None, Some(0.0));
         let rp = |x: &Allocation| x.unallocated.fixed_rows::<2>(1).norm();
         assert!(rp(&level) <= rp(&balanced) + 1e-12);
         assert!(level.forces.iter().all(|f| f.is_finite()));

@@ -139,7 +139,7 @@ impl FtcStrategy for Stsmc {
         }
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
-        let recovering = self.recovery.step(&core.surface[0], dt);
+        let recovering = self.recovery.step(&core.surface[0], demand[0], dt);
         let allocation = self.allocator.allocate_prioritised(
             &demand,
             &self.effectiveness,
@@ -242,6 +242,11 @@ mod tests {
         // The same set reported again is no new loss; one more motor lost is.
         fdi.revision = 2;
         assert!(roll_missed(&mut s, &fdi) > 1e-3);
+        // Two seconds of steady hover (the thrust floor follows it), then a further loss.
+        let hover = hover_core(&a);
+        for _ in 0..500 {
+            s.step(&hover, &fdi, 0.004);
+        }
         fdi.effectiveness[1] = 0.9;
         fdi.revision = 3;
         assert!(roll_missed(&mut s, &fdi) < 1e-6);
