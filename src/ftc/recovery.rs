@@ -12,9 +12,11 @@
 //!
 //! Nor does the trade go below the thrust the vehicle was asking for in steady flight before
 //! the loss (its mean over [`HOVER_AVERAGE_S`]): in the model's units that is what the vehicle
-//! really needs to hover, and the plant is not the model (on the realistic world's vehicles it
-//! is up to a fifth above the model's weight), so a floor at the model's weight alone lets the
-//! sink grow by the difference.
+//! really needs to hover. The plant is not the model (the realistic world draws the mass up to
+//! 10 % heavier, Kf 5 % weaker and coaxial losses larger than the model's: docs/plant.md), so a
+//! floor at the model's weight alone lets the sink grow by the difference: on the tuning seeds
+//! it lost vehicles whose losses came 0.05-1 s apart (seed 2433: 0.9 m/s of sink before its
+//! third loss was declared).
 
 use super::health::HealthStatus;
 use crate::control::SurfaceSample;
