@@ -724,8 +724,8 @@ pub static PARAMS: &[ParamDef] = &[
         decimals: 1,
         short: "Attitude-first time after a loss",
         long: "For this long after a newly declared loss, where thrust, roll and pitch do not \
-               fit together, roll and pitch come before thrust (the vehicle sinks rather than \
-               tilts). 0: never (the paper's allocation).",
+               fit together, roll and pitch come before the thrust above what the vehicle \
+               asked for in steady flight before the loss. 0: never (the paper's allocation).",
         effect: Effect::Controller,
         access: at!(config.allocation.recovery_s),
         ..PLAIN
