@@ -14,10 +14,10 @@ use octoftc_hal::{Airframe, MOTORS};
 const YAW_PRIORITY: f64 = 0.1;
 
 /// Default of [`AntiSaturation::recovery_s`]. Swept on the tuning seeds (2001-2500, 2101-2200;
-/// docs/robustness.md): with the window a vehicle that loses three or four motors of a level at
-/// one instant keeps its attitude (prop_loss, simultaneous: 998 of 1,000 flights against 968
-/// with the paper's thrust-first allocation), and with the weight floor and the height budget
-/// the vehicles that lose them seconds apart do as well as without it.
+/// docs/robustness.md): with the window, and the thrust never below the steady demand before
+/// the loss, a vehicle that loses three or four motors of a level at one instant keeps its
+/// attitude (prop_loss, simultaneous: 1,000 of 1,000 flights against 968 with the paper's
+/// thrust-first allocation), and those that lose them seconds apart do as well as without it.
 pub const RECOVERY_S: f64 = 1.5;
 
 /// Default of [`AntiSaturation::recovery_height_m`], from the same sweep (0.5, 0.7, 0.9 m): a
@@ -129,16 +129,6 @@ impl Allocator {
         &self.b
     }
 
-    /// How long roll and pitch come before thrust after a newly declared loss, s.
-    pub fn recovery_s(&self) -> f64 {
-        self.anti.recovery_s
-    }
-
-    /// The height roll and pitch may cost in that time, m.
-    pub fn recovery_height_m(&self) -> f64 {
-        self.anti.recovery_height_m
-    }
-
     pub fn max_force(&self) -> f64 {
         self.f_max
     }
@@ -236,8 +226,8 @@ impl Allocator {
 
     /// [`allocate`](Self::allocate), and with a `thrust_floor` (N), where thrust, roll and pitch
     /// do not fit together, roll and pitch first: the thrust closest to the demand at which they
-    /// fit, no lower than the floor, the vehicle's weight or the motors' mid-range thrust, then as much
-    /// yaw as the motors left free can give. Just after an abrupt loss the vehicle stops
+    /// fit, no lower than the floor, the vehicle's weight or the motors' mid-range thrust, then
+    /// as much yaw as the motors left free can give. Just after an abrupt loss the vehicle stops
     /// climbing back (or arresting its sink) rather than tilting away: a tilted vehicle loses
     /// its lift and its position, a level one only the height it had already lost. Below the
     /// weight the sink would grow: that lost vehicles already hovering at their limits (the
@@ -353,9 +343,9 @@ impl Allocator {
 
     /// Roll and pitch before thrust (scaled units, `reduced` without yaw): the largest thrust
     /// between the floor (`thrust_floor` (scaled), the weight or the motors' mid-range thrust,
-    /// whichever is most, or the demand's where it asks less) and the demand's at which roll and pitch are met, by
-    /// bisection (the thrusts at which they fit form an interval: the feasible set is convex);
-    /// with `false`, the floor's, where they do not fit even there.
+    /// whichever is most, or the demand's where it asks less) and the demand's at which roll and
+    /// pitch are met, by bisection (the thrusts at which they fit form an interval: the feasible
+    /// set is convex); with `false`, the floor's, where they do not fit even there.
     fn roll_pitch_first(
         &self,
         b: &Matrix4x8,

@@ -278,13 +278,13 @@ impl FtcStrategy for Multiplexing {
         let u = core.law(&core.inv_g(), &self.k_sw, &self.eps);
         let demand = limit_demand(&self.airframe, u);
         let fast = self.table.law(self.mask).and_then(|l| l.solve.as_ref());
-        let recovering = self.recovery.step(&core.surface[0], demand[0], dt);
+        let thrust_floor = self.recovery.step(&core.surface[0], demand[0], dt);
         let allocation = self.allocator.allocate_prioritised(
             &demand,
             &self.effectiveness,
             &self.w_inv,
             fast,
-            recovering,
+            thrust_floor,
         );
         FtcStep { demand, allocation }
     }
