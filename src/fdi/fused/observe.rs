@@ -101,7 +101,7 @@ impl FusedFdi {
         for j in 0..MOTORS {
             if !self.status.failed[j] && self.status.failed[self.airframe.pair_of(j)] {
                 let f = self.config.lone_rotor_share * 0.5 * (forces[0][j] + forces[1][j]);
-                let c = self.columns[j] / self.airframe.coaxial_efficiency;
+                let c = self.arms[j];
                 for k in 0..3 {
                     lone[k] += (c[k] * f).powi(2);
                 }
