@@ -261,6 +261,11 @@ pub struct MotorBank {
     dt: f64,
 }
 
+/// The rotors' angular momentum for their coefficients `c` ([`MotorBank::momentum_coeffs`]).
+pub fn momentum(c: &[f64; MOTORS], w: &[f64; MOTORS]) -> f64 {
+    (0..MOTORS).map(|i| c[i] * w[i]).sum()
+}
+
 /// Rotor speeds and motor shaft torques at the three RK4 stage times of one step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StageSpeeds {
@@ -593,9 +598,13 @@ impl MotorBank {
     /// Angular momentum of the rotors along body +z, N m s: `sum s_i I_i w_i` with s_i = +1 for
     /// a counter-clockwise rotor (`-yaw_sign`).
     pub fn angular_momentum(&self, yaw_sign: &[f64; MOTORS], w: &[f64; MOTORS]) -> f64 {
-        (0..MOTORS)
-            .map(|i| -yaw_sign[i] * self.inertia(i) * w[i])
-            .sum()
+        momentum(&self.momentum_coeffs(yaw_sign), w)
+    }
+
+    /// Each rotor's `s_i I_i` of [`MotorBank::angular_momentum`] (the same products), to take
+    /// once for a step's three stages.
+    pub fn momentum_coeffs(&self, yaw_sign: &[f64; MOTORS]) -> [f64; MOTORS] {
+        std::array::from_fn(|i| -yaw_sign[i] * self.inertia(i))
     }
 
     /// Current of each motor, A, from its shaft torque `q` (N m) at speed `w`:

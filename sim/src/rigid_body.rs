@@ -143,6 +143,17 @@ impl RigidBody {
         [r, p, y]
     }
 
+    /// `attitude * (0, 0, thrust)` plus `gravity` (earth frame, x and y zero): nalgebra's
+    /// rotation (`t = 2 v x u`, then `u + w t + v x t`) without the products of `u`'s zero
+    /// components. Those change only the sign of a zero, which adding the gravity's `+0` x and
+    /// y sets again, so every bit is the same, for a third of the arithmetic.
+    pub fn thrust_plus_gravity(&self, thrust: f64, gravity: &Vector3<f64>) -> Vector3<f64> {
+        let q = self.attitude.quaternion();
+        let (i, j, k, w) = (q.i, q.j, q.k, q.w);
+        let (tx, ty) = (j * thrust * 2.0, -(i * thrust) * 2.0);
+        Vector3::new(tx * w - k * ty, ty * w + k * tx, (i * ty - j * tx) + thrust) + gravity
+    }
+
     /// Cosine of the tilt: earth-z component of the body z axis (cos phi cos theta).
     pub fn cos_tilt(&self) -> f64 {
         let q = self.attitude.quaternion();
@@ -223,6 +234,29 @@ mod tests {
         }
         assert!((b.position.z + 0.5 * 9.81).abs() < 1e-9);
         assert!((b.velocity.z + 9.81).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_thrust_with_gravity_has_the_bits_of_the_full_rotation() {
+        let gravity = Vector3::new(0.0, 0.0, -15.7);
+        let angles = [0.0, -0.0, 1e-9, -0.3, 0.7, 1.5, -2.9, 3.1];
+        for &r in &angles {
+            for &p in &angles {
+                for &y in &angles {
+                    let b = RigidBody {
+                        attitude: UnitQuaternion::from_euler_angles(r, p, y),
+                        ..Default::default()
+                    };
+                    for t in [0.0, -0.0, 1e-12, 3.25, 15.7, 40.0] {
+                        let full = b.attitude * Vector3::new(0.0, 0.0, t) + gravity;
+                        let fast = b.thrust_plus_gravity(t, &gravity);
+                        for k in 0..3 {
+                            assert_eq!(full[k].to_bits(), fast[k].to_bits(), "{r} {p} {y} {t}");
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]

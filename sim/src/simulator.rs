@@ -9,7 +9,7 @@ use octoftc_hal::{
 
 use crate::config::{SimConfig, SimConfigError};
 use crate::injector::{FailureInjector, Fault, FaultError, MotorFailure};
-use crate::motors::{MotorBank, MotorMode, RotorModel, RotorWrench, StageSpeeds};
+use crate::motors::{momentum, MotorBank, MotorMode, RotorModel, RotorWrench, StageSpeeds};
 use crate::plant::Plant;
 use crate::rigid_body::{MassProperties, RigidBody, Stage, Wrench};
 use crate::sensors::{
@@ -364,19 +364,17 @@ impl Simulator {
     /// largest speed are clamped by the motors; a NaN, infinite or negative value refuses the
     /// whole command and keeps the previous one.
     pub fn set_command(&mut self, command: &MotorCommand) -> Result<(), SimError> {
-        if let Some((i, &v)) = command
-            .speed_rad_s
-            .iter()
-            .enumerate()
-            .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
-        {
-            return Err(SimError::InvalidCommand {
+        let w = &command.speed_rad_s;
+        match w.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+            Some(i) => Err(SimError::InvalidCommand {
                 motor: i + 1,
-                value: v,
-            });
+                value: w[i],
+            }),
+            None => {
+                self.command = *command;
+                Ok(())
+            }
         }
-        self.command = *command;
-        Ok(())
     }
 
     /// Whether the vehicle has crashed: touched down faster than
@@ -437,20 +435,20 @@ impl Simulator {
         let gravity = Vector3::new(0.0, 0.0, -self.weight_n);
         let c_drag = self.config.aero.drag_coeff_n_s_m;
         // The rotors depend on the speeds only, which are known at the three stage times.
-        let ys = &self.rotor.yaw_sign;
+        let hc = self.motors.momentum_coeffs(&self.rotor.yaw_sign);
         let (thrusts_start, h_start) = match self.last_end {
             Some(e) if e.starts(&stages.start, &self.motors) => (e.thrusts, e.momentum),
             _ => (
                 self.rotor.thrusts(&stages.start, &l),
-                self.motors.angular_momentum(ys, &stages.start),
+                momentum(&hc, &stages.start),
             ),
         };
         let r_start = self.rotor.with_yaw(thrusts_start, &stages.q_start);
         let r_mid = self.rotor.wrench(&stages.mid, &l, &stages.q_mid);
         let thrusts_end = self.rotor.thrusts(&stages.end, &l);
         let r_end = self.rotor.with_yaw(thrusts_end, &stages.q_end);
-        let h_mid = self.motors.angular_momentum(ys, &stages.mid);
-        let h_end = self.motors.angular_momentum(ys, &stages.end);
+        let h_mid = momentum(&hc, &stages.mid);
+        let h_end = momentum(&hc, &stages.end);
         self.last_end = Some(StepEnd {
             speed: stages.end,
             effectiveness: l,
@@ -464,9 +462,9 @@ impl Simulator {
                 Stage::Mid => (&r_mid, h_mid),
                 Stage::End => (&r_end, h_end),
             };
-            let thrust = b.attitude * Vector3::new(0.0, 0.0, r.thrust_n);
             Wrench {
-                force_earth: thrust + gravity - (b.velocity - wind) * c_drag,
+                force_earth: b.thrust_plus_gravity(r.thrust_n, &gravity)
+                    - (b.velocity - wind) * c_drag,
                 torque_body: r.torque_nm + gyroscopic(&b.rates, h),
             }
         };
