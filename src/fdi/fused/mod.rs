@@ -354,7 +354,8 @@ impl FusedFdi {
         let body = &res.body;
         let judged = self.judged_motors(input, &res.forces);
         let (suspect_list, n_suspects) = self.ranked_suspects(&res.motor);
-        let rows = self.motor_rows(&res.motor);
+        // Written where the decision reads them, not moved in after the isolation.
+        scored.rows = self.motor_rows(&res.motor);
         let was_alarmed = self.bank.alarmed();
         scored.iso = if input.airborne {
             self.bank.update(
@@ -364,7 +365,7 @@ impl FusedFdi {
                 &body.sigma,
                 if body.advanced { body.h } else { 0.0 },
                 &res.sig,
-                &rows,
+                &scored.rows,
                 &judged,
                 &suspect_list[..n_suspects],
                 &self.status.failed,
@@ -376,7 +377,7 @@ impl FusedFdi {
         if scored.iso.alarm && !was_alarmed {
             self.telemetry.restart_load_tests();
         }
-        (scored.rows, scored.judged) = (rows, judged);
+        scored.judged = judged;
     }
 
     /// The motors the body may blame: airborne, healthy, asked for enough force.

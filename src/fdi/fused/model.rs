@@ -434,13 +434,16 @@ impl MotorModels {
                     regenerating = true;
                 }
             }
-            for (c, &(h, s)) in m.current.iter_mut().zip(&CURRENT_MODELS) {
-                let model = if m.speed[h] > 0.0 {
+            // Each hypothesis' current once (two sensor lags read it).
+            let model: [f64; LAGS] = std::array::from_fn(|h| {
+                if m.speed[h] > 0.0 {
                     self.no_load_a + q[h] / self.km
                 } else {
                     0.0
-                };
-                *c += (model - *c) * sensor_gain[s];
+                }
+            });
+            for (c, &(h, s)) in m.current.iter_mut().zip(&CURRENT_MODELS) {
+                *c += (model[h] - *c) * sensor_gain[s];
             }
             // The bell alone: its lag, no drag to speak of, the limit seven times as strong.
             m.bell += (cmd - m.bell) * gains.bell;
