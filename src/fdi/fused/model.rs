@@ -103,8 +103,20 @@ impl MotorState {
     fn window(&self, time_s: f64, margin: f64, dt: f64) -> Range<usize> {
         let t_latest = self.back(0).t;
         let (from, to) = if time_s.is_finite() && t_latest.is_finite() && dt > 0.0 {
-            let lo = floor((t_latest - time_s - margin) / dt) - 2.0;
-            let hi = ceil((t_latest - time_s + margin) / dt) + 2.0;
+            let (a, b) = (
+                (t_latest - time_s - margin) / dt,
+                (t_latest - time_s + margin) / dt,
+            );
+            if a.abs() < 1e15 && b.abs() < 1e15 {
+                // The same bounds in integers (exact below 1e15): no float rounding and
+                // saturating casts of whole numbers.
+                let (lo, hi) = (floor_int(a) - 2, 2 - floor_int(-b));
+                let to = hi.min(HISTORY as i64 - 1);
+                let to = if to >= 0 { to as usize + 1 } else { 0 };
+                return lo.max(0) as usize..to.max(lo.max(0) as usize);
+            }
+            let lo = floor(a) - 2.0;
+            let hi = ceil(b) + 2.0;
             (lo.max(0.0) as usize, hi.min(HISTORY as f64 - 1.0))
         } else {
             (1, -1.0)
@@ -284,6 +296,16 @@ fn floor(x: f64) -> f64 {
     let t = x as i64 as f64;
     if t > x {
         t - 1.0
+    } else {
+        t
+    }
+}
+
+/// [`floor`] as an integer, for `|x| < 1e15`.
+fn floor_int(x: f64) -> i64 {
+    let t = x as i64;
+    if t as f64 > x {
+        t - 1
     } else {
         t
     }
@@ -500,6 +522,7 @@ mod tests {
         {
             assert_eq!(floor(x), x.floor(), "{x}");
             assert_eq!(ceil(x), x.ceil(), "{x}");
+            assert_eq!(floor_int(x) as f64, x.floor(), "{x}");
         }
         assert!(floor(f64::NAN).is_nan());
         assert_eq!(floor(f64::INFINITY), f64::INFINITY);
