@@ -605,25 +605,19 @@ impl Rules<'_> {
                 v.partial_for = 0.0;
                 v.partial_ref = f64::NAN;
 
-                // A loss that settles at the whole force is a complete one, where the rotor's
-                // own readings allow it as they must for a complete loss ([`Self::thrust_loss`]):
-                // a rotor still seen turning its propeller (loaded, not unloaded, drawing its
-                // current) lost part of it, and the body's share is more than this motor's.
-                // Declared partial already, the deficit of motors of its set not declared yet
-                // is what lands on it: nothing is decided until they are (its refinement
-                // follows its current meanwhile). Otherwise it is declared partial at the
-                // complete share.
-                let at_whole = share >= s.complete_share;
+                // A loss that settles at the whole force is a complete one. On a motor
+                // declared partial already whose rotor is still seen turning its propeller
+                // (loaded, not unloaded, drawing its current), the body's share is more than
+                // its own: the deficit of its set's motors not declared yet lands on it, and
+                // nothing is decided until they are or its own readings say the propeller is
+                // gone (its refinement follows its current meanwhile). A motor not declared
+                // yet is declared failed, as a lost propeller is: a propeller held at a small
+                // effectiveness could never be told from one lost.
+                let whole = share >= s.complete_share;
                 let own_whole = !m.r.loaded || m.r.unloaded || current_gone(m.r, s);
-                if at_whole && !own_whole && m.inp.effectiveness < 1.0 {
+                if whole && !own_whole && m.inp.effectiveness < 1.0 {
                     return false;
                 }
-                let whole = at_whole && own_whole;
-                let share = if at_whole && !own_whole {
-                    s.complete_share
-                } else {
-                    share
-                };
                 let left = (m.inp.effectiveness * (1.0 - share)).clamp(0.0, 1.0);
                 out.push(Verdict {
                     motor: m.i,
@@ -946,13 +940,12 @@ mod tests {
     }
 
     #[test]
-    fn a_whole_share_on_a_rotor_still_turning_its_propeller_is_a_partial_loss_at_the_complete_share(
-    ) {
+    fn a_whole_share_on_a_motor_not_declared_yet_is_a_lost_propeller_even_seen_loaded() {
         let s = settings();
         let mut r = [healthy(); MOTORS];
-        // The body puts all of motor 6's force missing (the deficit of motors of its set not
-        // declared yet lands on it), its current corroborates a loss, and its speed follows
-        // the loaded model: its propeller is still on.
+        // The body puts all of motor 6's force missing, its current corroborates a loss,
+        // and its speed test still says loaded (it restarted at the alarm): a propeller held
+        // at 0.15 could never be told from one lost, so it is declared failed.
         r[5] = damaged(3.0);
         r[5].loaded = true;
         let (iso, body) = isolation(&[(5, 1.0)], 0.02, 1.0);
@@ -962,21 +955,7 @@ mod tests {
         let (_, v) = out[0];
         assert_eq!(
             (v.motor, v.kind, v.class),
-            (5, DetectionKind::Partial, FaultClass::Partial)
-        );
-        assert!(
-            (v.effectiveness - (1.0 - s.complete_share)).abs() < 1e-9,
-            "{v:?}"
-        );
-        // The same share with the rotor seen unloaded: a lost propeller, declared failed.
-        r[5].loaded = false;
-        r[5].unloaded = true;
-        let mut d = Decision::new(s);
-        let out = verdicts_over(&mut d, &r, &iso, &body, 100);
-        assert!(!out.is_empty(), "declared");
-        assert_eq!(
-            (out[0].1.kind, out[0].1.class),
-            (DetectionKind::Failed, FaultClass::PropLoss)
+            (5, DetectionKind::Failed, FaultClass::PropLoss)
         );
     }
 
@@ -1047,10 +1026,11 @@ mod tests {
         let (iso_hi, body_hi) = isolation(&[(5, 0.9)], 0.02, 0.9);
         let (iso_lo, body_lo) = isolation(&[(5, 0.82)], 0.02, 0.82);
         let mut d = Decision::new(s);
-        let settle = (s.partial_settle_loaded_s / DT).ceil() as usize;
+        // (The body alone does not leave part of the force: the full settling applies.)
+        let settle = (s.partial_settle_s / DT).ceil() as usize;
         // 0.9 held for most of the settling time, then 0.82 (within 0.1 of it, but on the
         // partial side): the settling starts again there.
-        let hi = settle - 1;
+        let hi = settle - 3;
         for _ in 0..hi {
             assert!(step_paired(&mut d, &r, &iso_hi, &body_hi, true).is_empty());
         }
