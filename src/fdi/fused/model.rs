@@ -102,26 +102,17 @@ impl MotorState {
     /// The steps back from the latest entry that [`MotorState::near`] looks at.
     fn window(&self, time_s: f64, margin: f64, dt: f64) -> Range<usize> {
         let t_latest = self.back(0).t;
-        let (from, to) = if time_s.is_finite() && t_latest.is_finite() && dt > 0.0 {
-            let (a, b) = (
-                (t_latest - time_s - margin) / dt,
-                (t_latest - time_s + margin) / dt,
-            );
-            if a.abs() < 1e15 && b.abs() < 1e15 {
-                // The same bounds in integers (exact below 1e15): no float rounding and
-                // saturating casts of whole numbers.
-                let (lo, hi) = (floor_int(a) - 2, 2 - floor_int(-b));
-                let to = hi.min(HISTORY as i64 - 1);
-                let to = if to >= 0 { to as usize + 1 } else { 0 };
-                return lo.max(0) as usize..to.max(lo.max(0) as usize);
-            }
-            let lo = floor(a) - 2.0;
-            let hi = ceil(b) + 2.0;
-            (lo.max(0.0) as usize, hi.min(HISTORY as f64 - 1.0))
-        } else {
-            (1, -1.0)
-        };
-        let to = if to >= 0.0 { to as usize + 1 } else { 0 };
+        if !(time_s.is_finite() && t_latest.is_finite() && dt > 0.0) {
+            return 1..1;
+        }
+        // Step counts past 1e15 lie outside the history either way; within, the bounds are
+        // exact in integers.
+        let steps = |x: f64| x.clamp(-1e15, 1e15);
+        let lo = floor_int(steps((t_latest - time_s - margin) / dt)) - 2;
+        let hi = 2 - floor_int(-steps((t_latest - time_s + margin) / dt));
+        let from = lo.max(0) as usize;
+        let to = hi.min(HISTORY as i64 - 1);
+        let to = if to >= 0 { to as usize + 1 } else { 0 };
         from..to.max(from)
     }
 
@@ -287,21 +278,9 @@ impl MotorState {
     }
 }
 
-/// `x.floor()`, without the call into libm for the step counts `near` rounds (the baseline
-/// x86-64 target has no rounding instruction): truncation, one down below a negative.
-fn floor(x: f64) -> f64 {
-    if x.is_nan() || x.abs() >= 1e15 {
-        return x.floor();
-    }
-    let t = x as i64 as f64;
-    if t > x {
-        t - 1.0
-    } else {
-        t
-    }
-}
-
-/// [`floor`] as an integer, for `|x| < 1e15`.
+/// `x.floor()` as an integer for `|x| <= 1e15`, without the call into libm for the step counts
+/// `near` rounds (the baseline x86-64 target has no rounding instruction): truncation, one
+/// down below a negative.
 fn floor_int(x: f64) -> i64 {
     let t = x as i64;
     if t as f64 > x {
@@ -309,11 +288,6 @@ fn floor_int(x: f64) -> i64 {
     } else {
         t
     }
-}
-
-/// `x.ceil()` the same way (a zero's sign aside, which `near` does not read).
-fn ceil(x: f64) -> f64 {
-    -floor(-x)
 }
 
 /// The eight motors' nominal models.
@@ -520,13 +494,11 @@ mod tests {
             .into_iter()
             .chain((-4000..4000).map(|k| k as f64 * 0.0137))
         {
-            assert_eq!(floor(x), x.floor(), "{x}");
-            assert_eq!(ceil(x), x.ceil(), "{x}");
             assert_eq!(floor_int(x) as f64, x.floor(), "{x}");
+            assert_eq!(-floor_int(-x) as f64, x.ceil(), "{x}");
         }
-        assert!(floor(f64::NAN).is_nan());
-        assert_eq!(floor(f64::INFINITY), f64::INFINITY);
-        assert_eq!(ceil(f64::NEG_INFINITY), f64::NEG_INFINITY);
+        assert_eq!(floor_int(1e15) as f64, 1e15);
+        assert_eq!(floor_int(-1e15) as f64, -1e15);
     }
 
     #[test]
