@@ -173,6 +173,10 @@ pub struct FdiConfig {
     /// to be declared a partial loss, s. Default 0.05 (the estimate is refined from the
     /// current once the sensor has settled).
     pub partial_settle_s: f64,
+    /// Fused detector: the same for a motor whose own speed says it still turns its propeller
+    /// (`loaded`: a damaged propeller, not a lost one whose share is still rising to the
+    /// whole), s. Default 0.012, as `loss_confirmation_s`.
+    pub partial_settle_loaded_s: f64,
     /// Fused detector: the body says a motor gives its thrust when its fitted share plus two
     /// standard deviations is below this. Default 0.25.
     pub body_ok_share: f64,
@@ -261,6 +265,7 @@ impl Default for FdiConfig {
             pair_cusum: 60.0,
             loss_confirmation_s: 0.012,
             partial_settle_s: 0.05,
+            partial_settle_loaded_s: 0.012,
             body_ok_share: 0.25,
             sensor_fault_confirmation_s: 0.3,
             current_flatline_samples: 10,
@@ -383,6 +388,12 @@ impl FdiConfig {
             ("pair_cusum", self.pair_cusum, 0.0, 1e9),
             ("loss_confirmation_s", self.loss_confirmation_s, 0.0, 60.0),
             ("partial_settle_s", self.partial_settle_s, 0.0, 60.0),
+            (
+                "partial_settle_loaded_s",
+                self.partial_settle_loaded_s,
+                0.0,
+                60.0,
+            ),
             ("body_ok_share", self.body_ok_share, 0.0, 1.0),
             (
                 "sensor_fault_confirmation_s",

@@ -13,7 +13,12 @@
 //!     over a second and still gives thrust meanwhile);
 //!   - otherwise `prop_loss` (turning as commanded) or `thrust_loss` (no telemetry to tell):
 //!     complete when the share reaches `fdi.complete_share`; a share that settles below it for
-//!     `fdi.partial_settle_s` is a **partial** loss, its effectiveness `1 - share`.
+//!     `fdi.partial_settle_s` is a **partial** loss, its effectiveness `1 - share`
+//!     (`fdi.partial_settle_loaded_s` for a rotor still seen turning its propeller at its
+//!     speed, drawing current, of which the body alone says part of the force is left); on a
+//!     motor declared partial already, a share at the whole force while its own readings
+//!     still say it turns its propeller decides nothing (the deficit of its set's motors not
+//!     declared yet lands on it).
 //! - **Sensor fault**: a reading that says the motor is failing (current low, speed off, or a
 //!   flat line) for `fdi.sensor_fault_confirmation_s` while the body says the rotor gives its
 //!   thrust (its share, plus two standard deviations, below `fdi.body_ok_share`) and the other
@@ -41,6 +46,7 @@ pub struct DecisionSettings {
     pub complete_share: f64,
     pub loss_confirmation_s: f64,
     pub partial_settle_s: f64,
+    pub partial_settle_loaded_s: f64,
     pub body_ok_share: f64,
     pub sensor_fault_confirmation_s: f64,
     pub current_flatline_samples: u32,
@@ -60,6 +66,7 @@ impl DecisionSettings {
             complete_share: c.complete_share,
             loss_confirmation_s: c.loss_confirmation_s,
             partial_settle_s: c.partial_settle_s,
+            partial_settle_loaded_s: c.partial_settle_loaded_s,
             body_ok_share: c.body_ok_share,
             sensor_fault_confirmation_s: c.sensor_fault_confirmation_s,
             current_flatline_samples: c.current_flatline_samples,
@@ -393,6 +400,9 @@ struct Loss {
     settling: bool,
     /// Its share in the best set (NaN: not in it).
     share: f64,
+    /// The body alone says less than the whole force is missing (its fit less than
+    /// `fdi.complete_share` by two standard deviations): not a propeller lost.
+    body_partial: bool,
 }
 
 impl Rules<'_> {
@@ -443,6 +453,7 @@ impl Rules<'_> {
         let mut partial = false;
         let mut settling = false;
         let mut share = f64::NAN;
+        let mut body_partial = false;
         if let Some((theta, sd)) = m.in_best {
             share = theta;
             let lower = theta - 2.0 * sd;
@@ -459,6 +470,7 @@ impl Rules<'_> {
                 .take(self.body.set.len)
                 .any(|s| *s);
             let body_says_ok = tb + 2.0 * sb < s.body_ok_share;
+            body_partial = tb + 2.0 * sb < s.complete_share;
             let body_lower = tb - 2.0 * sb;
             let mut f = flags::IN_BEST;
             f |= if m.inp.judged { flags::JUDGED } else { 0 };
@@ -500,6 +512,7 @@ impl Rules<'_> {
             partial,
             settling,
             share,
+            body_partial,
         }
     }
 
@@ -583,13 +596,35 @@ impl Rules<'_> {
                 v.partial_for = 0.0;
             }
             v.partial_for += self.dt;
-            if loss.partial && v.partial_for >= s.partial_settle_s {
+            // A rotor seen turning its propeller at its speed (not behind its slowest model,
+            // as an unpowered one coasting down soon is), of which the body alone says part
+            // of the force is left, has a damaged one: its share need not wait out a lost
+            // propeller's rise to the whole (the fit's current rows lag the body).
+            let damaged =
+                m.r.loaded && m.r.z_slow <= 0.0 && loss.body_partial && !current_gone(m.r, s);
+            let settle = if damaged {
+                s.partial_settle_loaded_s
+            } else {
+                s.partial_settle_s
+            };
+            if loss.partial && v.partial_for >= settle {
                 v.partial_for = 0.0;
                 v.partial_ref = f64::NAN;
 
-                let left = (m.inp.effectiveness * (1.0 - share)).clamp(0.0, 1.0);
-                // A loss that settles at the whole force is a complete one.
+                // A loss that settles at the whole force is a complete one. On a motor
+                // declared partial already whose rotor is still seen turning its propeller
+                // (loaded, not unloaded, drawing its current), the body's share is more than
+                // its own: the deficit of its set's motors not declared yet lands on it, and
+                // nothing is decided until they are or its own readings say the propeller is
+                // gone (its refinement follows its current meanwhile). A motor not declared
+                // yet is declared failed, as a lost propeller is: a propeller held at a small
+                // effectiveness could never be told from one lost.
                 let whole = share >= s.complete_share;
+                let own_whole = !m.r.loaded || m.r.unloaded || current_gone(m.r, s);
+                if whole && !own_whole && m.inp.effectiveness < 1.0 {
+                    return false;
+                }
+                let left = (m.inp.effectiveness * (1.0 - share)).clamp(0.0, 1.0);
                 out.push(Verdict {
                     motor: m.i,
                     kind: if whole {
@@ -893,6 +928,87 @@ mod tests {
         assert!((out[0].effectiveness - 0.5).abs() < 1e-9);
     }
 
+    /// The verdicts of `steps` steps of the same evidence with every pair told.
+    fn verdicts_over(
+        d: &mut Decision,
+        r: &[MotorResidual; MOTORS],
+        iso: &Isolation,
+        body: &SetFit,
+        steps: usize,
+    ) -> Vec<(usize, Verdict)> {
+        (0..steps)
+            .flat_map(|k| {
+                step_paired(d, r, iso, body, true)
+                    .into_iter()
+                    .map(move |v| (k, v))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_whole_share_on_a_motor_not_declared_yet_is_a_lost_propeller_even_seen_loaded() {
+        let s = settings();
+        let mut r = [healthy(); MOTORS];
+        // The body puts all of motor 6's force missing, its current corroborates a loss,
+        // and its speed test still says loaded (it restarted at the alarm): a propeller held
+        // at 0.15 could never be told from one lost, so it is declared failed.
+        r[5] = damaged(3.0);
+        r[5].loaded = true;
+        let (iso, body) = isolation(&[(5, 1.0)], 0.02, 1.0);
+        let mut d = Decision::new(s);
+        let out = verdicts_over(&mut d, &r, &iso, &body, 100);
+        assert!(!out.is_empty(), "declared");
+        let (_, v) = out[0];
+        assert_eq!(
+            (v.motor, v.kind, v.class),
+            (5, DetectionKind::Failed, FaultClass::PropLoss)
+        );
+    }
+
+    #[test]
+    fn a_motor_declared_partial_and_still_loaded_is_not_declared_failed_on_a_whole_share() {
+        let s = settings();
+        let mut r = [healthy(); MOTORS];
+        r[5] = damaged(3.0);
+        r[5].loaded = true;
+        // Declared at 0.56 left; the set's fit now puts the whole of what is left missing.
+        let (iso, body) = isolation(&[(5, 1.0)], 0.02, 1.0);
+        let mut d = Decision::new(s);
+        let mut out = Vec::new();
+        for _ in 0..100 {
+            let inp: [MotorInputs; MOTORS] = std::array::from_fn(|i| MotorInputs {
+                residual: &r[i],
+                failed: false,
+                judged: true,
+                effectiveness: if i == 5 { 0.56 } else { 1.0 },
+            });
+            d.update(DT, &inp, &iso, &body, true, &|_| true, &mut out);
+        }
+        assert!(out.is_empty(), "{out:?}");
+    }
+
+    #[test]
+    fn a_damaged_propeller_seen_loaded_is_declared_after_the_short_settling() {
+        let s = settings();
+        assert!(s.partial_settle_loaded_s < s.partial_settle_s);
+        let mut r = [healthy(); MOTORS];
+        r[5] = damaged(3.0);
+        let (iso, body) = isolation(&[(5, 0.5)], 0.05, 0.5);
+        // Its speed says nothing of its load: the share must hold for `partial_settle_s`.
+        let mut d = Decision::new(s);
+        let (k, v) = verdicts_over(&mut d, &r, &iso, &body, 100)[0];
+        assert_eq!(v.kind, DetectionKind::Partial);
+        // Steps of DT summed up to the settling time (within one step of rounding).
+        let settle = |t: f64, k: usize| (k + 1) as f64 * DT >= t - 1e-9 && (k as f64) * DT < t;
+        assert!(settle(s.partial_settle_s, k), "declared at step {k}");
+        // Seen loaded: `partial_settle_loaded_s`.
+        r[5].loaded = true;
+        let mut d = Decision::new(s);
+        let (k, v) = verdicts_over(&mut d, &r, &iso, &body, 100)[0];
+        assert_eq!(v.kind, DetectionKind::Partial);
+        assert!(settle(s.partial_settle_loaded_s, k), "declared at step {k}");
+    }
+
     #[test]
     fn a_current_within_two_sigma_of_its_band_does_not_corroborate_a_partial_loss() {
         let s = settings();
@@ -916,6 +1032,7 @@ mod tests {
         let (iso_hi, body_hi) = isolation(&[(5, 0.9)], 0.02, 0.9);
         let (iso_lo, body_lo) = isolation(&[(5, 0.82)], 0.02, 0.82);
         let mut d = Decision::new(s);
+        // (The body alone does not leave part of the force: the full settling applies.)
         let settle = (s.partial_settle_s / DT).ceil() as usize;
         // 0.9 held for most of the settling time, then 0.82 (within 0.1 of it, but on the
         // partial side): the settling starts again there.
