@@ -137,7 +137,9 @@ pub fn wrap_pi(a: f64) -> f64 {
     if !a.is_finite() {
         return 0.0;
     }
-    let mut w = a % TAU;
+    // `fmod` is exact and returns an angle within a turn unchanged (bit for bit, the sign of
+    // a zero too): the call is spared for the angles almost every caller gives.
+    let mut w = if a.abs() < TAU { a } else { a % TAU };
     if w > PI {
         w -= TAU;
     } else if w <= -PI {
@@ -375,6 +377,28 @@ mod tests {
         assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12);
         assert!((wrap_pi(-PI) - PI).abs() < 1e-12, "-pi maps to +pi");
         assert_eq!(wrap_pi(f64::NAN), 0.0);
+    }
+
+    #[test]
+    fn wrap_pi_has_the_bits_of_the_full_fmod() {
+        let full = |a: f64| {
+            let mut w = a % TAU;
+            if w > PI {
+                w -= TAU;
+            } else if w <= -PI {
+                w += TAU;
+            }
+            w
+        };
+        let edges = [0.0, -0.0, PI, -PI, TAU, -TAU, 1e-300, 3.0 * PI, 1e17];
+        let near = edges
+            .iter()
+            .flat_map(|&e: &f64| [e, e.next_up(), e.next_down()])
+            .flat_map(|e| [e, -e]);
+        let grid = (-20_000..20_000).map(|k| k as f64 * 0.000_731_3);
+        for a in near.chain(grid) {
+            assert_eq!(wrap_pi(a).to_bits(), full(a).to_bits(), "{a}");
+        }
         assert_eq!(yaw_to_ned(0.5), -0.5);
     }
 

@@ -241,6 +241,10 @@ pub struct MotorBank {
     bell_decay_half: [f64; MOTORS],
     bell_decay_full: [f64; MOTORS],
     bell_tau: [f64; MOTORS],
+    /// `I / tau` of each motor's speed loop, by [propeller lost][bell only] (the inertia and
+    /// time constant [`MotorBank::stage_speeds_into`] takes for each state), taken with the
+    /// constants instead of divided on every physics step.
+    i_over_tau: [[[f64; 2]; 2]; MOTORS],
     kt: [f64; MOTORS],
     /// Inertia of each rotor (propeller and bell) and of its bell alone, kg m^2.
     rotor_inertia: [f64; MOTORS],
@@ -259,6 +263,17 @@ pub struct MotorBank {
     q_min: [f64; MOTORS],
     stall_steps: u32,
     dt: f64,
+}
+
+/// `x.clamp(lo, hi)` (the same comparisons, NaN kept) without its check that `lo <= hi`,
+/// which the torque range of every motor is by construction (`q_min < 0 <= q_max`).
+fn within(x: f64, lo: f64, hi: f64) -> f64 {
+    let x = if x < lo { lo } else { x };
+    if x > hi {
+        hi
+    } else {
+        x
+    }
 }
 
 /// The rotors' angular momentum for their coefficients `c` ([`MotorBank::momentum_coeffs`]).
@@ -352,6 +367,7 @@ impl MotorBank {
             bell_decay_half: [0.0; MOTORS],
             bell_decay_full: [0.0; MOTORS],
             bell_tau: [0.0; MOTORS],
+            i_over_tau: [[[0.0; 2]; 2]; MOTORS],
             kt: [airframe.drag_coeff; MOTORS],
             rotor_inertia: [airframe.rotor_inertia_kg_m2; MOTORS],
             bell_inertia: [airframe.rotor_bell_inertia_kg_m2; MOTORS],
@@ -380,6 +396,11 @@ impl MotorBank {
             self.bell_tau[i] = tau * self.bell_inertia[i] / self.rotor_inertia[i];
             self.bell_decay_half[i] = (-0.5 * self.dt / self.bell_tau[i]).exp();
             self.bell_decay_full[i] = (-self.dt / self.bell_tau[i]).exp();
+            let inertia = [self.rotor_inertia[i], self.bell_inertia[i]];
+            self.i_over_tau[i] = [
+                inertia.map(|j| j / tau),
+                inertia.map(|j| j / self.bell_tau[i]),
+            ];
             self.brake_torque[i] = self.km[i] * self.limit_a;
             self.q_max[i] = self.km[i] * (self.limit_a - self.no_load_a[i]).max(0.0);
             self.q_min[i] = -self.km[i] * (self.limit_a + self.no_load_a[i]);
@@ -498,22 +519,20 @@ impl MotorBank {
             match self.mode[i] {
                 MotorMode::Driven | MotorMode::PropLost => {
                     let target = self.target(i, c);
-                    let (half, full, tau) = if self.mode[i] == MotorMode::PropLost {
-                        (
-                            self.bell_decay_half[i],
-                            self.bell_decay_full[i],
-                            self.bell_tau[i],
-                        )
+                    let tau_is_bell = self.mode[i] == MotorMode::PropLost;
+                    let (half, full) = if tau_is_bell {
+                        (self.bell_decay_half[i], self.bell_decay_full[i])
                     } else {
-                        (self.decay_half[i], self.decay_full[i], self.tau[i])
+                        (self.decay_half[i], self.decay_full[i])
                     };
                     let d = self.speed[i] - target;
                     s.mid[i] = target + d * half;
                     s.end[i] = target + d * full;
-                    let i_over_tau = self.inertia(i) / tau;
+                    let i_over_tau = self.i_over_tau[i][usize::from(tau_is_bell)]
+                        [usize::from(self.bell_only[i])];
                     let k = self.effectiveness[i] * self.kt[i];
                     let (q_min, q_max) = (self.q_min[i], self.q_max[i]);
-                    let q = |w: f64| (i_over_tau * (target - w) + k * w * w).clamp(q_min, q_max);
+                    let q = |w: f64| within(i_over_tau * (target - w) + k * w * w, q_min, q_max);
                     let asked = i_over_tau * (target - w0) + k * w0 * w0;
                     if asked > q_max {
                         // At the current limit, until the first-order response catches up (the
@@ -531,7 +550,7 @@ impl MotorBank {
                     }
                     // At the start the speed is w0 (unless negative): the torque asked there.
                     s.q_start[i] = if self.speed[i] >= 0.0 {
-                        asked.clamp(q_min, q_max)
+                        within(asked, q_min, q_max)
                     } else {
                         q(s.start[i])
                     };
@@ -644,141 +663,4 @@ impl MotorBank {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn pair_efficiency_is_alpha_for_equal_motors_and_one_for_a_stopped_partner() {
-        let r = RotorModel::new(&Airframe::paper());
-        let alpha = r.alpha[0];
-        assert!((r.pair_efficiency(2.0, 2.0) - alpha).abs() < 1e-15);
-        assert_eq!(r.pair_efficiency(2.0, 0.0), 1.0);
-        assert_eq!(r.pair_efficiency(0.0, 2.0), 1.0);
-        assert_eq!(r.pair_efficiency(0.0, 0.0), 1.0);
-        let mid = r.pair_efficiency(2.0, 1.0);
-        assert!(mid > alpha && mid < 1.0);
-    }
-
-    #[test]
-    fn equal_speeds_give_pure_thrust_alpha_kf_s() {
-        let a = Airframe::paper();
-        let r = RotorModel::new(&a);
-        let w = [300.0; MOTORS];
-        let l = [1.0; MOTORS];
-        let out = r.wrench(&w, &l, &r.steady_torques(&w, &l));
-        let expected = 8.0 * a.coaxial_efficiency * a.shape_factor * a.thrust_coeff * 300.0 * 300.0;
-        assert!((out.thrust_n - expected).abs() < 1e-12);
-        assert!(out.torque_nm.norm() < 1e-12, "{:?}", out.torque_nm);
-    }
-
-    #[test]
-    fn motor_speed_reaches_63_percent_of_a_small_step_after_one_time_constant() {
-        // A step small enough that the ESC's current limit is never reached: the first-order
-        // response exactly.
-        let a = Airframe::paper();
-        let dt = 1e-3;
-        let mut m = MotorBank::new(&a, dt);
-        m.speed = [250.0; MOTORS];
-        let cmd = [270.0; MOTORS];
-        let steps = (a.motor_time_constant_s / dt).round() as usize;
-        for _ in 0..steps {
-            let s = m.stage_speeds(&cmd);
-            assert!(m.currents(&s.end, &s.q_end)[0] < a.esc_current_limit_a);
-            m.finish_step(&s);
-        }
-        let ratio = (m.speed[0] - 250.0) / 20.0;
-        assert!((ratio - (1.0 - (-1f64).exp())).abs() < 1e-9, "{ratio}");
-    }
-
-    #[test]
-    fn a_full_command_step_is_limited_by_the_escs_current() {
-        // From rest to full speed the first-order response would ask I w_max / tau = 2.4 N m,
-        // about 236 A; the ESC gives at most its 50 A: the rotor accelerates at
-        // (Km (I_lim - I0) - Kt w^2) / I and the current never exceeds the limit.
-        let a = Airframe::paper();
-        let dt = 1e-3;
-        let mut m = MotorBank::new(&a, dt);
-        let w_max = a.max_motor_speed_rad_s();
-        let cmd = [w_max; MOTORS];
-        let q_max =
-            a.motor_torque_constant_nm_per_a * (a.esc_current_limit_a - a.motor_no_load_current_a);
-        let s = m.stage_speeds(&cmd);
-        let expected_first = q_max / a.rotor_inertia_kg_m2 * dt;
-        assert!(
-            (s.end[0] - expected_first).abs() < 1e-3 * expected_first,
-            "{} vs {expected_first}",
-            s.end[0]
-        );
-        let mut peak: f64 = 0.0;
-        let mut reached_90 = None;
-        for k in 0..1000 {
-            let s = m.stage_speeds(&cmd);
-            for c in m.currents(&s.end, &s.q_end) {
-                peak = peak.max(c);
-            }
-            m.finish_step(&s);
-            if reached_90.is_none() && m.speed[0] >= 0.9 * w_max {
-                reached_90 = Some((k + 1) as f64 * dt);
-            }
-        }
-        assert!(peak <= a.esc_current_limit_a + 1e-9, "peak {peak} A");
-        assert!(
-            peak > 0.99 * a.esc_current_limit_a,
-            "the limit is reached: {peak} A"
-        );
-        // Unlimited, 90 % is reached after tau ln 10 = 69 ms; at the limit it takes longer.
-        let t90 = reached_90.expect("reaches 90 %");
-        assert!(t90 > 0.1, "{t90} s");
-        assert!((m.speed[0] - w_max).abs() < 1e-6, "settles on the command");
-    }
-
-    #[test]
-    fn a_hard_slow_down_regenerates_at_most_the_current_limit() {
-        let a = Airframe::paper();
-        let mut m = MotorBank::new(&a, 1e-3);
-        m.speed = [a.max_motor_speed_rad_s(); MOTORS];
-        let mut lowest = f64::INFINITY;
-        for _ in 0..300 {
-            let s = m.stage_speeds(&[0.0; MOTORS]);
-            for c in m.currents(&s.end, &s.q_end) {
-                lowest = lowest.min(c);
-            }
-            m.finish_step(&s);
-        }
-        assert!(lowest >= -a.esc_current_limit_a - 1e-9, "{lowest} A");
-        assert!(lowest < -0.99 * a.esc_current_limit_a, "{lowest} A");
-    }
-
-    #[test]
-    fn the_closed_form_acceleration_matches_a_fine_euler_integration() {
-        let (w0, q, k, i) = (100.0, 0.5, 7e-7, 1.8e-4);
-        let mut w = w0;
-        let h = 1e-7;
-        for _ in 0..(0.02 / h) as usize {
-            w += h * (q - k * w * w) / i;
-        }
-        let exact = accelerate(w0, q, k, i, 0.02);
-        assert!((w - exact).abs() < 1e-3, "{w} vs {exact}");
-    }
-
-    #[test]
-    fn commands_are_clamped_to_the_speed_range() {
-        let a = Airframe::paper();
-        let m = MotorBank::new(&a, 1e-3);
-        assert_eq!(m.target(0, 1e6), a.max_motor_speed_rad_s());
-        assert_eq!(m.target(0, -5.0), 0.0);
-    }
-
-    #[test]
-    fn the_closed_form_deceleration_matches_a_fine_euler_integration() {
-        let (w0, q, k, i) = (280.0, 0.3, 7e-7, 1.8e-4);
-        let mut w = w0;
-        let h = 1e-7;
-        for _ in 0..(0.02 / h) as usize {
-            w -= h * (q + k * w * w) / i;
-        }
-        let exact = decelerate(w0, q, k, i, 0.02);
-        assert!((w - exact).abs() < 1e-3, "{w} vs {exact}");
-        assert_eq!(decelerate(w0, q, k, i, 1.0), 0.0);
-    }
-}
+mod tests;

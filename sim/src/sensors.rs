@@ -99,7 +99,9 @@ impl SampleClock {
         if !estimate.is_finite() {
             return u64::MAX;
         }
-        let mut n = estimate.floor() as u64;
+        // The cast truncates, which for a finite estimate is the floor's cast (a negative one
+        // saturates to 0 either way), without the call into libm.
+        let mut n = estimate as u64;
         while n > 0 && self.takes(n - 1) {
             n -= 1;
         }
@@ -143,12 +145,12 @@ impl<T: Copy + Default> Delayed<T> {
         }
     }
 
-    /// Newest sample at least the latency old at `now_step`.
+    /// Newest sample at least the latency old at `now_step` (only that one copied out).
     fn newest(&self, now_step: u64) -> Option<T> {
         let cap = self.buf.len();
         (0..self.len).rev().find_map(|k| {
-            let (s, v) = self.buf[(self.head + k) % cap];
-            ((now_step - s) as f64 >= self.latency_steps).then_some(v)
+            let (s, v) = &self.buf[(self.head + k) % cap];
+            ((now_step - s) as f64 >= self.latency_steps).then_some(*v)
         })
     }
 }
@@ -577,6 +579,20 @@ mod tests {
         }
         assert!(round(f64::NAN).is_nan());
         assert_eq!(round(f64::NEG_INFINITY), f64::NEG_INFINITY);
+    }
+
+    #[test]
+    fn the_truncating_cast_is_the_floors_cast() {
+        let edges = [
+            0.0, -0.0, 0.5, 1.0, -0.5, -1.0, -1.5, 1e15, 1.8e19, 1.9e19, 1e300,
+        ];
+        let near = edges
+            .iter()
+            .flat_map(|&e: &f64| [e, e.next_up(), e.next_down()]);
+        let grid = (-5000..200_000).map(|k| k as f64 * 0.3137);
+        for x in near.chain(grid) {
+            assert_eq!(x as u64, x.floor() as u64, "{x}");
+        }
     }
 
     #[test]

@@ -111,9 +111,18 @@ pub struct Simulator {
     cos_crash_tilt: f64,
     /// The rotors at the end of the last step, where the next one starts.
     last_end: Option<StepEnd>,
-    /// The truth's Euler angles are behind the body: they are computed when read (a sensor
-    /// sample, the end of a step or of `step_to`), not on every physics step in between.
+    /// The rotors' momentum coefficients ([`MotorBank::momentum_coeffs`]) with the bell-only
+    /// flags they were taken for: the inertias change only when a rotor loses its propeller
+    /// or gets it back, so they are taken anew only then, not on every physics step.
+    momentum_coeffs: Option<([bool; MOTORS], [f64; MOTORS])>,
+    /// The physics step's stage speeds, kept between steps (every field written each step):
+    /// a fresh buffer would be 384 zeroed bytes a step.
+    stages: Option<Box<StageSpeeds>>,
+    /// The truth's Euler angles and specific force are behind the body: they are computed
+    /// when read (a sensor sample, the end of a step or of `step_to`), not on every physics
+    /// step in between; `thrust_n` is the rotors' thrust they were left at.
     attitude_stale: bool,
+    thrust_n: f64,
 }
 
 /// What the rotors gave at the end of a step and what that depended on: a step that starts
@@ -197,7 +206,10 @@ impl Simulator {
             max_impact_m_s: 0.0,
             cos_crash_tilt: config.ground.crash_tilt_deg.to_radians().cos(),
             last_end: None,
+            momentum_coeffs: None,
+            stages: None,
             attitude_stale: false,
+            thrust_n: 0.0,
             airframe,
             config,
             plant,
@@ -365,6 +377,12 @@ impl Simulator {
     /// whole command and keeps the previous one.
     pub fn set_command(&mut self, command: &MotorCommand) -> Result<(), SimError> {
         let w = &command.speed_rad_s;
+        // `0 <= v < inf` is finite and not negative (NaN fails it): one comparison pair a
+        // motor for the valid command of every step, the refused motor searched only then.
+        if w.iter().all(|v| (0.0..f64::INFINITY).contains(v)) {
+            self.command = *command;
+            return Ok(());
+        }
         match w.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
             Some(i) => Err(SimError::InvalidCommand {
                 motor: i + 1,
@@ -410,11 +428,26 @@ impl Simulator {
         self.settle_attitude();
     }
 
-    /// The truth's Euler angles of the body as it is now, if they are behind it.
+    /// The truth's Euler angles and specific force of the body as it is now, if they are
+    /// behind it (the body, wind and ground contact are still those of the step's end).
     fn settle_attitude(&mut self) {
         if self.attitude_stale {
             self.truth.attitude_rad = self.body.euler();
+            self.truth.specific_force_m_s2 = self.specific_force(self.thrust_n).into();
             self.attitude_stale = false;
+        }
+    }
+
+    /// What the accelerometers feel under rotor thrust `thrust_n`: on the ground its support
+    /// holds the body still (the weight's reaction), in flight the thrust and the drag.
+    fn specific_force(&self, thrust_n: f64) -> Vector3<f64> {
+        let b = &self.body;
+        if self.on_ground {
+            b.attitude.inverse() * Vector3::new(0.0, 0.0, self.airframe.gravity_m_s2)
+        } else {
+            let drag = -(b.velocity - self.wind.velocity()) * self.config.aero.drag_coeff_n_s_m;
+            Vector3::new(0.0, 0.0, thrust_n / self.mass.mass_kg)
+                + b.attitude.inverse() * (drag / self.mass.mass_kg)
         }
     }
 
@@ -427,7 +460,7 @@ impl Simulator {
             }
         }
 
-        let mut stages = StageSpeeds::default();
+        let mut stages = self.stages.take().unwrap_or_default();
         self.motors
             .stage_speeds_into(&self.command.speed_rad_s, &mut stages);
         let l = self.motors.effectiveness;
@@ -435,7 +468,14 @@ impl Simulator {
         let gravity = Vector3::new(0.0, 0.0, -self.weight_n);
         let c_drag = self.config.aero.drag_coeff_n_s_m;
         // The rotors depend on the speeds only, which are known at the three stage times.
-        let hc = self.motors.momentum_coeffs(&self.rotor.yaw_sign);
+        let hc = match self.momentum_coeffs {
+            Some((bell_only, c)) if bell_only == self.motors.bell_only => c,
+            _ => {
+                let c = self.motors.momentum_coeffs(&self.rotor.yaw_sign);
+                self.momentum_coeffs = Some((self.motors.bell_only, c));
+                c
+            }
+        };
         let (thrusts_start, h_start) = match self.last_end {
             Some(e) if e.starts(&stages.start, &self.motors) => (e.thrusts, e.momentum),
             _ => (
@@ -495,6 +535,7 @@ impl Simulator {
             self.crashed = true;
         }
         self.sample_sensors();
+        self.stages = Some(stages);
     }
 
     /// Ground contact after a step that went below z = 0: the ground stops the vehicle
@@ -581,15 +622,6 @@ impl Simulator {
     ) {
         let b = &self.body;
         let torque = rotor_torque_nm + gyroscopic(&b.rates, rotor_momentum);
-        // What the accelerometers feel: on the ground its support holds the body still (the
-        // weight's reaction), in flight the thrust and the airframe's drag.
-        let specific_force = if self.on_ground {
-            b.attitude.inverse() * Vector3::new(0.0, 0.0, self.airframe.gravity_m_s2)
-        } else {
-            let drag = -(b.velocity - self.wind.velocity()) * self.config.aero.drag_coeff_n_s_m;
-            Vector3::new(0.0, 0.0, thrust_n / self.mass.mass_kg)
-                + b.attitude.inverse() * (drag / self.mass.mass_kg)
-        };
         // Written field by field (the exhaustive pattern keeps every field written): a new
         // TruthState built and copied in costs a copy of its few hundred bytes every step.
         let now_s = self.time_s();
@@ -598,10 +630,11 @@ impl Simulator {
             time_s,
             position_m,
             velocity_m_s,
-            // Left to `settle_attitude` (two atan2 and an asin, read every other step at most).
+            // Left to `settle_attitude` (two atan2 and an asin, a rotation; read every other
+            // step at most).
             attitude_rad: _,
             body_rates_rad_s,
-            specific_force_m_s2,
+            specific_force_m_s2: _,
             motor_speed_rad_s,
             motor_current_a,
             effectiveness,
@@ -615,8 +648,8 @@ impl Simulator {
         *position_m = b.position.into();
         *velocity_m_s = b.velocity.into();
         self.attitude_stale = true;
+        self.thrust_n = thrust_n;
         *body_rates_rad_s = b.rates.into();
-        *specific_force_m_s2 = specific_force.into();
         *motor_speed_rad_s = m.speed;
         *motor_current_a = m.currents(&stages.end, &stages.q_end);
         for (i, e) in effectiveness.iter_mut().enumerate() {
@@ -694,3 +727,6 @@ impl PositionSource for Simulator {
         Ok(self.position_sample())
     }
 }
+
+#[cfg(test)]
+mod tests;
