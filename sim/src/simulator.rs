@@ -123,6 +123,9 @@ pub struct Simulator {
     /// step in between; `thrust_n` is the rotors' thrust they were left at.
     attitude_stale: bool,
     thrust_n: f64,
+    /// A motor fault came since the truth's effectiveness was written: it follows the motors'
+    /// modes and effectiveness, which only a fault changes (a desync's stall cut leaves it 0).
+    motors_changed: bool,
 }
 
 /// What the rotors gave at the end of a step and what that depended on: a step that starts
@@ -210,6 +213,7 @@ impl Simulator {
             stages: None,
             attitude_stale: false,
             thrust_n: 0.0,
+            motors_changed: true,
             airframe,
             config,
             plant,
@@ -553,6 +557,7 @@ impl Simulator {
     }
 
     fn apply_fault(&mut self, t: f64, fault: Fault) {
+        self.motors_changed = true;
         match fault {
             Fault::MotorFailure { motor, failure } => {
                 let i = motor - 1;
@@ -652,12 +657,15 @@ impl Simulator {
         *body_rates_rad_s = b.rates.into();
         *motor_speed_rad_s = m.speed;
         *motor_current_a = m.currents(&stages.end, &stages.q_end);
-        for (i, e) in effectiveness.iter_mut().enumerate() {
-            *e = if m.mode[i] == MotorMode::Driven {
-                m.effectiveness[i]
-            } else {
-                0.0
-            };
+        if self.motors_changed {
+            for (i, e) in effectiveness.iter_mut().enumerate() {
+                *e = if m.mode[i] == MotorMode::Driven {
+                    m.effectiveness[i]
+                } else {
+                    0.0
+                };
+            }
+            self.motors_changed = false;
         }
         *thrust_of_motor = *motor_thrust_n;
         *motor_torque_nm = stages.q_end;
