@@ -377,6 +377,7 @@ mod tests {
         assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12);
         assert!((wrap_pi(-PI) - PI).abs() < 1e-12, "-pi maps to +pi");
         assert_eq!(wrap_pi(f64::NAN), 0.0);
+        assert_eq!(yaw_to_ned(0.5), -0.5);
     }
 
     #[test]
@@ -399,7 +400,6 @@ mod tests {
         for a in near.chain(grid) {
             assert_eq!(wrap_pi(a).to_bits(), full(a).to_bits(), "{a}");
         }
-        assert_eq!(yaw_to_ned(0.5), -0.5);
     }
 
     #[test]
