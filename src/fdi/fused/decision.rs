@@ -945,17 +945,22 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn a_whole_share_on_a_motor_not_declared_yet_is_a_lost_propeller_even_seen_loaded() {
-        let s = settings();
+    /// Motor 6 with its current corroborating a loss and its speed test saying loaded, and
+    /// the body putting all of its force missing.
+    fn loaded_with_whole_share() -> ([MotorResidual; MOTORS], Isolation, SetFit) {
         let mut r = [healthy(); MOTORS];
-        // The body puts all of motor 6's force missing, its current corroborates a loss,
-        // and its speed test still says loaded (it restarted at the alarm): a propeller held
-        // at 0.15 could never be told from one lost, so it is declared failed.
         r[5] = damaged(3.0);
         r[5].loaded = true;
         let (iso, body) = isolation(&[(5, 1.0)], 0.02, 1.0);
-        let mut d = Decision::new(s);
+        (r, iso, body)
+    }
+
+    #[test]
+    fn a_whole_share_on_a_motor_not_declared_yet_is_a_lost_propeller_even_seen_loaded() {
+        // Its speed test restarted at the alarm: a propeller held at 0.15 could never be told
+        // from one lost, so it is declared failed.
+        let (r, iso, body) = loaded_with_whole_share();
+        let mut d = Decision::new(settings());
         let out = verdicts_over(&mut d, &r, &iso, &body, 100);
         assert!(!out.is_empty(), "declared");
         let (_, v) = out[0];
@@ -967,13 +972,9 @@ mod tests {
 
     #[test]
     fn a_motor_declared_partial_and_still_loaded_is_not_declared_failed_on_a_whole_share() {
-        let s = settings();
-        let mut r = [healthy(); MOTORS];
-        r[5] = damaged(3.0);
-        r[5].loaded = true;
         // Declared at 0.56 left; the set's fit now puts the whole of what is left missing.
-        let (iso, body) = isolation(&[(5, 1.0)], 0.02, 1.0);
-        let mut d = Decision::new(s);
+        let (r, iso, body) = loaded_with_whole_share();
+        let mut d = Decision::new(settings());
         let mut out = Vec::new();
         for _ in 0..100 {
             let inp: [MotorInputs; MOTORS] = std::array::from_fn(|i| MotorInputs {
