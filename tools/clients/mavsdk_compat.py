@@ -20,14 +20,22 @@ if LINE == 4:
     from mavsdk.plugins.geofence import Circle, FenceType, GeofenceData, Point, Polygon  # noqa: F401
     from mavsdk.plugins.mission import MissionItem, MissionPlan  # noqa: F401
     from mavsdk.plugins import mission_raw  # noqa: F401
-    from mavsdk.plugins.offboard import Attitude, OffboardError, PositionNedYaw, VelocityBodyYawspeed  # noqa: F401
+    from mavsdk.plugins.offboard import Attitude, OffboardError, OffboardResult, PositionNedYaw, VelocityBodyYawspeed  # noqa: F401
 else:
     from mavsdk.action import OrbitYawBehavior  # noqa: F401
     from mavsdk.failure import FailureType, FailureUnit  # noqa: F401
     from mavsdk.geofence import Circle, FenceType, GeofenceData, Point, Polygon  # noqa: F401
     from mavsdk.mission import MissionItem, MissionPlan  # noqa: F401
     from mavsdk import mission_raw  # noqa: F401
-    from mavsdk.offboard import Attitude, OffboardError, PositionNedYaw, VelocityBodyYawspeed  # noqa: F401
+    from mavsdk.offboard import Attitude, OffboardError, OffboardResult, PositionNedYaw, VelocityBodyYawspeed  # noqa: F401
+
+
+def no_setpoint_set(error):
+    """Whether an OffboardError is MAVSDK's own NO_SETPOINT_SET: refused in the client, the vehicle
+    never asked."""
+    if LINE == 4:
+        return error.result == OffboardResult.NO_SETPOINT_SET
+    return error._result.result == OffboardResult.Result.NO_SETPOINT_SET
 
 
 class _Plugin:

@@ -17,7 +17,7 @@ import pytest
 from conftest import Sitl, free_udp_port
 from mavsdk_compat import (LINE, Attitude, FailureType, FailureUnit, FenceType, GeofenceData, MissionItem,  # noqa: F401
                            MissionPlan, OffboardError, OrbitYawBehavior, Point, Polygon, PositionNedYaw,
-                           VelocityBodyYawspeed, close, connect, mission_raw)
+                           VelocityBodyYawspeed, close, connect, mission_raw, no_setpoint_set)
 
 R = 6371000.0
 # Vehicle time runs this many times real time: nothing here waits on real time but MAVSDK's
@@ -262,6 +262,21 @@ def test_do_orbit_circles_the_centre_at_the_radius(vehicle):
     run(loop, example(), 240)
 
 
+async def start_offboard(drone, set_first_setpoint):
+    """Sets the first setpoint and starts offboard, as the examples do. MAVSDK 3.x forgets the
+    setpoint it was given when a heartbeat that is not offboard's comes more than 3 s after its
+    last start (OffboardImpl::process_heartbeat): one landing between the two calls makes start()
+    fail NO_SETPOINT_SET without asking the vehicle. Such a start is tried again (three times at
+    most); what raises is the vehicle's refusal."""
+    for attempt in range(3):
+        await set_first_setpoint()
+        try:
+            return await drone.offboard.start()
+        except OffboardError as e:
+            if not no_setpoint_set(e) or attempt == 2:
+                raise
+
+
 def test_offboard_position_ned_starts_right_after_the_first_setpoint_20_of_20(vehicle):
     _, drone, _, loop = vehicle
 
@@ -270,18 +285,17 @@ def test_offboard_position_ned_starts_right_after_the_first_setpoint_20_of_20(ve
         # Setpoints go stale after COM_OF_LOSS_T of wall time (whatever the SITL's speed): 0.4 s
         # here, so that the wait between rounds makes each start a fresh one.
         await drone.param.set_param_float("COM_OF_LOSS_T", 0.4)
-        started = 0
+        refused = []
         for k in range(20):
-            await drone.offboard.set_position_ned(PositionNedYaw(0.5 * (k % 2), 0.0, -2.0, 0.0))
+            sp = PositionNedYaw(0.5 * (k % 2), 0.0, -2.0, 0.0)
             try:
-                await drone.offboard.start()
-                started += 1
-            except OffboardError:
-                pass
+                await start_offboard(drone, lambda: drone.offboard.set_position_ned(sp))
+            except OffboardError as e:
+                refused.append(f"round {k}: {e}")
             await asyncio.sleep(0.3)
             await drone.offboard.stop()
             await asyncio.sleep(0.6)  # the setpoint goes stale (COM_OF_LOSS_T): the next start is a fresh one
-        assert started == 20
+        assert refused == []
         await drone.action.land()
         await wait_landed_disarmed(drone)
 
@@ -293,8 +307,7 @@ def test_offboard_velocity_body_moves_along_the_heading(vehicle):
 
     async def example():
         await take_off(drone, 2.0)
-        await drone.offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 0.0))
-        await drone.offboard.start()
+        await start_offboard(drone, lambda: drone.offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 0.0)))
         heading = (await first(drone.telemetry.heading())).heading_deg
         await drone.offboard.set_velocity_body(VelocityBodyYawspeed(1.0, 0.0, 0.0, 0.0))
         await asyncio.sleep(3.0 / 2.0)
@@ -314,8 +327,7 @@ def test_offboard_attitude_tilts_and_thrust_holds_it_up(vehicle):
 
     async def example():
         await take_off(drone, 2.5)
-        await drone.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))
-        await drone.offboard.start()
+        await start_offboard(drone, lambda: drone.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5)))
         await drone.offboard.set_attitude(Attitude(5.0, 0.0, 0.0, 0.5))
         await asyncio.sleep(1.0)
         att = await first(drone.telemetry.attitude_euler())
