@@ -177,6 +177,13 @@ pub struct FdiConfig {
     /// (`loaded`: a damaged propeller, not a lost one whose share is still rising to the
     /// whole), s. Default 0.012, as `loss_confirmation_s`.
     pub partial_settle_loaded_s: f64,
+    /// Fused detector: the lower rotor's coaxial efficiency over the upper's that a partial
+    /// loss's share is read with, the pair's mean kept at the airframe's
+    /// `coaxial_efficiency`. Default 0.8: the middle of the 0.7-0.9 estimate the realistic
+    /// world draws each flight's from (the lower rotor works in the upper's contracted wake:
+    /// Coleman 1997, NASA TP-3675; Leishman, *Principles of Helicopter Aerodynamics*); 1 reads
+    /// it with the paper's model (alpha on both rotors).
+    pub coaxial_lower_ratio: f64,
     /// Fused detector: the body says a motor gives its thrust when its fitted share plus two
     /// standard deviations is below this. Default 0.25.
     pub body_ok_share: f64,
@@ -266,6 +273,7 @@ impl Default for FdiConfig {
             loss_confirmation_s: 0.012,
             partial_settle_s: 0.05,
             partial_settle_loaded_s: 0.012,
+            coaxial_lower_ratio: 0.8,
             body_ok_share: 0.25,
             sensor_fault_confirmation_s: 0.3,
             current_flatline_samples: 10,
@@ -394,6 +402,7 @@ impl FdiConfig {
                 0.0,
                 60.0,
             ),
+            ("coaxial_lower_ratio", self.coaxial_lower_ratio, 0.1, 1.0),
             ("body_ok_share", self.body_ok_share, 0.0, 1.0),
             (
                 "sensor_fault_confirmation_s",

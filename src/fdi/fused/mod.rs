@@ -30,7 +30,7 @@ pub mod refine;
 pub mod residual;
 pub mod sets;
 
-use octoftc_hal::{Airframe, MOTORS};
+use octoftc_hal::{Airframe, Level, MOTORS};
 
 use super::{
     record, Detection, DetectionKind, Evidence, FaultClass, FdiConfig, FdiInput, FdiStatus,
@@ -63,6 +63,9 @@ pub struct FusedFdi {
     decision: Decision,
     /// Declared partial losses refined from their motors' currents.
     refiner: Refiner,
+    /// Each rotor's coaxial efficiency by its level (`fdi.coaxial_lower_ratio`): what a
+    /// partial loss's share is read with.
+    level_alpha: [f64; MOTORS],
     /// When the vehicle last got airborne, s.
     airborne_since_s: Option<f64>,
     /// Until then only thrust losses the telemetry corroborates are declared.
@@ -147,8 +150,15 @@ impl FusedFdi {
         );
         let decision = Decision::new(DecisionSettings::from_config(c));
         let refiner = Refiner::new(c.current_sensor_time_constant_s);
+        let [upper, lower] =
+            forces::level_efficiencies(airframe.coaxial_efficiency, c.coaxial_lower_ratio);
+        let level_alpha = std::array::from_fn(|i| match airframe.motors[i].level {
+            Level::Top => upper,
+            Level::Bottom => lower,
+        });
         Self {
             refiner,
+            level_alpha,
             columns,
             arms,
             models,
@@ -237,7 +247,8 @@ impl FusedFdi {
         self.learn_body_bias(input, &res.body, &scored.iso, warming);
         self.track_peak_share(input.t, &scored.iso, warming);
         // 3. Decision.
-        let verdicts = self.decide(input, &res, &scored, warming);
+        let mut verdicts = self.decide(input, &res, &scored, warming);
+        self.read_partial_shares(&mut verdicts, &res.forces);
         // 4. Publication of the health, and the declared partial losses refined.
         let mut out = self.publish(input.t, &verdicts, &res, &scored.iso);
         self.refine(input, &res.motor, &mut out);
@@ -549,6 +560,30 @@ impl FusedFdi {
             if !iso.alarm {
                 self.pair_evidence[i] = 0.0;
             }
+        }
+    }
+
+    /// Each partial verdict's share read with its rotors' own coaxial efficiencies
+    /// ([`forces::share_by_level`]): the fit's signatures are the symmetric model's, linear in
+    /// the share, which a damaged rotor of a pair whose lower rotor loses more is not.
+    fn read_partial_shares(&self, verdicts: &mut [Verdict], forces: &[[f64; MOTORS]; LAGS]) {
+        let mean = |k: usize| 0.5 * (forces[0][k] + forces[1][k]);
+        for v in verdicts
+            .iter_mut()
+            .filter(|v| v.kind == DetectionKind::Partial)
+        {
+            let (i, j) = (v.motor, self.airframe.pair_of(v.motor));
+            let share = forces::share_by_level(
+                v.share,
+                self.airframe.coaxial_efficiency,
+                self.level_alpha[i],
+                self.level_alpha[j],
+                mean(i),
+                mean(j),
+            );
+            // What is left of the effectiveness the motor had, as the decision declares it.
+            v.effectiveness = (self.status.effectiveness[i] * (1.0 - share)).clamp(0.0, 1.0);
+            v.share = share;
         }
     }
 
