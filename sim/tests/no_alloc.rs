@@ -1,12 +1,10 @@
-//! One physics step allocates nothing on the heap (this test binary counts every allocation).
+//! One physics step allocates nothing on the heap. The allocations are counted on this test's
+//! thread only (`allocation_counter`): a process-wide count also saw the test harness's own
+//! threads, which allocate when the scheduler lets them (4 allocations, 900 bytes, once in a
+//! loaded CI run).
 
 use octoftc_hal::{Airframe, EscTelemetry, Imu, PositionSource};
 use octoftc_sim::{FailureEvent, Fault, MotorFailure, SimConfig, Simulator};
-use stats_alloc::{Region, StatsAlloc, INSTRUMENTED_SYSTEM};
-use std::alloc::System;
-
-#[global_allocator]
-static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
 #[test]
 fn stepping_and_reading_sensors_do_not_allocate() {
@@ -23,20 +21,25 @@ fn stepping_and_reading_sensors_do_not_allocate() {
         })
         .unwrap();
     sim.step_to(0.1); // warm up
-    let region = Region::new(GLOBAL);
-    for n in 0..2000 {
-        sim.step();
-        if n % 10 == 0 {
-            let _ = sim.read_imu();
-            let _ = sim.read_position();
-            let _ = sim.read_esc();
+    let steps = allocation_counter::measure(|| {
+        for n in 0..2000 {
+            sim.step();
+            if n % 10 == 0 {
+                let _ = sim.read_imu();
+                let _ = sim.read_position();
+                let _ = sim.read_esc();
+            }
         }
-    }
-    let change = region.change();
-    assert_eq!(change.allocations, 0, "{change:?}");
-    assert_eq!(change.reallocations, 0, "{change:?}");
+    });
+    assert_eq!(
+        steps.count_total, 0,
+        "{} allocations, {} bytes",
+        steps.count_total, steps.bytes_total
+    );
     // The counter does see allocations.
-    let v: Vec<u64> = std::hint::black_box(Vec::with_capacity(16));
-    assert!(region.change().allocations > 0);
-    drop(v);
+    let seen = allocation_counter::measure(|| {
+        let v: Vec<u64> = std::hint::black_box(Vec::with_capacity(16));
+        drop(v);
+    });
+    assert!(seen.count_total > 0);
 }
