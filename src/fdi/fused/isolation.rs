@@ -34,8 +34,9 @@
 //! loss takes longer to cross the alarm than a large one, so no single lead fits both.)
 //!
 //! The bank is not all 163 sets of up to four motors: the candidates are the motors whose own
-//! telemetry is suspect (slow, fast, low current, flat, stale) plus the two motors that best
-//! explain the residual alone and their coaxial partners, at most [`MAX_CANDIDATES`]; every
+//! telemetry is suspect (slow, fast, low current, flat, stale), then those whose current
+//! corroborates a loss (below its band by `fdi.partial_corroboration_z`), then the motors that
+//! explain the residual alone better than the penalty, at most [`MAX_CANDIDATES`]; every
 //! subset of up to four of them is scored. Symmetric sets (all four top, all four bottom, two
 //! opposite pairs) leave almost no torque, only a thrust deficit, which the eight motors'
 //! thrust columns share: their isolation rests on the candidates' own telemetry.
@@ -160,6 +161,7 @@ struct Scoring<'a> {
     rows: &'a [MotorRows; MOTORS],
     judged: &'a [bool; MOTORS],
     suspects: &'a [usize],
+    corroborating: &'a [usize],
     dead: &'a [bool; MOTORS],
 }
 
@@ -365,7 +367,8 @@ impl Bank {
     /// One step. `sig`: this step's signatures (stepped through the filters when the residual
     /// advanced by `h`); `rows`: each motor's telemetry; `judged[i]`: motor i may be blamed
     /// (healthy, asked for enough force); `suspects`: motors whose own telemetry is suspect,
-    /// most suspect first; `dead`: declared failed.
+    /// most suspect first; `corroborating`: the others whose current corroborates a loss
+    /// (candidates after the suspects, never opening an alarm); `dead`: declared failed.
     #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
@@ -378,6 +381,7 @@ impl Bank {
         rows: &[MotorRows; MOTORS],
         judged: &[bool; MOTORS],
         suspects: &[usize],
+        corroborating: &[usize],
         dead: &[bool; MOTORS],
     ) -> Isolation {
         self.clean = false;
@@ -417,6 +421,7 @@ impl Bank {
             rows,
             judged,
             suspects,
+            corroborating,
             dead,
         };
         let choosing = self.choose_onset_by_single(&scoring);
@@ -587,11 +592,11 @@ impl Bank {
         ranked
     }
 
-    /// The candidates: the judged suspects, then the judged motors whose fit alone beats the
-    /// penalty, best first.
+    /// The candidates: the judged suspects, the judged motors whose current corroborates a
+    /// loss, then the judged motors whose fit alone beats the penalty, best first.
     fn candidates(st: &Scoring, mut ranked: [(f64, usize); MOTORS], penalty: f64) -> CandidateSet {
         let mut cand = CandidateSet::default();
-        for &i in st.suspects {
+        for &i in st.suspects.iter().chain(st.corroborating) {
             if st.judged[i] {
                 cand.add(i);
             }
@@ -846,6 +851,34 @@ mod tests {
         let e = c[0] + c[1] + c[2];
         let (th, _, _) = fit_shares(&c, &e, &w(), &[[None; 2]; 4]);
         assert!((th[0] - 1.0).abs() < 1e-6 && th[3].abs() < 1e-6, "{th:?}");
+    }
+
+    #[test]
+    fn candidates_are_the_suspects_then_the_corroborated_then_the_best_explainers() {
+        let (e, w) = (Wrench::zeros(), w());
+        let rows = [MotorRows::default(); MOTORS];
+        let mut judged = [true; MOTORS];
+        judged[6] = false;
+        let dead = [false; MOTORS];
+        let st = Scoring {
+            e: &e,
+            w: &w,
+            rows: &rows,
+            judged: &judged,
+            suspects: &[3, 1],
+            corroborating: &[5, 6],
+            dead: &dead,
+        };
+        // Motor 0 explains the residual alone beyond the penalty (9), motor 2 not.
+        let mut ranked = [(f64::NEG_INFINITY, 0); MOTORS];
+        for (i, r) in ranked.iter_mut().enumerate() {
+            *r = (0.0, i);
+        }
+        ranked[0].0 = 30.0;
+        ranked[2].0 = 5.0;
+        let c = Bank::candidates(&st, ranked, 9.0);
+        // Motor 6 corroborates but may not be blamed (not judged).
+        assert_eq!(&c.motors[..c.len], &[3, 1, 5, 0]);
     }
 
     /// A bank with the paper's current sensor lag (0.311 s) and a 30 % margin on it.

@@ -365,6 +365,8 @@ impl FusedFdi {
         let body = &res.body;
         let judged = self.judged_motors(input, &res.forces);
         let (suspect_list, n_suspects) = self.ranked_suspects(&res.motor);
+        let (corroborating, n_corroborating) =
+            self.corroborating_motors(&res.motor, &suspect_list[..n_suspects]);
         // Written where the decision reads them, not moved in after the isolation.
         scored.rows = self.motor_rows(&res.motor);
         let was_alarmed = self.bank.alarmed();
@@ -379,6 +381,7 @@ impl FusedFdi {
                 &scored.rows,
                 &judged,
                 &suspect_list[..n_suspects],
+                &corroborating[..n_corroborating],
                 &self.status.failed,
             )
         } else {
@@ -400,6 +403,33 @@ impl FusedFdi {
                 && !self.status.failed[i]
                 && mean_force[i] >= self.config.min_judged_force_n
         })
+    }
+
+    /// The healthy motors, suspects aside, whose current lies below its band by
+    /// `fdi.partial_corroboration_z`, and their number: what corroborates a loss the body has
+    /// found. A damaged propeller's current falls by its share of the drag current only, and
+    /// through the sensor's lag; in a set of one level, whose members the body cannot tell
+    /// apart, the motor with the smallest share would otherwise join the bank only once its
+    /// reading passes `fdi.suspect_z`, after its set's deficit was put on the others.
+    fn corroborating_motors(
+        &self,
+        motor: &[MotorResidual; MOTORS],
+        suspects: &[usize],
+    ) -> ([usize; MOTORS], usize) {
+        let mut out = [0; MOTORS];
+        let mut n = 0;
+        for (i, r) in motor.iter().enumerate() {
+            if !self.status.failed[i]
+                && r.fresh
+                && r.current_known
+                && r.z_current_low >= self.config.partial_corroboration_z
+                && !suspects.contains(&i)
+            {
+                out[n] = i;
+                n += 1;
+            }
+        }
+        (out, n)
     }
 
     /// The healthy motors whose telemetry says failing, most suspect first, and their number.
