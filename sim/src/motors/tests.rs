@@ -138,14 +138,21 @@ fn a_hard_slow_down_regenerates_at_most_the_current_limit() {
     assert!(lowest < -0.99 * a.esc_current_limit_a, "{lowest} A");
 }
 
+/// A rotor's speed after 20 ms of `w' = dw(w)` from `w0`, by Euler steps of 0.1 us (the
+/// reference the closed forms are held to).
+fn euler_over_20_ms(w0: f64, dw: impl Fn(f64) -> f64) -> f64 {
+    let h = 1e-7;
+    let mut w = w0;
+    for _ in 0..(0.02 / h) as usize {
+        w += h * dw(w);
+    }
+    w
+}
+
 #[test]
 fn the_closed_form_acceleration_matches_a_fine_euler_integration() {
     let (w0, q, k, i) = (100.0, 0.5, 7e-7, 1.8e-4);
-    let mut w = w0;
-    let h = 1e-7;
-    for _ in 0..(0.02 / h) as usize {
-        w += h * (q - k * w * w) / i;
-    }
+    let w = euler_over_20_ms(w0, |w| (q - k * w * w) / i);
     let exact = accelerate(w0, q, k, i, 0.02);
     assert!((w - exact).abs() < 1e-3, "{w} vs {exact}");
 }
@@ -161,11 +168,7 @@ fn commands_are_clamped_to_the_speed_range() {
 #[test]
 fn the_closed_form_deceleration_matches_a_fine_euler_integration() {
     let (w0, q, k, i) = (280.0, 0.3, 7e-7, 1.8e-4);
-    let mut w = w0;
-    let h = 1e-7;
-    for _ in 0..(0.02 / h) as usize {
-        w -= h * (q + k * w * w) / i;
-    }
+    let w = euler_over_20_ms(w0, |w| -(q + k * w * w) / i);
     let exact = decelerate(w0, q, k, i, 0.02);
     assert!((w - exact).abs() < 1e-3, "{w} vs {exact}");
     assert_eq!(decelerate(w0, q, k, i, 1.0), 0.0);
