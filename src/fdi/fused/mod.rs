@@ -47,6 +47,21 @@ use sets::SetFit;
 
 pub use forces::pair_thrust;
 
+/// Noise standard deviations by which a current band's floor must clear 0 for the reading to be
+/// unclipped (3: a reading clipped by its noise alone about once in 700 samples).
+const UNCLIPPED_SIGMAS: f64 = 3.0;
+
+/// Whether motor residual `r`'s current sample may refine a declared partial loss (its channel
+/// trusted): a fresh new sample the model judges. The ESC's current is unsigned, so a reading
+/// is clipped at 0 where the lagged current it reports may reach 0: a sample taken while the
+/// model regenerated counts only where the band it should lie in clears 0 by
+/// [`UNCLIPPED_SIGMAS`] of the noise `noise_a`. (A rotor whose command chatters brakes for a
+/// few ms again and again without its lagged current coming near 0.)
+fn refinement_sample(r: &MotorResidual, noise_a: f64) -> bool {
+    let unclipped = r.current_lo >= UNCLIPPED_SIGMAS * noise_a;
+    r.fresh && r.new_sample && r.current_known && (!r.regenerating || unclipped)
+}
+
 /// Fused FDI: current, speed and the body's motion against the nominal model.
 #[derive(Debug, Clone)]
 pub struct FusedFdi {
@@ -271,12 +286,8 @@ impl FusedFdi {
                 continue;
             }
             let r = &motor[i];
-            // A regenerating model's reading is no evidence (the ESC's unsigned current).
-            let usable = r.fresh
-                && r.new_sample
-                && r.current_known
-                && !r.regenerating
-                && self.decision.motors[i].current_trusted;
+            let usable = self.decision.motors[i].current_trusted
+                && refinement_sample(r, self.config.current_noise_a);
             let reading = CurrentReading {
                 residual_a: usable.then_some((r.current_residual_a, r.current_residual_std_a)),
                 sample_s: r.sample_s,
@@ -679,8 +690,10 @@ impl FusedFdi {
                     thrust_loss = true;
                 }
                 DetectionKind::Partial => {
+                    let residual = r.current_known.then_some(r.current_residual_a);
+                    let drop = self.bank.current_drop(i);
                     self.refiner
-                        .declared(i, 1.0 - v.effectiveness, self.bank.current_drop(i));
+                        .declared(i, 1.0 - v.effectiveness, drop, residual);
                     self.status.effectiveness[i] = v.effectiveness;
                     self.status.estimate[i] = v.effectiveness;
                     thrust_loss = true;
@@ -755,5 +768,53 @@ fn finite_or_zero(v: f64) -> f64 {
         v
     } else {
         0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fresh judged sample whose model band is `[lo, lo + 0.5]` A.
+    fn sample(lo: f64, regenerating: bool) -> MotorResidual {
+        MotorResidual {
+            fresh: true,
+            new_sample: true,
+            current_known: true,
+            current_lo: lo,
+            current_hi: lo + 0.5,
+            regenerating,
+            ..MotorResidual::default()
+        }
+    }
+
+    #[test]
+    fn a_chattering_rotor_s_reading_well_above_zero_refines_its_loss() {
+        // The model brakes for a step, but the lagged current it should read is 2 A: 20
+        // times the 0.1 A noise above the clip.
+        assert!(refinement_sample(&sample(2.0, true), 0.1));
+        assert!(refinement_sample(&sample(2.0, false), 0.1));
+    }
+
+    #[test]
+    fn a_reading_that_may_be_clipped_at_zero_does_not_refine() {
+        // 0.2 A above 0 while regenerating: two noise deviations, the clip may bind.
+        assert!(!refinement_sample(&sample(0.2, true), 0.1));
+        // Not regenerating, the sample counts (the band's floor says it is not clipped).
+        assert!(refinement_sample(&sample(0.2, false), 0.1));
+    }
+
+    #[test]
+    fn a_stale_or_repeated_sample_does_not_refine() {
+        let stale = MotorResidual {
+            fresh: false,
+            ..sample(2.0, false)
+        };
+        let repeated = MotorResidual {
+            new_sample: false,
+            ..sample(2.0, false)
+        };
+        assert!(!refinement_sample(&stale, 0.1));
+        assert!(!refinement_sample(&repeated, 0.1));
     }
 }

@@ -35,6 +35,9 @@ pub const PUBLISH_STEP: f64 = 0.03;
 /// Share of the healthy drag current the reading must have fallen by since the onset before
 /// its samples count (the estimate divides by it).
 const MIN_RESPONSE: f64 = 0.5;
+/// Smallest share the reading's drop at the decision is divided by (a declared share near 0
+/// says nothing of the drop).
+const MIN_SEED_SHARE: f64 = 0.05;
 /// Bounds of a refined effectiveness: a partial loss stays partial (a complete one is the
 /// decision stage's to declare; a motor the current finds all but whole stays at the
 /// upper bound, still declared).
@@ -87,14 +90,24 @@ impl Refiner {
     }
 
     /// Motor `i` was declared partial with `share` lost; `bank_drop_a`: the bank's drop of its
-    /// current since the onset (the healthy drag current through the lag), used when this is
-    /// its first partial decision.
-    pub fn declared(&mut self, i: usize, share: f64, bank_drop_a: f64) {
+    /// current since the alarm's onset (the healthy drag current through the lag), and
+    /// `residual_a` the reading's residual against the healthy model at the decision, used
+    /// when this is its first partial decision.
+    ///
+    /// The bank's drop is right for a loss that began at the alarm's onset. A loss that began
+    /// later in an alarm kept open (failures a fraction of a second apart) has fallen less:
+    /// the reading shows `share * drop`, so the drop is taken no larger than `-residual /
+    /// share` (else the first samples read the share too small, by the ratio of the two).
+    pub fn declared(&mut self, i: usize, share: f64, bank_drop_a: f64, residual_a: Option<f64>) {
         let t = &mut self.tracks[i];
         if !t.active {
+            let mut drop = bank_drop_a.max(0.0);
+            if let Some(r) = residual_a.filter(|r| r.is_finite()) {
+                drop = drop.min((-r).max(0.0) / share.max(MIN_SEED_SHARE));
+            }
             *t = Track {
                 active: true,
-                healthy_drop_a: bank_drop_a.max(0.0),
+                healthy_drop_a: drop,
                 last_sample_s: f64::NEG_INFINITY,
                 ..Track::default()
             };
@@ -164,6 +177,20 @@ mod tests {
     /// sensor's first-order lag (hand-computed closed forms, 100 Hz samples); returns the
     /// effectiveness published last by `until`.
     fn run(e: f64, e_d: f64, t_d: f64, until: f64, d: f64) -> f64 {
+        run_in_alarm(e, e_d, t_d, until, d, 0.0, false)
+    }
+
+    /// As [`run`] in an alarm opened at `alarm_s` (at or before the loss at 0: the bank's
+    /// drop is since then), the reading's residual at the decision passed if `residual`.
+    fn run_in_alarm(
+        e: f64,
+        e_d: f64,
+        t_d: f64,
+        until: f64,
+        d: f64,
+        alarm_s: f64,
+        residual: bool,
+    ) -> f64 {
         let mut f = Refiner::new(LAG);
         let lagged = |since: f64, t: f64| 1.0 - (-(t - since).max(0.0) / LAG).exp();
         let mut published = e_d;
@@ -173,7 +200,9 @@ mod tests {
         while t < until {
             t += DT;
             if !declared && t >= t_d {
-                f.declared(0, 1.0 - e_d, d * lagged(0.0, t));
+                let at_decision = -(1.0 - e) * d * lagged(0.0, t);
+                let r = residual.then_some(at_decision);
+                f.declared(0, 1.0 - e_d, d * lagged(alarm_s, t), r);
                 declared = true;
                 published = e_d;
             }
@@ -204,6 +233,26 @@ mod tests {
         // Declared 0.55 left, 0.4 left in truth: by 1 s the estimate is within 0.05.
         let e = run(0.4, 0.55, 0.25, 1.0, 5.0);
         assert!((e - 0.4).abs() < 0.05, "refined to {e}");
+    }
+
+    #[test]
+    fn a_loss_late_in_an_open_alarm_is_read_from_its_own_onset() {
+        // The alarm opened 0.6 s before this loss (another failure): the bank's drop at the
+        // decision, 0.2 s after the loss, is 93 % of the drag current, the reading's 47 %.
+        // Declared right (0.4 left), it stays within 0.05 of it at 1 s.
+        let e = run_in_alarm(0.4, 0.4, 0.2, 1.0, 5.0, -0.6, true);
+        assert!((e - 0.4).abs() < 0.05, "refined to {e}");
+    }
+
+    #[test]
+    fn the_bank_s_drop_is_kept_when_the_reading_has_fallen_as_far() {
+        // A loss at the alarm's onset, declared too optimistic (0.55 left, 0.4 in truth): the
+        // reading has fallen further than the declared share says, so the bank's drop stands
+        // and the estimate comes down as without the reading.
+        let with = run_in_alarm(0.4, 0.55, 0.25, 1.0, 5.0, 0.0, true);
+        let without = run_in_alarm(0.4, 0.55, 0.25, 1.0, 5.0, 0.0, false);
+        assert_eq!(with, without);
+        assert!((with - 0.4).abs() < 0.05, "refined to {with}");
     }
 
     #[test]
