@@ -51,8 +51,8 @@ pub use forces::pair_thrust;
 /// unclipped (3: a reading clipped by its noise alone about once in 700 samples).
 const UNCLIPPED_SIGMAS: f64 = 3.0;
 
-/// Whether motor residual `r`'s current sample may refine a declared partial loss (its channel
-/// trusted): a fresh new sample the model judges. The ESC's current is unsigned, so a reading
+/// Whether motor residual `r`'s current sample may refine a declared partial loss (the caller
+/// checks that its channel is trusted): a fresh new sample the model judges. The ESC's current is unsigned, so a reading
 /// is clipped at 0 where the lagged current it reports may reach 0: a sample taken while the
 /// model regenerated counts only where the band it should lie in clears 0 by
 /// [`UNCLIPPED_SIGMAS`] of the noise `noise_a`. (A rotor whose command chatters brakes for a
@@ -690,7 +690,9 @@ impl FusedFdi {
                     thrust_loss = true;
                 }
                 DetectionKind::Partial => {
-                    let residual = r.current_known.then_some(r.current_residual_a);
+                    // An untrusted reading (a current sensor fault) says nothing of the drop.
+                    let trusted = r.current_known && self.decision.motors[i].current_trusted;
+                    let residual = trusted.then_some(r.current_residual_a);
                     let drop = self.bank.current_drop(i);
                     self.refiner
                         .declared(i, 1.0 - v.effectiveness, drop, residual);
