@@ -191,7 +191,7 @@ fn current_low(r: &MotorResidual, s: &DecisionSettings) -> bool {
 /// the command falls fast, one motor hypothesis brakes (regenerates) and a healthy ESC's
 /// unsigned reading is then rightly 0.
 fn current_gone(r: &MotorResidual, s: &DecisionSettings) -> bool {
-    r.current_known && r.current_a < s.current_gone_ratio * r.current_lo
+    r.current_known && !r.recovering && r.current_a < s.current_gone_ratio * r.current_lo
 }
 
 /// Everything the decision stage reads of one step, per motor.
@@ -839,6 +839,28 @@ mod tests {
         let inp = inputs(r, &[false; MOTORS]);
         d.update(DT, &inp, iso, body, true, &|_| paired, &mut out);
         out
+    }
+
+    #[test]
+    fn a_reading_recovering_from_regeneration_is_not_a_current_gone() {
+        // All but 0 against a band floor of 2 A: gone (below the 80 % drop), unless the model
+        // regenerated within the sensor's time constant (the reading may still be climbing
+        // back from below 0).
+        let s = DecisionSettings::from_config(&FdiConfig::default());
+        let mut r = MotorResidual {
+            current_known: true,
+            current_a: 0.05,
+            current_lo: 2.0,
+            current_hi: 3.0,
+            ..MotorResidual::default()
+        };
+        assert!(current_gone(&r, &s));
+        r.recovering = true;
+        assert!(!current_gone(&r, &s));
+        // A reading of its share of the drag current is not gone either way.
+        r.recovering = false;
+        r.current_a = 1.2;
+        assert!(!current_gone(&r, &s));
     }
 
     #[test]

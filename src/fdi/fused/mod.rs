@@ -129,6 +129,7 @@ impl FusedFdi {
             current_share: c.current_model_share,
             min_expected_current_a: c.min_expected_current_a,
             regeneration_hold_s: c.regeneration_hold_s,
+            current_lag_s: c.current_sensor_time_constant_s,
             gain_time_constant_s: c.current_gain_time_constant_s,
             unloaded_cusum: c.unloaded_cusum,
             speed_doubt_samples: c.speed_doubt_samples,

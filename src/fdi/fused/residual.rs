@@ -80,6 +80,11 @@ pub struct MotorResidual {
     /// The modelled motor regenerated near the sample's time (an unsigned reading of 0 is
     /// then no evidence).
     pub regenerating: bool,
+    /// The modelled motor regenerated within one current-sensor time constant before the
+    /// sample: the sensor's filtered current is still climbing back from below 0, by how much
+    /// the model knows only nominally (the rotor's inertia and speed loop), so an unsigned
+    /// reading of all but 0 does not yet say the drag current is gone.
+    pub recovering: bool,
     /// Fresh samples in a row repeating the previous current, speed exactly.
     pub current_flat: u32,
     pub speed_flat: u32,
@@ -95,6 +100,9 @@ pub struct TelemetryScales {
     pub current_share: f64,
     pub min_expected_current_a: f64,
     pub regeneration_hold_s: f64,
+    /// The current sensor's nominal time constant, s: how long after a modelled regeneration
+    /// a reading is `recovering`.
+    pub current_lag_s: f64,
     pub gain_time_constant_s: f64,
     /// CUSUM threshold of the bell-against-band test.
     pub unloaded_cusum: f64,
@@ -111,6 +119,8 @@ struct MotorTrack {
     have_last: bool,
     current_flat: u32,
     speed_flat: u32,
+    /// Time of the last sample the modelled motor regenerated near, s.
+    regenerated_s: f64,
     /// CUSUMs of the bell-against-band log-likelihood ratio, each way.
     unloaded_sum: f64,
     loaded_sum: f64,
@@ -127,6 +137,7 @@ impl Default for MotorTrack {
             have_last: false,
             current_flat: 0,
             speed_flat: 0,
+            regenerated_s: f64::NEG_INFINITY,
             unloaded_sum: 0.0,
             loaded_sum: 0.0,
             cached: None,
@@ -276,6 +287,10 @@ impl MotorTrack {
         let (current_ok, speed_ok) = trusted;
         self.speed_residual(r, step, &sample, speed_ok);
         r.regenerating = m.regenerating_within(e.time_s, older, s.regeneration_hold_s, dt);
+        if r.regenerating {
+            self.regenerated_s = e.time_s;
+        }
+        r.recovering = e.time_s - self.regenerated_s < s.current_lag_s;
         self.current_residual(r, step, &sample, current_ok, learn);
         self.count_repeats(step, &sample);
         r.current_flat = self.current_flat;
@@ -721,6 +736,7 @@ mod tests {
             current_share: 0.05,
             min_expected_current_a: 1.0,
             regeneration_hold_s: 0.3,
+            current_lag_s: 0.311,
             gain_time_constant_s: 3.0,
             unloaded_cusum: 8.0,
             speed_doubt_samples: 4,
@@ -791,6 +807,67 @@ mod tests {
         let late = r[599];
         assert!(late.speed_flat >= 20, "{late:?}");
         assert!(!late.speed_known && late.z_slow == 0.0 && late.speed_share.is_nan());
+    }
+
+    #[test]
+    fn a_reading_is_recovering_for_one_sensor_time_constant_after_the_model_regenerates() {
+        // Hover at 300 rad/s, a 40 ms drop of the command to 100 rad/s at 1 s (the modelled
+        // rotor brakes: its shaft torque, so its current, turns negative), then 300 again.
+        // The reading follows the model. Each sample's `recovering` must hold exactly while
+        // it lies within the sensor's 0.311 s of the last sample the model regenerated near.
+        let a = octoftc_hal::Airframe::paper();
+        let mut m = MotorModels::new(&a, 0.06, 0.3, 0.311, 0.3);
+        let mut tel = Telemetry::new(TelemetryScales {
+            regeneration_hold_s: 0.012,
+            ..telemetry().scales
+        });
+        let dt = 0.004;
+        let mut esc = [EscSample::default(); MOTORS];
+        let mut sample = 0;
+        let mut last_regen = f64::NEG_INFINITY;
+        let (mut regenerated, mut recovered_after) = (false, false);
+        for k in 0..500 {
+            let t = k as f64 * dt;
+            let c = if (1.0..1.04).contains(&t) {
+                100.0
+            } else {
+                300.0
+            };
+            m.advance(t, dt, &[c; MOTORS], &[1.0; MOTORS]);
+            let new = t >= sample as f64 * 0.01;
+            if new {
+                let w = m.motors[0].mean_speed();
+                esc = [EscSample {
+                    current_a: a.motor_current_a(w, 1.0),
+                    speed_rad_s: w,
+                    time_s: t,
+                    age_bound_s: 0.0,
+                }; MOTORS];
+                sample += 1;
+            }
+            let mut r = [MotorResidual::default(); MOTORS];
+            tel.update(
+                t,
+                dt,
+                &esc,
+                &m,
+                &[(true, true); MOTORS],
+                &[false; MOTORS],
+                &mut r,
+            );
+            if !new {
+                continue;
+            }
+            let r = r[0];
+            if r.regenerating {
+                last_regen = t;
+                regenerated = true;
+            }
+            assert_eq!(r.recovering, t - last_regen < 0.311, "t {t}: {r:?}");
+            recovered_after |= regenerated && !r.recovering;
+        }
+        assert!(regenerated, "the drop must make the model regenerate");
+        assert!(recovered_after, "and the reading recover 0.311 s later");
     }
 
     #[test]
