@@ -189,7 +189,8 @@ fn current_low(r: &MotorResidual, s: &DecisionSettings) -> bool {
 /// The current is all but gone (the paper's 80 % drop): below that share of the least a
 /// healthy motor could draw now. Measured against the band's low edge, not its middle: while
 /// the command falls fast, one motor hypothesis brakes (regenerates) and a healthy ESC's
-/// unsigned reading is then rightly 0.
+/// unsigned reading is then rightly 0; and not while the reading is `recovering` from such a
+/// regeneration (the sensor's filtered current still climbing back from below 0).
 fn current_gone(r: &MotorResidual, s: &DecisionSettings) -> bool {
     r.current_known && !r.recovering && r.current_a < s.current_gone_ratio * r.current_lo
 }

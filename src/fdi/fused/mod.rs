@@ -52,11 +52,11 @@ pub use forces::pair_thrust;
 const UNCLIPPED_SIGMAS: f64 = 3.0;
 
 /// Whether motor residual `r`'s current sample may refine a declared partial loss (the caller
-/// checks that its channel is trusted): a fresh new sample the model judges. The ESC's current is unsigned, so a reading
-/// is clipped at 0 where the lagged current it reports may reach 0: a sample taken while the
-/// model regenerated counts only where the band it should lie in clears 0 by
-/// [`UNCLIPPED_SIGMAS`] of the noise `noise_a`. (A rotor whose command chatters brakes for a
-/// few ms again and again without its lagged current coming near 0.)
+/// checks that its channel is trusted): a fresh new sample the model judges. The ESC's current
+/// is unsigned, so a reading is clipped at 0 where the lagged current it reports may reach 0:
+/// a sample taken while the model regenerated counts only where the band it should lie in
+/// clears 0 by [`UNCLIPPED_SIGMAS`] of the noise `noise_a`. (A rotor whose command chatters
+/// brakes for a few ms again and again without its lagged current coming near 0.)
 fn refinement_sample(r: &MotorResidual, noise_a: f64) -> bool {
     let unclipped = r.current_lo >= UNCLIPPED_SIGMAS * noise_a;
     r.fresh && r.new_sample && r.current_known && (!r.regenerating || unclipped)
