@@ -29,12 +29,15 @@ pub const LAGS: usize = 2;
 /// Steps of modelled speed kept to compare a telemetry sample with the model at the time the
 /// sample was taken: 32 steps of the 250 Hz loop (128 ms) outlast the telemetry timeout.
 pub const HISTORY: usize = 32;
+// The history's regeneration flags are the bits of a `u32`.
+const _: () = assert!(HISTORY <= u32::BITS as usize);
 
 /// Sensor-model combinations: (motor hypothesis, sensor lag factor index).
 const CURRENT_MODELS: [(usize, usize); 4] = [(0, 0), (0, 1), (1, 0), (1, 1)];
 
 /// One motor's modelled state.
 #[derive(Debug, Clone, Copy)]
+#[repr(C)]
 pub struct MotorState {
     /// Modelled speed under each hypothesis, rad/s.
     pub speed: [f64; LAGS],
@@ -44,11 +47,13 @@ pub struct MotorState {
     pub bell: f64,
     /// Sensor-filtered modelled current (signed) of each combination of `CURRENT_MODELS`, A.
     current: [f64; 4],
-
-    /// Recent steps, a ring.
-    history: [Entry; HISTORY],
     next: usize,
     drag_current: f64,
+    /// Bit `k`: the entry in slot `k` of the history regenerated (a bit here keeps an entry
+    /// at six numbers: four entries in three cache lines).
+    regenerating: u32,
+    /// Recent steps, a ring.
+    history: [Entry; HISTORY],
 }
 
 /// What the model was at one step.
@@ -58,7 +63,6 @@ struct Entry {
     /// Slower and faster modelled speed, rad/s.
     w_lo: f64,
     w_hi: f64,
-    regenerating: bool,
     /// The band of the unsigned measured current, A.
     i_lo: f64,
     i_hi: f64,
@@ -70,7 +74,6 @@ const EMPTY: Entry = Entry {
     t: f64::NEG_INFINITY,
     w_lo: 0.0,
     w_hi: 0.0,
-    regenerating: false,
     i_lo: 0.0,
     i_hi: 0.0,
     bell: 0.0,
@@ -86,6 +89,7 @@ impl Default for MotorState {
             history: [EMPTY; HISTORY],
             next: 0,
             drag_current: 0.0,
+            regenerating: 0,
         }
     }
 }
@@ -94,9 +98,15 @@ impl MotorState {
     /// The history entries within `margin` of `time_s`. Written once per control step, so only
     /// the slots around `(latest - time_s) / dt` steps back are looked at.
     fn near(&self, time_s: f64, margin: f64, dt: f64) -> impl Iterator<Item = &Entry> {
+        self.near_slots(time_s, margin, dt)
+            .map(|k| &self.history[k])
+    }
+
+    /// The history slots of [`MotorState::near`]'s entries.
+    fn near_slots(&self, time_s: f64, margin: f64, dt: f64) -> impl Iterator<Item = usize> + '_ {
         self.window(time_s, margin, dt)
-            .map(move |back| self.back(back))
-            .filter(move |e| (e.t - time_s).abs() <= margin)
+            .map(move |back| self.slot(back))
+            .filter(move |&k| (self.history[k].t - time_s).abs() <= margin)
     }
 
     /// The steps back from the latest entry that [`MotorState::near`] looks at.
@@ -118,7 +128,12 @@ impl MotorState {
 
     /// The entry `back` steps before the latest.
     fn back(&self, back: usize) -> &Entry {
-        &self.history[(self.next + 2 * HISTORY - 1 - back) % HISTORY]
+        &self.history[self.slot(back)]
+    }
+
+    /// The slot of the entry `back` steps before the latest.
+    fn slot(&self, back: usize) -> usize {
+        (self.next + 2 * HISTORY - 1 - back) % HISTORY
     }
 
     /// Slowest and fastest modelled speed within one step of `time_s` (a telemetry sample's
@@ -151,8 +166,8 @@ impl MotorState {
 
     /// The same for a sample taken up to `age_s` before `time_s`.
     pub fn regenerating_within(&self, time_s: f64, age_s: f64, margin: f64, dt: f64) -> bool {
-        self.near(time_s - 0.5 * age_s, margin + 0.5 * age_s, dt)
-            .any(|e| e.regenerating)
+        self.near_slots(time_s - 0.5 * age_s, margin + 0.5 * age_s, dt)
+            .any(|k| self.regenerating & (1 << k) != 0)
     }
 
     /// The band `[lo, hi]` of the current a healthy motor's unsigned telemetry should read
@@ -451,11 +466,12 @@ impl MotorModels {
                 t,
                 w_lo: w0.min(w1),
                 w_hi: w0.max(w1),
-                regenerating,
                 i_lo,
                 i_hi,
                 bell: m.bell,
             };
+            let bit = 1 << m.next;
+            m.regenerating = (m.regenerating & !bit) | if regenerating { bit } else { 0 };
             m.next = (m.next + 1) % HISTORY;
         }
     }

@@ -124,9 +124,11 @@ struct MotorTrack {
     /// CUSUMs of the bell-against-band log-likelihood ratio, each way.
     unloaded_sum: f64,
     loaded_sum: f64,
-    /// The residuals of the last fresh sample and the trust they were computed under: a
-    /// step without a new sample reads the same sample against the same model history.
-    cached: Option<(MotorResidual, (bool, bool))>,
+    /// The sample time (its bits) of the residuals last computed and the trust they were
+    /// computed under: a step without a new sample reads the same sample against the same
+    /// model history, so the residuals left in place from then stand (kept there, not copied:
+    /// the residuals are a few hundred bytes a motor, read every step).
+    cached: Option<(u64, (bool, bool))>,
 }
 
 impl Default for MotorTrack {
@@ -174,8 +176,10 @@ impl Telemetry {
         self.track.map(|t| t.gain)
     }
 
-    /// This step's residuals, into `out`. `trusted`: (current, speed) channels not declared
-    /// faulty; `learn`: which motors may update their current gain (healthy, nothing suspect).
+    /// This step's residuals, into `out`, which holds the last step's (a motor whose sample
+    /// is the one already read keeps them; any other `out` has them computed afresh).
+    /// `trusted`: (current, speed) channels not declared faulty; `learn`: which motors may
+    /// update their current gain (healthy, nothing suspect).
     #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
@@ -247,12 +251,9 @@ impl MotorTrack {
         // loop runs at 250 Hz).
         let age = t - e.time_s;
         if fresh && !new_sample && age > 2.0 * dt && age < (HISTORY as f64 - 4.0) * dt {
-            if let Some((c, tr_at)) = &self.cached {
-                if *tr_at == trusted {
-                    *r = MotorResidual {
-                        new_sample: false,
-                        ..*c
-                    };
+            if let Some((bits, tr_at)) = self.cached {
+                if tr_at == trusted && r.sample_s.to_bits() == bits {
+                    r.new_sample = false;
                     return;
                 }
             }
@@ -303,7 +304,7 @@ impl MotorTrack {
         if self.speed_flat >= s.speed_doubt_samples && e.speed_rad_s > step.floor {
             r.forget_speed_evidence();
         }
-        self.cached = Some((*r, trusted));
+        self.cached = Some((r.sample_s.to_bits(), trusted));
     }
 
     /// The speed residuals (`speed_ok`: the speed channel is trusted): the model's band, and
