@@ -35,7 +35,8 @@ const _: () = assert!(HISTORY <= u32::BITS as usize);
 /// Sensor-model combinations: (motor hypothesis, sensor lag factor index).
 const CURRENT_MODELS: [(usize, usize); 4] = [(0, 0), (0, 1), (1, 0), (1, 1)];
 
-/// One motor's modelled state.
+/// One motor's modelled state. Laid out as written (`repr(C)`): what every step reads and
+/// writes first, then the history, of which a step touches a few entries.
 #[derive(Debug, Clone, Copy)]
 #[repr(C)]
 pub struct MotorState {

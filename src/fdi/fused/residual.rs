@@ -761,6 +761,8 @@ mod tests {
         let mut esc = [EscSample::default(); MOTORS];
         let mut out = Vec::new();
         let mut sample = 0;
+        // Kept between steps, as the detector keeps it.
+        let mut r = [MotorResidual::default(); MOTORS];
         for k in 0..steps {
             let t = k as f64 * dt;
             m.advance(t, dt, &cmd, &[1.0; MOTORS]);
@@ -777,12 +779,81 @@ mod tests {
                 }
                 sample += 1;
             }
-            let mut r = [MotorResidual::default(); MOTORS];
             let ok = [(true, true); MOTORS];
             tel.update(t, dt, &esc, &m, &ok, &[true; MOTORS], &mut r);
             out.push(r[0]);
         }
         out
+    }
+
+    #[test]
+    fn a_step_that_reads_the_same_sample_again_keeps_its_residuals() {
+        // Samples every 10 ms, steps every 4 ms: most steps read the sample of an earlier
+        // step. Those keep what that step computed, flagged as no new sample.
+        let r = fly_reading(300, 300.0, |k, w| w + if k % 2 == 0 { 1.5 } else { -1.5 });
+        let mut kept = 0;
+        for k in 100..300 {
+            let (prev, now) = (r[k - 1], r[k]);
+            if now.sample_s != prev.sample_s || now.sample_s - (k as f64 * 0.004) > -0.008 {
+                continue;
+            }
+            assert!(
+                !now.new_sample && now.fresh && now.speed_known,
+                "step {k}: {now:?}"
+            );
+            assert_eq!(
+                format!(
+                    "{:?}",
+                    MotorResidual {
+                        new_sample: false,
+                        ..prev
+                    }
+                ),
+                format!("{now:?}")
+            );
+            kept += 1;
+        }
+        // A sample is re-read from a kept buffer once it is over two steps old: a fifth of the steps.
+        assert!(kept >= 30, "only {kept} steps re-read a sample");
+    }
+
+    #[test]
+    fn residuals_handed_a_buffer_of_other_values_are_computed_afresh() {
+        // A caller that does not keep the last step's residuals still gets them all: a
+        // buffer of defaults is not mistaken for the kept sample's.
+        let a = octoftc_hal::Airframe::paper();
+        let mut m = MotorModels::new(&a, 0.06, 0.3, 0.311, 0.3);
+        let mut tel = telemetry();
+        let dt = 0.004;
+        let ok = [(true, true); MOTORS];
+        let mut esc = [EscSample::default(); MOTORS];
+        for k in 0..300 {
+            let t = k as f64 * dt;
+            m.advance(t, dt, &[300.0; MOTORS], &[1.0; MOTORS]);
+            if k % 5 == 0 {
+                let w = m.motors[0].mean_speed();
+                esc = [EscSample {
+                    current_a: a.motor_current_a(w, 1.0),
+                    speed_rad_s: w,
+                    time_s: t,
+                    age_bound_s: 0.0,
+                }; MOTORS];
+            }
+            let mut r = [MotorResidual::default(); MOTORS];
+            tel.update(t, dt, &esc, &m, &ok, &[true; MOTORS], &mut r);
+            if k >= 100 {
+                let r = r[0];
+                assert!(
+                    r.fresh && r.speed_known && r.current_known,
+                    "step {k}: {r:?}"
+                );
+                assert_eq!(r.sample_s, esc[0].time_s);
+                assert!(
+                    r.z_slow.abs() < 3.0 && r.current_residual_a.is_finite(),
+                    "{r:?}"
+                );
+            }
+        }
     }
 
     #[test]
