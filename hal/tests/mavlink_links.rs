@@ -90,6 +90,22 @@ fn odometry(x: f32) -> MavMessage {
 }
 
 #[test]
+fn a_udpin_link_on_port_0_listens_on_the_free_port_its_name_gives() {
+    let clock = ManualClock::new(3.0);
+    let imu = spawn("mavlink:udpin:127.0.0.1:0", ImuParser::default(), &clock);
+    // The name is the sender's only way to the port: it must be the bound one, not ':0'.
+    let (_, port) = imu.link().rsplit_once(':').unwrap();
+    let port: u16 = port.parse().unwrap();
+    assert_ne!(port, 0, "{}", imu.link());
+    assert!(imu.link().starts_with("mavlink:udpin:127.0.0.1:"));
+    let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    tx.send_to(&frame(1, 0, &gyro()), ("127.0.0.1", port))
+        .unwrap();
+    wait_for("the gyro used", || imu.stats().used == 1);
+    assert_eq!(imu.stats().link, LinkStatus::Up);
+}
+
+#[test]
 fn udp_datagrams_reach_the_imu_trait_and_silence_only_ages_the_sample() {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let to = socket.local_addr().unwrap();

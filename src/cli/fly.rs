@@ -101,6 +101,12 @@ fn serve(
     let options = LinkOptions::default();
     let OpenedDevices { esc, imu, position } =
         open_devices(&devices, &config, &device_clock, options)?;
+    // The banner names the links as opened: a udpin on port 0 by the port it was given.
+    let devices = Devices {
+        imu: LinkSpec::parse(imu.link()).unwrap_or(devices.imu),
+        position: LinkSpec::parse(position.link()).unwrap_or(devices.position),
+        ..devices
+    };
     let controller = FlightController::new(&config, model.strategy, FdiMode::default(), Vec::new());
     let period_s = controller.period_s();
     // Real devices: a late loop skips the steps it missed (runtime::clock).

@@ -55,8 +55,9 @@ pub struct PlantArgs {
     #[arg(long, default_value = DEFAULT_ESC_PTY)]
     esc_pty: PathBuf,
     /// The AHRS's MAVLink link (HIGHRES_IMU + ATTITUDE_QUATERNION): mavlink:udpout:HOST:PORT
-    /// (to the stack's udpin), mavlink:udpin:HOST:PORT (answers the stack's udpout),
-    /// mavlink:tcpout:HOST:PORT or mavlink:serial:PATH:BAUD.
+    /// (to the stack's udpin), mavlink:udpin:HOST:PORT (answers the stack's udpout; port 0
+    /// takes a free port, named in the printed `fly with:` line), mavlink:tcpout:HOST:PORT or
+    /// mavlink:serial:PATH:BAUD.
     #[arg(long, default_value = DEFAULT_IMU)]
     imu: String,
     /// The motion-capture bridge's MAVLink link (ODOMETRY); the same forms as --imu.
@@ -91,7 +92,9 @@ pub fn run(args: PlantArgs) -> Result<Result<(), anyhow::Error>, Usage> {
     let imu = LinkSpec::parse(&args.imu).map_err(|e| Usage(e.for_option("--imu")))?;
     let position =
         LinkSpec::parse(&args.position).map_err(|e| Usage(e.for_option("--position")))?;
-    if imu == position {
+    // Two listeners on port 0 get two free ports: not the same link.
+    let any_port = matches!(imu, LinkSpec::UdpIn { port: 0, .. });
+    if imu == position && !any_port {
         return Err(Usage(format!(
             "--imu and --position are both {imu}: give each device its own link (the stack reads \
              each from its own --imu / --position link)"

@@ -181,12 +181,16 @@ impl MavlinkOut {
     /// Opens `spec` for a device with component id `component_id` (system [`SYSTEM_ID`]).
     pub fn open(spec: &LinkSpec, component_id: u8) -> io::Result<Self> {
         let read_timeout = Duration::from_millis(50);
+        let mut bound = None;
         let address: ConnectionAddress = match spec {
             LinkSpec::Serial { path, baud } => SerialConfig::new(path.clone(), *baud)
                 .timeout(Duration::from_millis(5))
                 .into(),
+            // Bound here so that port 0 (a free port) is known: the spec names the bound one.
             LinkSpec::UdpIn { host, port } => {
-                UdpConfig::new(format!("{host}:{port}"), UdpMode::Udpin)
+                let socket = std::net::UdpSocket::bind(format!("{host}:{port}"))?;
+                bound = Some(socket.local_addr()?);
+                UdpConfig::from_socket(socket, UdpMode::Udpin)?
                     .read_timeout(read_timeout)
                     .into()
             }
@@ -225,7 +229,10 @@ impl MavlinkOut {
                 component_id,
                 sequence: 0,
             },
-            spec: spec.to_string(),
+            spec: match bound {
+                Some(local) => format!("mavlink:udpin:{local}"),
+                None => spec.to_string(),
+            },
             stats: LinkStats::default(),
             last_error: None,
             stop,
@@ -362,5 +369,35 @@ mod tests {
         assert_eq!(o.time_usec, 10_000);
         assert_eq!(o.estimator_type, MavEstimatorType::MAV_ESTIMATOR_TYPE_MOCAP);
         assert!(o.vx.is_nan() && o.pose_covariance[0].is_nan());
+    }
+
+    #[test]
+    fn a_udpin_link_on_port_0_names_its_port_and_answers_the_first_peer() {
+        let spec = LinkSpec::parse("mavlink:udpin:127.0.0.1:0").unwrap();
+        let mut out = MavlinkOut::open(&spec, 200).unwrap();
+        let (host, port) = out.spec().rsplit_once(':').unwrap();
+        assert_eq!(host, "mavlink:udpin:127.0.0.1");
+        let port: u16 = port.parse().unwrap();
+        assert_ne!(port, 0, "the spec names the bound port");
+        // Nobody has spoken yet: counted, not sent.
+        out.send(&heartbeat(MavType::MAV_TYPE_GENERIC));
+        assert_eq!(out.stats().no_peer, 1);
+        let peer = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        peer.set_read_timeout(Some(Duration::from_millis(20)))
+            .unwrap();
+        let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+        raw.serialize_message(H, &heartbeat(MavType::MAV_TYPE_ONBOARD_CONTROLLER));
+        peer.send_to(raw.raw_bytes(), ("127.0.0.1", port)).unwrap();
+        // The listener learns the peer within its read timeout; the plant's sends then reach it.
+        let deadline = std::time::Instant::now() + Duration::from_secs(10);
+        let mut buf = [0u8; 300];
+        loop {
+            assert!(std::time::Instant::now() < deadline, "{:?}", out.stats());
+            out.send(&heartbeat(MavType::MAV_TYPE_GENERIC));
+            if peer.recv(&mut buf).is_ok() {
+                break;
+            }
+        }
+        assert!(out.stats().sent >= 1);
     }
 }

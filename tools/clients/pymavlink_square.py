@@ -14,6 +14,7 @@ import argparse
 import math
 import os
 import sys
+import threading
 import time
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -22,6 +23,12 @@ from mav import command, mavutil, set_param, wait, wait_ready  # noqa: E402
 
 MAV = mavutil.mavlink
 R = 6371000.0
+
+
+def gcs_heartbeats(m):
+    while True:
+        m.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, MAV.MAV_STATE_ACTIVE)
+        time.sleep(1.0)
 
 
 def main():
@@ -41,7 +48,11 @@ def main():
     inject = a.plant_failures is None
 
     m = mavutil.mavlink_connection(a.url, source_system=255, source_component=190)
-    m.wait_heartbeat(timeout=30)
+    # A GCS's heartbeat a second, as QGroundControl sends it: the vehicle's datalink-loss
+    # failsafe counts from it, and on udpout it is how the vehicle learns where we are.
+    threading.Thread(target=gcs_heartbeats, args=(m,), daemon=True).start()
+    if m.wait_heartbeat(timeout=30) is None:
+        sys.exit("no heartbeat from the vehicle in 30 s")
     m.target_system, m.target_component = 1, 1
     print(f"connected: mode {m.flightmode}")
     wait_ready(m)

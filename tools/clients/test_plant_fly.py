@@ -4,12 +4,13 @@ its real backends); pymavlink flies the 2 m square, two top motors fail in the p
 is never told), and the vehicle lands and disarms."""
 
 import os
+import re
 import subprocess
 import sys
 import time
 import pathlib
 
-from conftest import binary, free_udp_port
+from conftest import binary
 
 HERE = pathlib.Path(__file__).parent
 
@@ -39,18 +40,29 @@ def stop(p):
             p.wait()
 
 
+def bound(log, pattern):
+    """What a process printed of a port it was given (its links on port 0), by `pattern`."""
+    m = re.search(pattern, log.read_text())
+    assert m, f"no {pattern!r} in {log}:\n{log.read_text()}"
+    return m.group(1)
+
+
 def test_the_stack_on_its_real_backends_flies_the_square_through_two_plant_failures(tmp_path):
-    imu, pos, gcs = free_udp_port(), free_udp_port(), free_udp_port()
+    # Every UDP port is bound by its listener on port 0 and read back from what it printed: a
+    # port picked free and handed over later can be taken meanwhile by another test's socket,
+    # which then reads the IMU instead of the stack (seen once in CI: never armable).
     esc = tmp_path / "esc"
     plant_log, fly_log = tmp_path / "plant.log", tmp_path / "fly.log"
     # Motors 6 and 2 (top motors, the paper's first two) fail 14 s and 24 s after liftoff: on the
     # square's first and second sides.
     plant = start([binary(), "plant", "--esc-pty", str(esc), "--seed", "3",
-                   "--imu", f"mavlink:udpout:127.0.0.1:{imu}", "--position", f"mavlink:udpout:127.0.0.1:{pos}",
+                   "--imu", "mavlink:udpin:127.0.0.1:0", "--position", "mavlink:udpin:127.0.0.1:0",
                    "--failures", "6@14,2@24", "--failures-from", "liftoff"], plant_log)
     fly = None
     try:
         wait_line(plant_log, "plant ready", plant, 20)
+        imu = bound(plant_log, r"--imu (mavlink:udpout:127\.0\.0\.1:\d+)")
+        pos = bound(plant_log, r"--position (mavlink:udpout:127\.0\.0\.1:\d+)")
         # The plant, the stack and the client share a 2-core machine that is not a real-time
         # host: a process descheduled for 50 ms (FS_IMU_LOSS_T's default, 25 samples of the
         # plant's 500 Hz IMU) is the CI machine's load, not an IMU failure, and it latches the
@@ -64,9 +76,11 @@ def test_the_stack_on_its_real_backends_flies_the_square_through_two_plant_failu
         params.write_text("# Vehicle-Id Component-Id Name Value Type\n1\t1\tFS_IMU_LOSS_T\t0.25\t9\n"
                           "1\t1\tMPC_ACC_HOR\t0.2\t9\n")
         fly = start([binary(), "fly", "--import-params", str(params), "--esc", f"dronecan:slcan:{esc}",
-                     "--imu", f"mavlink:udpin:127.0.0.1:{imu}", "--position", f"mavlink:udpin:127.0.0.1:{pos}",
-                     "--mavlink", f"udpout:127.0.0.1:{gcs}", "--state-dir", str(tmp_path / "state")], fly_log)
-        out = subprocess.run([sys.executable, str(HERE / "pymavlink_square.py"), "--url", f"udpin:127.0.0.1:{gcs}",
+                     "--imu", imu, "--position", pos,
+                     "--mavlink", "udpin:127.0.0.1:0", "--state-dir", str(tmp_path / "state")], fly_log)
+        wait_line(fly_log, "MAVLink link", fly, 20)
+        gcs = bound(fly_log, r"MAVLink link udpin:127\.0\.0\.1:0 \(local 127\.0\.0\.1:(\d+)\)")
+        out = subprocess.run([sys.executable, str(HERE / "pymavlink_square.py"), "--url", f"udpout:127.0.0.1:{gcs}",
                               "--plant-failures", "6,2", "--timeout", "150"],
                              capture_output=True, text=True, timeout=200)
         logs = f"\n--- square\n{out.stdout[-3000:]}{out.stderr[-2000:]}\n--- fly\n{fly_log.read_text()[-3000:]}\n--- plant\n{plant_log.read_text()[-3000:]}"

@@ -3,7 +3,8 @@
 //! # Device strings
 //! ```text
 //! mavlink:serial:<path>:<baud>     e.g. mavlink:serial:/dev/ttyAMA0:921600
-//! mavlink:udpin:<host>:<port>      listen, e.g. mavlink:udpin:0.0.0.0:14560
+//! mavlink:udpin:<host>:<port>      listen, e.g. mavlink:udpin:0.0.0.0:14560 (port 0: a free
+//!                                  port, bound once at start and named in the link string)
 //! mavlink:udpout:<host>:<port>     send to (a heartbeat a second, so the peer learns us)
 //! mavlink:tcpout:<host>:<port>     connect to, e.g. mavlink:tcpout:127.0.0.1:5760
 //! ```
@@ -69,7 +70,7 @@ pub enum LinkProblem {
     },
     /// The baud rate is not a positive number.
     BadBaud(String),
-    /// The port is not a number in 1..=65535.
+    /// The port is not a number in 1..=65535 (0 is taken by `udpin` only).
     BadPort(String),
     /// The host cannot be an address, and why.
     BadHost { host: String, why: &'static str },
@@ -125,8 +126,9 @@ const TRANSPORTS: [&str; 4] = ["serial", "udpin", "udpout", "tcpout"];
 const SERIAL_EXAMPLE: &str = "mavlink:serial:/dev/ttyAMA0:921600";
 const NET_EXAMPLE: &str = "mavlink:udpin:0.0.0.0:14560";
 
-/// `host:port` of a network transport.
-fn host_port(rest: &str) -> Result<(String, u16), LinkProblem> {
+/// `host:port` of a network transport; port 0 only where `any_port` (a listener may ask the
+/// system for a free port, a sender has nowhere to send to).
+fn host_port(rest: &str, any_port: bool) -> Result<(String, u16), LinkProblem> {
     let Some((host, port)) = rest.rsplit_once(':') else {
         return Err(if rest.is_empty() {
             LinkProblem::Missing {
@@ -166,7 +168,7 @@ fn host_port(rest: &str) -> Result<(String, u16), LinkProblem> {
         });
     }
     match port.parse::<u16>() {
-        Ok(p) if p > 0 => Ok((host.into(), p)),
+        Ok(p) if p > 0 || any_port => Ok((host.into(), p)),
         _ => Err(LinkProblem::BadPort(port.into())),
     }
 }
@@ -226,9 +228,9 @@ impl LinkSpec {
                     _ => Err(LinkProblem::BadBaud(baud.into())),
                 }
             }
-            "udpin" => host_port(rest).map(|(host, port)| Self::UdpIn { host, port }),
-            "udpout" => host_port(rest).map(|(host, port)| Self::UdpOut { host, port }),
-            "tcpout" => host_port(rest).map(|(host, port)| Self::TcpOut { host, port }),
+            "udpin" => host_port(rest, true).map(|(host, port)| Self::UdpIn { host, port }),
+            "udpout" => host_port(rest, false).map(|(host, port)| Self::UdpOut { host, port }),
+            "tcpout" => host_port(rest, false).map(|(host, port)| Self::TcpOut { host, port }),
             other => Err(LinkProblem::UnknownTransport(other.into())),
         }
     }
@@ -344,13 +346,19 @@ pub struct MavlinkSource<P: MessageParser> {
 
 impl<P: MessageParser> MavlinkSource<P> {
     /// Starts reading `spec` into `receiver`, stamping samples with `clock`. Returns at once:
-    /// the link opens (and reopens) in the thread, see [`SourceStats::link`].
+    /// the link opens (and reopens) in the thread, see [`SourceStats::link`]. A `udpin` on
+    /// port 0 is bound here, once, and [`Self::link`] names the port the system gave: a
+    /// reopened one would be another port that the sender does not know.
     pub fn spawn(
         spec: &LinkSpec,
         receiver: Receiver<P>,
         clock: Arc<dyn SampleClock>,
         options: LinkOptions,
     ) -> io::Result<Self> {
+        if let LinkSpec::UdpIn { host, port: 0 } = spec {
+            let socket = UdpSocket::bind(format!("{host}:0"))?;
+            return Self::from_udp_socket(socket, receiver, clock, options);
+        }
         Self::start(
             Opener::Spec(spec.clone()),
             spec.to_string(),
@@ -648,7 +656,11 @@ mod tests {
             LinkProblem::BadPort("70000".into())
         );
         assert_eq!(
-            problem("mavlink:udpin:0.0.0.0:0"),
+            problem("mavlink:udpout:127.0.0.1:0"),
+            LinkProblem::BadPort("0".into())
+        );
+        assert_eq!(
+            problem("mavlink:tcpout:127.0.0.1:0"),
             LinkProblem::BadPort("0".into())
         );
         let e = LinkSpec::parse("mavlink:udpin:0.0.0.0:x1")
