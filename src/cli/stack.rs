@@ -441,6 +441,39 @@ fn open_logs(
     })
 }
 
+/// How a ground station reaches link `a` (bound at `local`): the client's side of it.
+fn connect_hint(a: &LinkAddress, local: Option<SocketAddr>) -> String {
+    let port_of = |hp: &str| hp.rsplit_once(':').map_or("", |(_, p)| p).to_string();
+    match a {
+        LinkAddress::UdpOut(hp) => {
+            let p = port_of(hp);
+            format!(
+                "a ground station listening on UDP {p} (QGroundControl's default is 14550); \
+                 pymavlink mavutil.mavlink_connection('udpin:0.0.0.0:{p}'), MAVSDK \
+                 add_any_connection('udpin://0.0.0.0:{p}')"
+            )
+        }
+        LinkAddress::UdpIn(hp) => {
+            let to = local.map_or_else(|| hp.clone(), |l| l.to_string());
+            format!(
+                "send to UDP {to}: pymavlink mavutil.mavlink_connection('udpout:{to}'), MAVSDK \
+                 add_any_connection('udpout://{to}'), QGroundControl a UDP link with server {to}"
+            )
+        }
+        LinkAddress::TcpIn(hp) => {
+            let to = local.map_or_else(|| hp.clone(), |l| l.to_string());
+            format!(
+                "connect to TCP {to}: pymavlink mavutil.mavlink_connection('tcp:{to}'), MAVSDK \
+                 add_any_connection('tcpout://{to}'), QGroundControl a TCP link to {to}"
+            )
+        }
+        LinkAddress::TcpOut(hp) => format!("a ground station serving TCP on {hp}"),
+        LinkAddress::Serial { port, baud } => {
+            format!("the ground station on the other end of {port} at {baud} baud")
+        }
+    }
+}
+
 /// Prints the banner: the links, how to connect, where the parameters and logs are.
 fn print_banner(
     banner: &str,
@@ -455,8 +488,8 @@ fn print_banner(
             Some(l) => println!("  MAVLink link {a} (local {l})"),
             None => println!("  MAVLink link {a}"),
         }
+        println!("    connect: {}", connect_hint(a, *local));
     }
-    println!("  connect: QGroundControl listens on UDP 14550 by default; pymavlink: mavutil.mavlink_connection('udpin:0.0.0.0:14550'); MAVSDK: add_any_connection('udpin://0.0.0.0:14540')");
     println!("  parameters: {}", params_path.display());
     if let (Some(t), Some(c)) = (tlog_path, csv_path) {
         println!("  logs: {} and {}", t.display(), c.display());
@@ -562,5 +595,23 @@ fn raise_loop_priority() {
     ) {
         Ok(()) => tracing::info!("control loop runs at real-time priority (SCHED_FIFO 50)"),
         Err(e) => tracing::warn!("control loop keeps normal priority: real-time refused ({e:?})"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_connect_hint_gives_the_client_the_other_side_of_each_link() {
+        let bound: SocketAddr = "127.0.0.1:40123".parse().unwrap();
+        let hint = connect_hint(&"udpin:127.0.0.1:0".parse().unwrap(), Some(bound));
+        assert!(hint.contains("'udpout:127.0.0.1:40123'"), "{hint}");
+        assert!(hint.contains("'udpout://127.0.0.1:40123'"), "{hint}");
+        let hint = connect_hint(&"udpout:10.0.0.2:14551".parse().unwrap(), Some(bound));
+        assert!(hint.contains("'udpin:0.0.0.0:14551'"), "{hint}");
+        assert!(hint.contains("'udpin://0.0.0.0:14551'"), "{hint}");
+        let hint = connect_hint(&"tcpin:0.0.0.0:5760".parse().unwrap(), None);
+        assert!(hint.contains("'tcp:0.0.0.0:5760'"), "{hint}");
     }
 }
