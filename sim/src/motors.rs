@@ -513,6 +513,15 @@ impl MotorBank {
     /// physics step's own, which spares the copy of the returned 384 bytes.
     pub fn stage_speeds_into(&self, command: &[f64; MOTORS], s: &mut StageSpeeds) {
         s.start = self.speed;
+        if self.mode.iter().all(|&m| m == MotorMode::Driven) {
+            self.stage_driven(command, s);
+        } else {
+            self.stage_any(command, s);
+        }
+    }
+
+    /// [`MotorBank::stage_speeds_into`] for motors in any mode, motor by motor (`s.start` set).
+    fn stage_any(&self, command: &[f64; MOTORS], s: &mut StageSpeeds) {
         let h = 0.5 * self.dt;
         for (i, &c) in command.iter().enumerate() {
             let w0 = self.speed[i].max(0.0);
@@ -595,6 +604,53 @@ impl MotorBank {
                     }
                 }
             }
+        }
+    }
+
+    /// [`MotorBank::stage_speeds_into`] with every motor driven (the common case), as the
+    /// same operations in the same order, motor by motor, but in passes without the
+    /// per-motor branching on the mode: the current limit's rare fix-ups in a pass of their own.
+    fn stage_driven(&self, command: &[f64; MOTORS], s: &mut StageSpeeds) {
+        let h = 0.5 * self.dt;
+        let mut target = [0.0; MOTORS];
+        let mut i_over_tau = [0.0; MOTORS];
+        let mut k = [0.0; MOTORS];
+        let mut asked = [0.0; MOTORS];
+        for i in 0..MOTORS {
+            let t = command[i].clamp(0.0, self.max_speed);
+            let d = self.speed[i] - t;
+            s.mid[i] = t + d * self.decay_half[i];
+            s.end[i] = t + d * self.decay_full[i];
+            i_over_tau[i] = self.i_over_tau[i][0][usize::from(self.bell_only[i])];
+            k[i] = self.effectiveness[i] * self.kt[i];
+            let w0 = self.speed[i].max(0.0);
+            asked[i] = i_over_tau[i] * (t - w0) + k[i] * w0 * w0;
+            target[i] = t;
+        }
+        for i in 0..MOTORS {
+            let w0 = self.speed[i].max(0.0);
+            if asked[i] > self.q_max[i] {
+                let ir = self.inertia(i);
+                let [mid, end] = accelerate_at(w0, self.q_max[i], k[i], ir, [h, self.dt]);
+                s.mid[i] = s.mid[i].min(mid);
+                s.end[i] = s.end[i].min(end);
+            } else if asked[i] < self.q_min[i] {
+                let ir = self.inertia(i);
+                let [mid, end] = decelerate_at(w0, -self.q_min[i], k[i], ir, [h, self.dt]);
+                s.mid[i] = s.mid[i].max(mid);
+                s.end[i] = s.end[i].max(end);
+            }
+        }
+        for i in 0..MOTORS {
+            let (q_min, q_max) = (self.q_min[i], self.q_max[i]);
+            let q = |w: f64| within(i_over_tau[i] * (target[i] - w) + k[i] * w * w, q_min, q_max);
+            s.q_start[i] = if self.speed[i] >= 0.0 {
+                within(asked[i], q_min, q_max)
+            } else {
+                q(s.start[i])
+            };
+            s.q_mid[i] = q(s.mid[i]);
+            s.q_end[i] = q(s.end[i]);
         }
     }
 

@@ -37,6 +37,57 @@ fn the_kept_inertia_over_tau_and_the_unchecked_clamp_have_the_bits_of_the_plain_
 }
 
 #[test]
+fn the_driven_motors_pass_gives_the_bits_of_the_motor_by_motor_one() {
+    // Speeds below, at and above their commands, a negative one, a command beyond the
+    // maximum and a NaN, and both current limits reached (a full step up from rest, a drop
+    // from full speed): the fast path of every driven motor against the general loop.
+    let mut m = MotorBank::new(&Airframe::paper(), 0.0005);
+    let rotor = std::array::from_fn(|i| 3e-4 * (1.0 + 0.07 * i as f64));
+    let bell = std::array::from_fn(|i| 4e-5 * (1.0 + 0.11 * i as f64));
+    m.set_motor_constants(&[0.01; MOTORS], &[0.4; MOTORS], &rotor, &bell);
+    m.set_time_constants(&std::array::from_fn(|i| 0.03 + 0.003 * i as f64));
+    let w_max = m.max_speed;
+    let cases: [([f64; MOTORS], [f64; MOTORS]); 3] = [
+        (
+            [300.0, 310.0, 0.0, -5.0, 250.0, w_max, 100.0, 280.0],
+            [
+                310.0,
+                300.0,
+                w_max,
+                200.0,
+                250.0,
+                0.0,
+                2.0 * w_max,
+                f64::NAN,
+            ],
+        ),
+        ([0.0; MOTORS], [w_max; MOTORS]),
+        ([w_max; MOTORS], [0.0; MOTORS]),
+    ];
+    for (speed, command) in cases {
+        for partial in [1.0, 0.4] {
+            m.speed = speed;
+            m.effectiveness = std::array::from_fn(|i| if i % 3 == 0 { partial } else { 1.0 });
+            m.bell_only[5] = partial < 1.0;
+            let (mut fast, mut general) = (StageSpeeds::default(), StageSpeeds::default());
+            m.stage_speeds_into(&command, &mut fast);
+            general.start = m.speed;
+            m.stage_any(&command, &mut general);
+            for (name, a, b) in [
+                ("mid", fast.mid, general.mid),
+                ("end", fast.end, general.end),
+                ("q_start", fast.q_start, general.q_start),
+                ("q_mid", fast.q_mid, general.q_mid),
+                ("q_end", fast.q_end, general.q_end),
+            ] {
+                let bits = |x: [f64; MOTORS]| x.map(f64::to_bits);
+                assert_eq!(bits(a), bits(b), "{name} from {speed:?} to {command:?}");
+            }
+        }
+    }
+}
+
+#[test]
 fn pair_efficiency_is_alpha_for_equal_motors_and_one_for_a_stopped_partner() {
     let r = RotorModel::new(&Airframe::paper());
     let alpha = r.alpha[0];
