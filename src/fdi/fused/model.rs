@@ -428,24 +428,23 @@ impl MotorModels {
             };
             let k = effectiveness[i].clamp(0.0, 1.0) * self.kt;
             let m = &mut self.motors[i];
-            let mut regenerating = false;
-            let mut q = [0.0; LAGS];
-            for h in 0..LAGS {
-                let w = m.speed[h];
+            // The two hypotheses side by side (a pair of lanes, no branch between them).
+            let w = m.speed;
+            let next: [f64; LAGS] = std::array::from_fn(|h| {
+                let w = w[h];
                 let first_order = (cmd - w) * gains.motor[h];
                 // The ESC's current limit bounds the acceleration: I w' = Q - k w^2.
                 let s = self.limit_scale[h];
                 let up = (s * self.q_max - k * w * w).max(0.0) / self.inertia * dt;
                 let down = (-s * self.q_min + k * w * w) / self.inertia * dt;
                 let dw = first_order.clamp(-down, up);
-                let next = (w + dw).max(0.0);
-                m.accel[h] = (next - w) / dt.max(1e-9);
-                m.speed[h] = next;
-                q[h] = self.inertia * m.accel[h] + k * next * next;
-                if q[h] < 0.0 {
-                    regenerating = true;
-                }
-            }
+                (w + dw).max(0.0)
+            });
+            m.accel = std::array::from_fn(|h| (next[h] - w[h]) / dt.max(1e-9));
+            m.speed = next;
+            let q: [f64; LAGS] =
+                std::array::from_fn(|h| self.inertia * m.accel[h] + k * next[h] * next[h]);
+            let regenerating = q.iter().any(|&q| q < 0.0);
             // Each hypothesis' current once (two sensor lags read it).
             let model: [f64; LAGS] = std::array::from_fn(|h| {
                 if m.speed[h] > 0.0 {
