@@ -691,6 +691,17 @@ impl MotorBank {
     ///   then 0;
     /// - freewheeling: 0 (no drive).
     pub fn currents(&self, w: &[f64; MOTORS], q: &[f64; MOTORS]) -> [f64; MOTORS] {
+        if self.mode.iter().all(|&m| m == MotorMode::Driven) {
+            // The common case without the branch on the mode: every lane divided, then chosen.
+            return std::array::from_fn(|i| {
+                let driven = self.no_load_a[i] + q[i] / self.km[i];
+                if w[i] > 0.0 {
+                    driven
+                } else {
+                    0.0
+                }
+            });
+        }
         std::array::from_fn(|i| match self.mode[i] {
             MotorMode::Driven | MotorMode::PropLost => {
                 if w[i] > 0.0 {
