@@ -2,6 +2,7 @@
 
 import os
 import pathlib
+import re
 import signal
 import socket
 import subprocess
@@ -31,6 +32,8 @@ def binary():
 
 
 def free_udp_port():
+    """A port free now, for a listener this process binds at once (a port handed to a process
+    that binds later can be taken meanwhile: give such a listener port 0 and read it back)."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -56,6 +59,14 @@ class Sitl:
             if "Ctrl-C" in line:
                 break
         assert any("MAVLink link" in l for l in self.banner), "".join(self.banner)
+        # Each link's local address as bound, in the order given: a link on port 0 is reached
+        # through it (no port picked free beforehand, which another test's socket could take).
+        self.local = [m.group(1) for l in self.banner
+                      if (m := re.search(r"MAVLink link \S+ \(local ([^)]+)\)", l))]
+
+    def port(self, i=0):
+        """The local port of link `i` (its bound one: a link on port 0 names the port it got)."""
+        return int(self.local[i].rsplit(":", 1)[1])
 
     def stop(self):
         if getattr(self, "tail", None) is not None:

@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from conftest import Sitl, binary, free_udp_port
+from conftest import Sitl, binary
 from mav import command, decode_param, drain, pause, wait
 
 from pymavlink import mavutil  # noqa: E402
@@ -25,13 +25,12 @@ WRONG_KEY = bytes(range(2, 34))
 
 
 def start(tmp_path, *extra, key=None, speed=4.0):
-    port = free_udp_port()
     if key is not None:
         k = tmp_path / "signing.key"
         k.write_text(key.hex() + "\n")
         os.chmod(k, 0o600)
-    sitl = Sitl([f"udpin:127.0.0.1:{port}"], tmp_path, speed=speed, extra=extra)
-    return sitl, port
+    sitl = Sitl(["udpin:127.0.0.1:0"], tmp_path, speed=speed, extra=extra)
+    return sitl, sitl.port()
 
 
 def client(port, sysid=255, key=None, compid=190):
@@ -279,9 +278,8 @@ def test_no_acknowledged_parameter_is_lost_across_50_sigkills(tmp_path):
     allowed = {}
     checked = 0
     for run in range(50):
-        port = free_udp_port()
-        sitl = Sitl([f"udpin:127.0.0.1:{port}"], tmp_path, speed=4.0, extra=["--no-logs"])
-        m = client(port, 255)
+        sitl = Sitl(["udpin:127.0.0.1:0"], tmp_path, speed=4.0, extra=["--no-logs"])
+        m = client(sitl.port(), 255)
         for name, values in allowed.items():
             v = param(m, name)
             assert any(v == pytest.approx(a) for a in values), f"run {run}: {name} = {v}, acknowledged {values[0]}"
@@ -434,8 +432,7 @@ def test_an_inbound_flood_is_sampled_in_the_tlog_and_the_tlog_is_capped(tmp_path
 
 def test_sigterm_and_sigint_stop_the_sitl_even_at_the_slowest_speed(tmp_path):
     for sig in (signal.SIGTERM, signal.SIGINT):
-        port = free_udp_port()
-        sitl = Sitl([f"udpin:127.0.0.1:{port}"], tmp_path, speed=0.01, extra=["--no-logs"])
+        sitl = Sitl(["udpin:127.0.0.1:0"], tmp_path, speed=0.01, extra=["--no-logs"])
         time.sleep(0.5)
         t0 = time.monotonic()
         sitl.proc.send_signal(sig)
@@ -551,13 +548,9 @@ def open_fds(pid):
 def test_tcp_connections_beyond_the_cap_are_closed_and_a_parameter_save_still_succeeds(tmp_path):
     import resource
 
-    tcp = socket.socket()
-    tcp.bind(("127.0.0.1", 0))
-    tcp_port = tcp.getsockname()[1]
-    tcp.close()
-    udp_port = free_udp_port()
     cap = 16  # the default of --tcp-max-clients
-    sitl = Sitl([f"udpin:127.0.0.1:{udp_port}", f"tcpin:127.0.0.1:{tcp_port}"], tmp_path, extra=["--no-logs"])
+    sitl = Sitl(["udpin:127.0.0.1:0", "tcpin:127.0.0.1:0"], tmp_path, extra=["--no-logs"])
+    udp_port, tcp_port = sitl.port(0), sitl.port(1)
     conns = []
     try:
         gcs = client(udp_port, 255)
@@ -721,9 +714,9 @@ def test_a_stranger_flood_writes_a_bounded_log_and_says_how_many_lines_it_suppre
 
 
 def test_an_unsigned_link_on_the_network_is_said_and_require_signing_refuses_unsigned_changes(tmp_path):
-    port = free_udp_port()
     # Bound beyond loopback: anyone on the network may reach it.
-    sitl = Sitl([f"udpin:0.0.0.0:{port}"], tmp_path, extra=["--no-logs", "--require-signing"])
+    sitl = Sitl(["udpin:0.0.0.0:0"], tmp_path, extra=["--no-logs", "--require-signing"])
+    port = sitl.port()
     try:
         m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
         m.target_system, m.target_component = 1, 1

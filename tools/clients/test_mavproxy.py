@@ -22,7 +22,7 @@ import time
 
 import pytest
 
-from conftest import Sitl, free_udp_port
+from conftest import Sitl
 from mav import decode_param, drain, wait, mavutil
 
 MAV = mavutil.mavlink
@@ -105,13 +105,14 @@ MAVPROXY_SPEED = 2.0
 
 
 def test_mavproxy_param_set_at_connect_mission_flight_and_log_download(tmp_path):
-    port, obs_port = free_udp_port(), free_udp_port()
-    obs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{obs_port}", source_system=254, source_component=190)
+    obs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=254, source_component=190)
+    obs_port = obs.port.getsockname()[1]
     # At half the suite's speed: the streams run on vehicle time, so at --speed 4 MAVProxy (one
     # Python thread, every module on every message) is sent four times the real rates, and on
     # a loaded machine its replies (LOG_ENTRY, the log download) fell seconds behind.
-    sitl = Sitl([f"udpin:127.0.0.1:{port}", f"udpout:127.0.0.1:{obs_port}"], tmp_path, speed=MAVPROXY_SPEED,
+    sitl = Sitl(["udpin:127.0.0.1:0", f"udpout:127.0.0.1:{obs_port}"], tmp_path, speed=MAVPROXY_SPEED,
                 extra=["--origin", ",".join(str(v) for v in HOME)])
+    port = sitl.port(0)
     mp_dir = tmp_path / "mavproxy"
     mp_dir.mkdir()
     mp = None

@@ -208,12 +208,13 @@ def test_tlog_is_read_by_mavlogdump(pymav):
 
 
 def test_pymavlink_square_script_flies_through_four_failures(tmp_path):
-    from conftest import Sitl, free_udp_port
+    from conftest import Sitl
 
-    port = free_udp_port()
-    sitl = Sitl([f"udpout:127.0.0.1:{port}"], tmp_path)
+    # The SITL listens on a port of its own and the script, as a ground station sending to it,
+    # makes itself known by its heartbeats.
+    sitl = Sitl(["udpin:127.0.0.1:0"], tmp_path)
     try:
-        out = subprocess.run([sys.executable, str(pathlib.Path(__file__).parent / "pymavlink_square.py"), "--url", f"udpin:127.0.0.1:{port}", "--timeout", "200"],
+        out = subprocess.run([sys.executable, str(pathlib.Path(__file__).parent / "pymavlink_square.py"), "--url", f"udpout:127.0.0.1:{sitl.port()}", "--timeout", "200"],
                              capture_output=True, text=True, timeout=260)
     finally:
         sitl.stop()

@@ -12,7 +12,7 @@ capability bit that is set but not served."""
 import struct
 import time
 
-from conftest import Sitl, free_udp_port
+from conftest import Sitl
 from pymavlink import mavutil
 
 M = mavutil.mavlink
@@ -108,8 +108,8 @@ class Qgc:
 
 
 def test_qgroundcontrols_initial_connect_finds_every_answer_parameter_and_capability(tmp_path):
-    port = free_udp_port()
-    sitl = Sitl([f"udpin:127.0.0.1:{port}"], tmp_path, speed=1.0)
+    sitl = Sitl(["udpin:127.0.0.1:0"], tmp_path, speed=1.0)
+    port = sitl.port()
     try:
         q = Qgc(port)
         q.pump(0.1)

@@ -12,7 +12,7 @@ import json
 import struct
 import time
 
-from conftest import Sitl, free_udp_port
+from conftest import Sitl
 from pymavlink import mavutil
 from test_qgc_connect import Qgc
 
@@ -101,8 +101,8 @@ class Ftp:
 
 
 def test_qgroundcontrol_downloads_the_parameter_metadata_and_finds_ftc_modes_names_and_units(tmp_path):
-    port = free_udp_port()
-    sitl = Sitl([f"udpin:127.0.0.1:{port}"], tmp_path, speed=1.0)
+    sitl = Sitl(["udpin:127.0.0.1:0"], tmp_path, speed=1.0)
+    port = sitl.port()
     try:
         q = Qgc(port)
         q.pump(0.1)
