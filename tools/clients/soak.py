@@ -29,6 +29,7 @@ import os
 import pathlib
 import random
 import re
+import shutil
 import signal
 import socket
 import struct
@@ -47,12 +48,22 @@ TOP_MOTORS = (2, 4, 6, 8)
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-def free_udp_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+def copy_to(stream, path):
+    with open(path, "w") as out:
+        shutil.copyfileobj(stream, out)
+
+
+def banner_port(proc):
+    """The port the SITL's first link was bound to, from its banner (until 'Ctrl-C')."""
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        m = re.search(r"MAVLink link \S+ \(local [^)]*:(\d+)\)", line)
+        if m:
+            return int(m.group(1))
+        if "Ctrl-C" in line or len(lines) > 20:
+            break
+    raise RuntimeError("no bound MAVLink link in the SITL's banner:\n" + "".join(lines))
 
 
 def rss_kib(pid):
@@ -365,10 +376,13 @@ def main(argv=None):
     rng = random.Random(a.seed)
     state = pathlib.Path(a.state_dir or tempfile.mkdtemp(prefix="octoftc-soak-"))
     state.mkdir(parents=True, exist_ok=True)
-    port = free_udp_port()
     log = open(state / "sitl.log", "w")
+    # The SITL listens on a free port of its own (port 0) and names it in its banner; the rest
+    # of what it prints goes to sitl.out.
     proc = subprocess.Popen([a.bin, "sitl", "--speed", str(a.speed), "--state-dir", str(state),
-                             "--mavlink", f"udpin:127.0.0.1:{port}"], stdout=subprocess.DEVNULL, stderr=log)
+                             "--mavlink", "udpin:127.0.0.1:0"], stdout=subprocess.PIPE, stderr=log, text=True)
+    port = banner_port(proc)
+    threading.Thread(target=copy_to, args=(proc.stdout, state / "sitl.out"), daemon=True).start()
     stats = {"seed": a.seed, "speed": a.speed, "vehicle_s": 0.0, "sorties": 0, "missions": 0,
              "failures_injected": 0, "failures_detected": 0, "late_injections": 0, "crashes": 0, "param_sets_gcs": 0,
              "param_sets_churn": 0, "param_sets_bad": 0, "bad_accepted": 0, "flood_datagrams": 0,
