@@ -6,17 +6,17 @@ import pathlib
 import subprocess
 import sys
 
-from conftest import Sitl, free_udp_port
+from conftest import Sitl
 
 HERE = pathlib.Path(__file__).resolve().parent
 
 
 def test_mavsdk_square_with_four_top_motor_failures(tmp_path):
-    port = free_udp_port()
-    sitl = Sitl([f"udpout:127.0.0.1:{port}"], tmp_path)
+    # The SITL listens on a port of its own; MAVSDK, as a ground station, sends to it.
+    sitl = Sitl(["udpin:127.0.0.1:0"], tmp_path)
     try:
         out = subprocess.run(
-            [sys.executable, str(HERE / "mavsdk_square.py"), "--url", f"udpin://127.0.0.1:{port}", "--timeout", "240"],
+            [sys.executable, str(HERE / "mavsdk_square.py"), "--url", f"udpout://127.0.0.1:{sitl.port()}", "--timeout", "240"],
             capture_output=True, text=True, timeout=300,
         )
     finally:
