@@ -2,13 +2,20 @@
 
 use super::*;
 
-#[test]
-fn the_kept_inertia_over_tau_and_the_unchecked_clamp_have_the_bits_of_the_plain_ones() {
+/// A bank at 2 kHz whose motors differ from one another in rotor and bell inertia and in
+/// time constant, so that a lane mixed up with another shows.
+fn unequal_bank() -> MotorBank {
     let mut m = MotorBank::new(&Airframe::paper(), 0.0005);
     let rotor = std::array::from_fn(|i| 3e-4 * (1.0 + 0.07 * i as f64));
     let bell = std::array::from_fn(|i| 4e-5 * (1.0 + 0.11 * i as f64));
     m.set_motor_constants(&[0.01; MOTORS], &[0.4; MOTORS], &rotor, &bell);
     m.set_time_constants(&std::array::from_fn(|i| 0.03 + 0.003 * i as f64));
+    m
+}
+
+#[test]
+fn the_kept_inertia_over_tau_and_the_unchecked_clamp_have_the_bits_of_the_plain_ones() {
+    let mut m = unequal_bank();
     for i in 0..MOTORS {
         for mode in [MotorMode::Driven, MotorMode::PropLost] {
             for bell_only in [false, true] {
@@ -41,11 +48,7 @@ fn the_driven_motors_pass_gives_the_bits_of_the_motor_by_motor_one() {
     // Speeds below, at and above their commands, a negative one, a command beyond the
     // maximum and a NaN, and both current limits reached (a full step up from rest, a drop
     // from full speed): the fast path of every driven motor against the general loop.
-    let mut m = MotorBank::new(&Airframe::paper(), 0.0005);
-    let rotor = std::array::from_fn(|i| 3e-4 * (1.0 + 0.07 * i as f64));
-    let bell = std::array::from_fn(|i| 4e-5 * (1.0 + 0.11 * i as f64));
-    m.set_motor_constants(&[0.01; MOTORS], &[0.4; MOTORS], &rotor, &bell);
-    m.set_time_constants(&std::array::from_fn(|i| 0.03 + 0.003 * i as f64));
+    let mut m = unequal_bank();
     let w_max = m.max_speed;
     let cases: [([f64; MOTORS], [f64; MOTORS]); 3] = [
         (

@@ -729,6 +729,18 @@ impl BodyObserver {
 mod tests {
     use super::*;
 
+    /// Every ESC reading at `t` what a healthy motor turning at motor 1's mean modelled speed
+    /// reads: that speed, and the airframe's nominal current for it.
+    fn healthy_reading(a: &octoftc_hal::Airframe, m: &MotorModels, t: f64) -> [EscSample; MOTORS] {
+        let w = m.motors[0].mean_speed();
+        [EscSample {
+            current_a: a.motor_current_a(w, 1.0),
+            speed_rad_s: w,
+            time_s: t,
+            age_bound_s: 0.0,
+        }; MOTORS]
+    }
+
     fn telemetry() -> Telemetry {
         Telemetry::new(TelemetryScales {
             timeout_s: 0.1,
@@ -831,13 +843,7 @@ mod tests {
             let t = k as f64 * dt;
             m.advance(t, dt, &[300.0; MOTORS], &[1.0; MOTORS]);
             if k % 5 == 0 {
-                let w = m.motors[0].mean_speed();
-                esc = [EscSample {
-                    current_a: a.motor_current_a(w, 1.0),
-                    speed_rad_s: w,
-                    time_s: t,
-                    age_bound_s: 0.0,
-                }; MOTORS];
+                esc = healthy_reading(&a, &m, t);
             }
             let mut r = [MotorResidual::default(); MOTORS];
             tel.update(t, dt, &esc, &m, &ok, &[true; MOTORS], &mut r);
@@ -909,13 +915,7 @@ mod tests {
             m.advance(t, dt, &[c; MOTORS], &[1.0; MOTORS]);
             let new = t >= sample as f64 * 0.01;
             if new {
-                let w = m.motors[0].mean_speed();
-                esc = [EscSample {
-                    current_a: a.motor_current_a(w, 1.0),
-                    speed_rad_s: w,
-                    time_s: t,
-                    age_bound_s: 0.0,
-                }; MOTORS];
+                esc = healthy_reading(&a, &m, t);
                 sample += 1;
             }
             let mut r = [MotorResidual::default(); MOTORS];
